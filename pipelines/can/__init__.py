@@ -1,0 +1,1 @@
+"""CAN bus knowledge of the vehicles we log: signal database, checksums, frame codecs."""
