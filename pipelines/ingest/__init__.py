@@ -1,0 +1,1 @@
+"""Ingest: raw logger dumps of every supported format to validated 1 Hz telemetry."""
