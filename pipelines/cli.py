@@ -1,0 +1,135 @@
+"""The ``ev-energy`` command line: simulate a fleet, run the pipeline, (and predict)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from datetime import date
+from pathlib import Path
+
+EXAMPLES_SIMULATE = """\
+examples:
+  ev-energy simulate --out data/landing --truth data/truth
+      the paper's vehicle: one 2012 Leaf, 2013-01-01 to 2014-12-31, logged at 1 Hz
+  ev-energy simulate --out /tmp/fleet --truth /tmp/fleet-truth --vehicles 20 --start 2014-01-01 --end 2014-03-31
+  ev-energy simulate --out /tmp/raw --truth /tmp/truth --start 2013-06-01 --end 2013-06-02 --rate full
+"""
+
+EXAMPLES_RUN = """\
+examples:
+  ev-energy run --landing data/landing --home data/home
+      every stage for every vehicle-day found; then: duckdb data/home/warehouse.duckdb -readonly
+  ev-energy run --landing data/landing --home data/home --vehicle leaf01 --start 2014-01-01 --end 2014-01-31
+      backfill one vehicle over a date range (and refit)
+"""
+
+
+def _date(text: str) -> date:
+    try:
+        return date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a date (YYYY-MM-DD): {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ev-energy",
+        description="EV CAN logger dumps → 1 Hz telemetry → trips and segments → energy-consumption models "
+        "(De Cauwer, Van Mierlo, Coosemans, Energies 2015).",
+        epilog="Run `ev-energy <command> --help` for a command's options and examples.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="command")
+
+    sim = sub.add_parser(
+        "simulate",
+        help="write simulated Leaf logger dumps (candump -L + NMEA) and their ground truth",
+        description="Simulate logger dumps of 2012 Nissan Leafs around outer Brussels, with known truth.",
+        epilog=EXAMPLES_SIMULATE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sim.add_argument("--out", type=Path, required=True, help="landing zone to write, LANDING/<vehicle_id>/")
+    sim.add_argument(
+        "--truth", type=Path, required=True, help="folder for the truth Parquet (not inside --out)"
+    )
+    sim.add_argument("--vehicles", type=int, default=1, help="number of vehicles (default 1)")
+    sim.add_argument("--start", type=_date, default=date(2013, 1, 1), help="first day (default 2013-01-01)")
+    sim.add_argument("--end", type=_date, default=date(2014, 12, 31), help="last day (default 2014-12-31)")
+    sim.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives identical files")
+    sim.add_argument(
+        "--rate",
+        choices=["1hz", "full"],
+        default="1hz",
+        help="1hz (like the paper's logger) or full bus rate",
+    )
+    sim.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    run = sub.add_parser(
+        "run",
+        help="run every stage (through Dagster, in-process) over the landing zone",
+        description="Register the vehicles under LANDING/<vehicle_id>/, materialize telemetry, trips and "
+        "segments for every vehicle-day found, then screening, fits, coefficients, predictions and the "
+        "report; print the coefficient tables.",
+        epilog=EXAMPLES_RUN,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("--landing", type=Path, required=True, help="the landing zone (read-only)")
+    run.add_argument("--home", type=Path, required=True, help="outputs: lake/, warehouse.duckdb, published/")
+    run.add_argument("--vehicle", action="append", help="only this vehicle (repeatable)")
+    run.add_argument("--start", type=_date, help="first day to (re)build (default: first day with data)")
+    run.add_argument("--end", type=_date, help="last day to (re)build (default: last day with data)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return _simulate(args)
+        if args.command == "run":
+            return _run(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, NotADirectoryError) as exc:
+        print(f"ev-energy {args.command}: {exc}", file=sys.stderr)
+        return 2
+    return 2
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from pipelines.simulate import simulate
+
+    if args.end < args.start:
+        raise ValueError(f"--end {args.end} is before --start {args.start}")
+    summary = simulate(
+        args.out,
+        args.truth,
+        vehicles=args.vehicles,
+        start=args.start,
+        end=args.end,
+        seed=args.seed,
+        rate=args.rate,
+        progress=not args.no_progress,
+    )
+    print(summary)
+    print(f"landing zone: {args.out.resolve()}\ntruth:        {args.truth.resolve()}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
+    from pipelines.runner import run_pipeline
+
+    outcome = run_pipeline(
+        landing=args.landing,
+        home=args.home,
+        vehicles=args.vehicle,
+        start=args.start,
+        end=args.end,
+    )
+    return 0 if outcome.success else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""Partitions: every per-day stage is partitioned by vehicle (dynamic) × local calendar day."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable
+from datetime import date
+
+import dagster as dg
+
+from pipelines import settings
+
+VEHICLE = "vehicle"
+DATE = "date"
+
+vehicle_partitions = dg.DynamicPartitionsDefinition(name=VEHICLE)
+
+daily_partitions = dg.DailyPartitionsDefinition(
+    start_date=settings.partitions_start_date().isoformat(),
+    timezone=settings.default_timezone(),
+    end_offset=0,
+)
+
+vehicle_day_partitions = dg.MultiPartitionsDefinition({DATE: daily_partitions, VEHICLE: vehicle_partitions})
+
+# The trips of day D read the telemetry of D and D+1, so a trip that runs past midnight stays whole.
+trips_telemetry_mapping = dg.MultiPartitionMapping(
+    {
+        DATE: dg.DimensionPartitionMapping(DATE, dg.TimeWindowPartitionMapping(start_offset=0, end_offset=1)),
+        VEHICLE: dg.DimensionPartitionMapping(VEHICLE, dg.IdentityPartitionMapping()),
+    }
+)
+
+
+def vehicle_day_key(vehicle_id: str, day: date) -> str:
+    """The multi-partition key string Dagster uses (dimensions in alphabetical order)."""
+    return dg.MultiPartitionKey({DATE: day.isoformat(), VEHICLE: vehicle_id})
+
+
+def days_by_vehicle(partition_keys: Iterable[str]) -> dict[str, list[date]]:
+    """Group the run's vehicle×day keys by vehicle, days sorted: asset bodies handle many keys at once."""
+    grouped: dict[str, list[date]] = defaultdict(list)
+    for key in partition_keys:
+        dims = vehicle_day_partitions.get_partition_key_from_str(str(key)).keys_by_dimension
+        grouped[dims[VEHICLE]].append(date.fromisoformat(dims[DATE]))
+    return {vehicle: sorted(days) for vehicle, days in sorted(grouped.items())}

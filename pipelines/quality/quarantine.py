@@ -1,0 +1,82 @@
+"""The quarantine: vehicle-days whose telemetry failed its expectations, with the reason.
+
+It is data, not a check status: a blocking Dagster check stops a whole downstream step, but one
+bad day must not hold back the other days of a backfill, so every downstream query filters on
+this table instead (``lake/quarantine/telemetry_1hz.parquet``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from datetime import UTC, date, datetime
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipelines.storage import atomic_path
+
+SCHEMA = pa.schema(
+    [
+        pa.field("vehicle_id", pa.string(), nullable=False),
+        pa.field("date", pa.date32(), nullable=False),
+        pa.field("reason", pa.string(), nullable=False),
+        pa.field("report", pa.string()),
+        pa.field("run_id", pa.string()),
+        pa.field("recorded_at", pa.timestamp("us", tz="UTC"), nullable=False),
+    ]
+)
+
+
+@dataclass(frozen=True)
+class QuarantineEntry:
+    vehicle_id: str
+    date: date
+    reason: str
+    report: str = ""
+    run_id: str | None = None
+
+
+def quarantine_path(lake_root: Path, asset: str = "telemetry_1hz") -> Path:
+    return lake_root / "quarantine" / f"{asset}.parquet"
+
+
+def load(lake_root: Path, asset: str = "telemetry_1hz") -> pa.Table:
+    path = quarantine_path(lake_root, asset)
+    return pq.read_table(path) if path.exists() else SCHEMA.empty_table()
+
+
+def update(
+    lake_root: Path,
+    validated: Iterable[tuple[str, date]],
+    entries: Iterable[QuarantineEntry],
+    asset: str = "telemetry_1hz",
+) -> pa.Table:
+    """Replace the verdicts of the ``validated`` vehicle-days: passed ones leave, failed ones enter.
+
+    Vehicle-days not validated in this pass keep their previous verdict, so a rerun of one day
+    never forgets another day's quarantine.
+    """
+    touched = {(v, d) for v, d in validated}
+    entries = list(entries)
+    touched |= {(e.vehicle_id, e.date) for e in entries}
+    old = load(lake_root, asset).to_pylist()
+    kept = [row for row in old if (row["vehicle_id"], row["date"]) not in touched]
+    now = datetime.now(UTC)
+    new = [
+        {
+            "vehicle_id": e.vehicle_id,
+            "date": e.date,
+            "reason": e.reason,
+            "report": e.report,
+            "run_id": e.run_id,
+            "recorded_at": now,
+        }
+        for e in entries
+    ]
+    rows = sorted(kept + new, key=lambda r: (r["vehicle_id"], r["date"]))
+    table = pa.Table.from_pylist(rows, schema=SCHEMA)
+    with atomic_path(quarantine_path(lake_root, asset)) as tmp:
+        pq.write_table(table, tmp)
+    return table

@@ -1,0 +1,75 @@
+"""Validate many ``telemetry_1hz`` partitions in one GX pass and decide which go into quarantine."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import date
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+
+from pipelines.quality.gx import ValidationOutcome, validate_frame
+from pipelines.quality.quarantine import QuarantineEntry
+
+SUITE = "telemetry_1hz"
+PARTITION = "partition"
+
+
+@dataclass(frozen=True)
+class TelemetryVerdict:
+    outcome: ValidationOutcome
+    quarantined: list[QuarantineEntry]
+    passed: list[tuple[str, date]]
+
+
+def crc_pass_rate(report: Mapping[str, Any]) -> float:
+    """Share of CRC-protected frames that passed, from an ingest report (1.0 when none were protected)."""
+    dropped = report.get("dropped", {}) or {}
+    bad = int(dropped.get("bad_crc", 0))
+    checked = int(report.get("crc_checked", 0) or 0)
+    if checked <= 0:
+        frames = int(report.get("frames_read", 0) or 0)
+        checked = frames
+    return 1.0 if checked <= 0 else max(0.0, 1.0 - bad / checked)
+
+
+def validation_frame(
+    tables: Mapping[tuple[str, date], pa.Table], reports: Mapping[tuple[str, date], Mapping]
+) -> pd.DataFrame:
+    """Concatenate partitions with the derived columns the suite checks."""
+    frames = []
+    for (vehicle_id, day), table in tables.items():
+        df = table.to_pandas()
+        df[PARTITION] = f"{vehicle_id}|{day.isoformat()}"
+        ts = pd.to_datetime(df["ts"], utc=True)
+        df["ts_step_s"] = ts.diff().dt.total_seconds().fillna(1.0)
+        simple = df["battery_voltage_v"] * df["battery_current_a"] / 1000.0
+        df["power_vi_gap_kw"] = (df["battery_power_kw"] - simple).abs()
+        df["crc_pass_rate"] = crc_pass_rate(reports.get((vehicle_id, day), {}))
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def judge_partitions(
+    tables: Mapping[tuple[str, date], pa.Table],
+    reports: Mapping[tuple[str, date], Mapping],
+    run_id: str | None = None,
+) -> TelemetryVerdict:
+    """Validate every non-empty partition in one pass; failing ones become quarantine entries."""
+    non_empty = {k: t for k, t in tables.items() if t.num_rows > 0}
+    if not non_empty:
+        empty = ValidationOutcome(SUITE, 0, [], {}, [])
+        return TelemetryVerdict(empty, [], [])
+    outcome = validate_frame(validation_frame(non_empty, reports), SUITE, partition_column=PARTITION)
+    quarantined, passed = [], []
+    for vehicle_id, day in non_empty:
+        key = f"{vehicle_id}|{day.isoformat()}"
+        if key in outcome.partition_failures:
+            failures = outcome.partition_failures[key]
+            reason = "; ".join(sorted({f"{f.expectation}({f.column})" for f in failures}))
+            quarantined.append(QuarantineEntry(vehicle_id, day, reason, outcome.report(key), run_id))
+        else:
+            passed.append((vehicle_id, day))
+    return TelemetryVerdict(outcome, quarantined, passed)

@@ -1,0 +1,131 @@
+"""Run the whole pipeline in-process through Dagster: the same jobs the UI and the daemon run.
+
+Vehicles found under the landing zone are registered as dynamic partitions; each vehicle's days
+are materialized in one run over a partition range (asset bodies take many partition keys at once),
+then the model stage runs once over the warehouse.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from datetime import date
+from pathlib import Path
+
+import dagster as dg
+from rich.console import Console
+
+from pipelines.partitions import VEHICLE, vehicle_day_key
+
+console = Console(stderr=False, highlight=False)
+
+
+@dataclass
+class RunOutcome:
+    success: bool
+    runs: list[str] = field(default_factory=list)
+    vehicle_days: int = 0
+    seconds: float = 0.0
+
+
+def instance_for_run() -> dg.DagsterInstance:
+    """The instance under DAGSTER_HOME when set (runs then show in the UI), else an ephemeral one."""
+    import os
+
+    return dg.DagsterInstance.get() if os.environ.get("DAGSTER_HOME") else dg.DagsterInstance.ephemeral()
+
+
+def partition_range_tags(vehicle_id: str, first: date, last: date) -> dict[str, str]:
+    """Run tags that make one run cover a rectangle of vehicle×day partitions."""
+    return {
+        "dagster/asset_partition_range_start": str(vehicle_day_key(vehicle_id, first)),
+        "dagster/asset_partition_range_end": str(vehicle_day_key(vehicle_id, last)),
+    }
+
+
+def discover(landing: Path, home: Path, vehicles: list[str] | None) -> dict[str, list[date]]:
+    """The local days with data, per vehicle folder of the landing zone."""
+    from pipelines.ingest import discover_days, read_vehicle_config
+    from pipelines.resources import Lake, LandingZone
+
+    zone = LandingZone(root=str(landing))
+    lake = Lake(home=str(home))
+    found = zone.vehicle_ids()
+    if vehicles:
+        missing = sorted(set(vehicles) - set(found))
+        if missing:
+            raise FileNotFoundError(f"no vehicle folder {', '.join(missing)} under {landing}")
+        found = [v for v in found if v in vehicles]
+    days = {}
+    for vehicle_id in found:
+        vehicle_dir = zone.vehicle_dir(vehicle_id)
+        config = read_vehicle_config(vehicle_dir)
+        index = lake.state_dir / "file_index" / f"{vehicle_id}.json"
+        days[vehicle_id] = sorted(discover_days(vehicle_dir, config, index_path=index))
+    return days
+
+
+def run_pipeline(
+    landing: Path,
+    home: Path,
+    vehicles: list[str] | None = None,
+    start: date | None = None,
+    end: date | None = None,
+    instance: dg.DagsterInstance | None = None,
+) -> RunOutcome:
+    """Materialize every stage for every vehicle-day found (optionally one vehicle, one range)."""
+    from pipelines.definitions import MODELS_JOB, VEHICLE_DAYS_JOB, build_definitions
+
+    landing, home = landing.resolve(), home.resolve()
+    if not landing.is_dir():
+        raise NotADirectoryError(f"landing zone {landing} does not exist")
+    home.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    defs = build_definitions(landing, home)
+    instance = instance or instance_for_run()
+    days = discover(landing, home, vehicles)
+    if not days:
+        raise FileNotFoundError(f"no vehicle folders under {landing} (expected LANDING/<vehicle_id>/)")
+    instance.add_dynamic_partitions(VEHICLE, list(days))
+
+    outcome = RunOutcome(success=True)
+    job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
+    for vehicle_id, vehicle_days in days.items():
+        if start:
+            vehicle_days = [d for d in vehicle_days if d >= start]
+        if end:
+            vehicle_days = [d for d in vehicle_days if d <= end]
+        if not vehicle_days:
+            console.print(f"[yellow]{vehicle_id}: no data in the range asked, skipped[/yellow]")
+            continue
+        first, last = (start or vehicle_days[0]), (end or vehicle_days[-1])
+        console.print(f"{vehicle_id}: {len(vehicle_days)} days with data, {first} to {last}")
+        result = job.execute_in_process(
+            instance=instance, tags=partition_range_tags(vehicle_id, first, last), raise_on_error=False
+        )
+        outcome.runs.append(result.run_id)
+        outcome.vehicle_days += (last - first).days + 1
+        outcome.success &= result.success
+        if not result.success:
+            console.print(f"[red]{vehicle_id}: run {result.run_id} failed[/red]")
+
+    result = defs.resolve_job_def(MODELS_JOB).execute_in_process(instance=instance, raise_on_error=False)
+    outcome.runs.append(result.run_id)
+    outcome.success &= result.success
+    outcome.seconds = time.perf_counter() - started
+    _print_summary(home, outcome)
+    return outcome
+
+
+def _print_summary(home: Path, outcome: RunOutcome) -> None:
+    from pipelines.publish import print_coefficient_tables
+
+    print_coefficient_tables(home / "warehouse.duckdb", console)
+    status = "[green]succeeded[/green]" if outcome.success else "[red]FAILED (see the log above)[/red]"
+    console.print(
+        f"\nPipeline {status} in {outcome.seconds:.0f} s over {outcome.vehicle_days} vehicle-days "
+        f"({len(outcome.runs)} runs).\n"
+        f"  warehouse: {home / 'warehouse.duckdb'}  (duckdb {home / 'warehouse.duckdb'} -readonly)\n"
+        f"  lake:      {home / 'lake'}\n"
+        f"  published: {home / 'published'}"
+    )

@@ -1,0 +1,33 @@
+"""Shared fixtures: isolated paths for every test, and small simulated landing zones with known truth."""
+
+from __future__ import annotations
+
+import os
+from datetime import date
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
+
+
+@pytest.fixture(autouse=True)
+def _isolated_paths(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No test reads or writes the developer's data/ folder or Dagster instance."""
+    root = tmp_path_factory.mktemp("env")
+    monkeypatch.setenv("EV_ENERGY_LANDING", str(root / "landing"))
+    monkeypatch.setenv("EV_ENERGY_HOME", str(root / "home"))
+    monkeypatch.delenv("DAGSTER_HOME", raising=False)
+
+
+@pytest.fixture(scope="session")
+def sim_week(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """One simulated Leaf over a winter week (landing, truth): shared, read-only for tests."""
+    from pipelines.simulate import simulate
+
+    root = tmp_path_factory.mktemp("sim_week")
+    landing, truth = root / "landing", root / "truth"
+    simulate(
+        landing, truth, vehicles=1, start=date(2013, 1, 7), end=date(2013, 1, 13), seed=7, progress=False
+    )
+    return landing, truth
