@@ -1,1 +1,28 @@
-"""Ingest: raw logger dumps of every supported format to validated 1 Hz telemetry."""
+"""Ingest: raw logger dumps of every supported format to validated 1 Hz telemetry.
+
+Public API (wired into Dagster by the pipeline):
+
+- :func:`read_vehicle_config` — ``vehicle.toml`` of a landing folder.
+- :func:`discover_days` — local days that hold data (cached file index).
+- :func:`build_telemetry_day` — one vehicle-day as a ``telemetry_1hz`` table, report and issues.
+- :func:`write_partition` — atomic Parquet partition + ingest report.
+- :data:`TELEMETRY_SCHEMA`.
+"""
+
+from pipelines.ingest.build import IngestResult, build_telemetry_day
+from pipelines.ingest.config import VehicleConfig, read_vehicle_config
+from pipelines.ingest.discover import discover_days
+from pipelines.ingest.errors import IngestError, IngestIssue
+from pipelines.ingest.lake import TELEMETRY_SCHEMA, write_partition
+
+__all__ = [
+    "TELEMETRY_SCHEMA",
+    "IngestError",
+    "IngestIssue",
+    "IngestResult",
+    "VehicleConfig",
+    "build_telemetry_day",
+    "discover_days",
+    "read_vehicle_config",
+    "write_partition",
+]

@@ -1,0 +1,371 @@
+"""Build one vehicle-day of ``telemetry_1hz`` from every file whose time span overlaps the day."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow as pa
+
+from pipelines.can.decode import DecodedMessage, decode_message, load_signal_table
+from pipelines.ingest.config import VehicleConfig
+from pipelines.ingest.derive import derive
+from pipelines.ingest.discover import CAN_FORMATS, FileEntry, build_index, day_bounds_us
+from pipelines.ingest.errors import IngestError, IngestIssue
+from pipelines.ingest.frames import Frames, clock_jumps_back, sort_dedupe
+from pipelines.ingest.lake import empty_table, to_table
+from pipelines.ingest.resample import ANY, MEAN, Agg, last, resample
+
+# Signal names (in the DBC) -> telemetry column, with their resampling rule (docs/contracts.md).
+CAN_SLOW_SIGNALS: dict[str, tuple[str, Agg]] = {
+    "SOC": ("soc_pct", last(10)),
+    "GIDs": ("gids", last(10)),
+    "AmbientTemp": ("ambient_c", last(60)),
+    "ClimateOn": ("hvac_on", last(10)),
+    "HeaterPowerEstimate": ("heater_power_w", last(10)),
+    "ChargePowerLimit": ("charge_limit_kw", last(10)),
+    "DischargePowerLimit": ("discharge_limit_kw", last(10)),
+    "VehicleSpeed": ("speed_can_kmh", MEAN),
+}
+DROP_REASONS = (
+    "bad_crc",
+    "stuck_counter",
+    "corrupt_line",
+    "duplicate",
+    "out_of_order",
+    "sentinel",
+    "bad_dlc",
+    "overlap",
+)
+
+
+@dataclass
+class IngestResult:
+    """One vehicle-day: the telemetry table, the partition's report and the issues found."""
+
+    table: pa.Table
+    report: dict
+    issues: list[IngestIssue] = field(default_factory=list)
+
+
+@dataclass
+class _Acc:
+    """Counters gathered while building a day."""
+
+    files: list[str] = field(default_factory=list)
+    frames_read: int = 0
+    dropped: Counter = field(default_factory=Counter)
+    issues: list[IngestIssue] = field(default_factory=list)
+    extra: dict = field(default_factory=dict)
+
+
+def _overlaps(e: FileEntry, lo: int, hi: int) -> bool:
+    return e.start_us is not None and e.end_us is not None and e.start_us < hi and e.end_us >= lo
+
+
+def build_telemetry_day(
+    vehicle_dir: Path, config: VehicleConfig, day: date, index_path: Path | None = None
+) -> IngestResult:
+    """The ``telemetry_1hz`` rows of local day ``day``; never raises on bad input."""
+    vehicle_dir = Path(vehicle_dir)
+    acc = _Acc()
+    lo, hi = day_bounds_us(day, config.tz)
+    source: str | None = None
+    try:
+        entries = build_index(vehicle_dir, config, index_path)
+        for e in entries:
+            if e.format is None:
+                acc.issues.append(IngestIssue(e.name, None, "error", f"refused: {e.note}"))
+        usable = [
+            e
+            for e in entries
+            if e.format is not None
+            and (config.format is None or e.format in (config.format, "nmea", "tum_overview"))
+        ]
+        for e in entries:
+            if e.format is not None and e not in usable:
+                acc.issues.append(
+                    IngestIssue(
+                        e.name,
+                        None,
+                        "warning",
+                        f"ignored: {e.format} file but vehicle.toml says format = {config.format}",
+                    )
+                )
+        day_files = [e for e in usable if _overlaps(e, lo, hi)]
+        kinds = sorted({e.format for e in day_files if e.format not in ("nmea", "tum_overview")})
+        if len(kinds) > 1:
+            raise IngestError(
+                "(vehicle folder)",
+                f"ambiguous: files of formats {kinds} cover {day}; expected one source per vehicle "
+                "(keep one, or set format in vehicle.toml)",
+            )
+        if not kinds:
+            df = None
+        else:
+            source = kinds[0]
+            data = [e for e in day_files if e.format == source]
+            if source in CAN_FORMATS:
+                gps = [e for e in day_files if e.format == "nmea"]
+                df = _build_can(vehicle_dir, config, data, gps, acc, source)
+            elif source == "tum_i3":
+                df = _build_tum(vehicle_dir, data, acc)
+            else:
+                df = _build_leafspy(vehicle_dir, config, data, acc)
+    except IngestError as exc:
+        acc.issues.append(exc.issue())
+        df = None
+    if df is None or df.height == 0:
+        table = empty_table()
+    else:
+        df = df.filter((pl.col("ts_us") >= lo) & (pl.col("ts_us") < hi))
+        df = df.with_columns(pl.lit(config.vehicle_id).alias("vehicle_id"), pl.lit(source).alias("source"))
+        table = to_table(df, acc.files)
+    return IngestResult(table, _report(config, day, source, acc, table), acc.issues)
+
+
+def _report(config: VehicleConfig, day: date, source: str | None, acc: _Acc, table: pa.Table) -> dict:
+    n = table.num_rows
+    lapses = int(pa.compute.sum(table["is_lapse"]).as_py() or 0) if n else 0
+    longest = float(pa.compute.max(table["lapse_s"]).as_py() or 0.0) if n else 0.0
+    no_fix = int(n - (pa.compute.sum(table["gps_fix"]).as_py() or 0)) if n else 0
+    return {
+        "vehicle_id": config.vehicle_id,
+        "date": day.isoformat(),
+        "source": source,
+        "files_read": acc.files,
+        "frames_read": acc.frames_read,
+        "frames_dropped": {r: int(acc.dropped.get(r, 0)) for r in DROP_REASONS},
+        "seconds_written": n,
+        "lapses": lapses,
+        "longest_lapse_s": longest,
+        "seconds_without_gps_fix": no_fix,
+        "issues": {
+            "errors": sum(i.severity == "error" for i in acc.issues),
+            "warnings": sum(i.severity == "warning" for i in acc.issues),
+        },
+        **acc.extra,
+    }
+
+
+# ----------------------------------------------------------------------------------------- CAN
+def _read_frames(
+    vehicle_dir: Path, files: list[FileEntry], fmt: str, wanted: np.ndarray, acc: _Acc, dbc_name: str
+) -> Frames:
+    from pipelines.ingest.readers import read_bus_log
+
+    parts: list[Frames] = []
+    spans: list[tuple[int, int, str]] = []
+    for e in sorted(files, key=lambda e: (e.start_us or 0, e.name)):
+        fr_all, counts, issues = read_bus_log(vehicle_dir / e.name, e.name, fmt, None)
+        acc.issues.extend(issues)
+        acc.frames_read += counts.get("frames_read", len(fr_all))
+        acc.dropped["corrupt_line"] += counts.get("corrupt_line", 0)
+        known = np.isin(fr_all.can_id, wanted)
+        if len(fr_all) and not known.any():
+            ids, n = np.unique(fr_all.can_id, return_counts=True)
+            top = ", ".join(f"0x{int(i):X}" for i in ids[np.argsort(-n)][:6])
+            acc.issues.append(
+                IngestIssue(
+                    e.name,
+                    None,
+                    "error",
+                    f"wrong car? {len(fr_all)} CAN frames but none of the messages of {dbc_name} "
+                    f"(most frequent ids: {top}); expected a Nissan Leaf EV-CAN log "
+                    "(0x1DB battery, 0x55B SOC, ...) or a vehicle.toml naming the right DBC",
+                )
+            )
+            continue
+        fr = fr_all.take(known)
+        fr.files = [e.name]
+        acc.files.append(e.name)
+        behind, jumps = clock_jumps_back(fr.ts_us)
+        if len(jumps):
+            lines = ", ".join(str(int(fr.line[j])) for j in jumps[:5])
+            acc.issues.append(
+                IngestIssue(
+                    e.name,
+                    int(fr.line[jumps[0]]),
+                    "warning",
+                    f"clock jumps back at line(s) {lines}: dropped {int(behind.sum())} frames until it "
+                    "caught up with the time already logged",
+                )
+            )
+            acc.dropped["out_of_order"] += int(behind.sum())
+            fr = fr.take(~behind)
+        if len(fr) == 0:
+            continue
+        s0, s1 = int(fr.ts_us.min()), int(fr.ts_us.max())
+        for p0, p1, pname in spans:
+            if s0 <= p1 and p0 <= s1:
+                o0, o1 = max(s0, p0), min(s1, p1)
+                inside = (fr.ts_us >= o0) & (fr.ts_us <= o1)
+                acc.issues.append(
+                    IngestIssue(
+                        e.name,
+                        None,
+                        "warning",
+                        f"covers the same seconds as {pname} ({(o1 - o0) / 1e6:.0f} s overlap): kept {pname}'s "
+                        f"frames there and dropped {int(inside.sum())} of this file",
+                    )
+                )
+                acc.dropped["overlap"] += int(inside.sum())
+                fr = fr.take(~inside)
+        spans.append((s0, s1, e.name))
+        parts.append(fr)
+    return Frames.concat(parts)
+
+
+def _decoded_frame(msg: DecodedMessage, cols: dict[str, str]) -> pl.DataFrame:
+    data = {"ts_us": msg.ts_us}
+    for sig, col in cols.items():
+        data[col] = msg.signals[sig]
+    return pl.DataFrame(data).with_columns(pl.col(c).fill_nan(None) for c in cols.values())
+
+
+def _build_can(
+    vehicle_dir: Path,
+    config: VehicleConfig,
+    files: list[FileEntry],
+    gps: list[FileEntry],
+    acc: _Acc,
+    fmt: str,
+) -> pl.DataFrame | None:
+    table = load_signal_table(config.dbc)
+    wanted = np.array(sorted(table), dtype=np.uint32)
+    frames = _read_frames(vehicle_dir, files, fmt, wanted, acc, config.dbc.name)
+    if len(frames) == 0:
+        return None
+    frames, ndup = sort_dedupe(frames)
+    acc.dropped["duplicate"] += ndup
+    by_signal: dict[str, DecodedMessage] = {}
+    kept_ts = []
+    for fid, spec in table.items():
+        sel = frames.can_id == fid
+        if not sel.any():
+            continue
+        msg = decode_message(spec, frames.ts_us[sel], frames.data[sel], frames.dlc[sel])
+        for reason, n in msg.dropped.items():
+            acc.dropped[reason] += n
+        kept_ts.append(msg.ts_us)
+        for sig in msg.signals:
+            by_signal[sig] = msg
+    battery = by_signal.get("BatteryCurrent")
+    if battery is None or "BatteryVoltage" not in battery.signals:
+        acc.issues.append(
+            IngestIssue(
+                acc.files[0] if acc.files else "(vehicle folder)",
+                None,
+                "error",
+                "no battery current/voltage frames (0x1DB) survived decoding; cannot compute energy",
+            )
+        )
+        return None
+    # Raw 0x1DB current is + = into the pack; the telemetry stores + = discharge.
+    i_dis = -battery.signals["BatteryCurrent"]
+    v = battery.signals["BatteryVoltage"]
+    prim = pl.DataFrame(
+        {
+            "ts_us": battery.ts_us,
+            "battery_voltage_v": v,
+            "battery_current_a": i_dis,
+            "battery_power_kw": v * i_dis / 1000,
+        }
+    ).with_columns(
+        pl.col(c).fill_nan(None) for c in ("battery_voltage_v", "battery_current_a", "battery_power_kw")
+    )
+    others = []
+    has_can_speed = False
+    for sig, (col, agg) in CAN_SLOW_SIGNALS.items():
+        msg = by_signal.get(sig)
+        if msg is None:
+            others.append((pl.DataFrame(schema={"ts_us": pl.Int64, col: pl.Float64}), {col: agg}))
+            continue
+        has_can_speed |= sig == "VehicleSpeed" and len(msg.ts_us) > 0
+        others.append((_decoded_frame(msg, {sig: col}), {col: agg}))
+    df = resample(
+        prim, {"battery_voltage_v": MEAN, "battery_current_a": MEAN, "battery_power_kw": MEAN}, others
+    )
+    # n_frames: every kept frame of a known message in the second, not only battery frames
+    all_ts = np.concatenate(kept_ts)
+    counts = pl.DataFrame({"ts_us": (all_ts // 1_000_000) * 1_000_000}).group_by("ts_us").len("n_frames")
+    df = df.drop("n_frames").join(counts, on="ts_us", how="left")
+    df = df.with_columns(
+        (pl.col("hvac_on") > 0.5).alias("hvac_on"), pl.lit(None, dtype=pl.Int32).alias("source_trip")
+    )
+    df = _join_gps(vehicle_dir, df, gps, acc)
+    return derive(df, cadence_s=1.0, has_can_speed=has_can_speed)
+
+
+def _join_gps(vehicle_dir: Path, df: pl.DataFrame, gps: list[FileEntry], acc: _Acc) -> pl.DataFrame:
+    from pipelines.ingest.nmea import GPS_SCHEMA, read_nmea
+
+    parts = []
+    for e in gps:
+        g, counts, issues = read_nmea(vehicle_dir / e.name, e.name)
+        acc.issues.extend(issues)
+        acc.files.append(e.name)
+        for k, n in counts.items():
+            acc.extra[k] = acc.extra.get(k, 0) + n
+        parts.append(g)
+    g = pl.concat(parts) if parts else pl.DataFrame(schema=GPS_SCHEMA)
+    g = g.unique("ts_us", keep="first").drop("sog_kmh")
+    return df.join(g, on="ts_us", how="left").with_columns(pl.col("gps_fix").fill_null(False))
+
+
+# ----------------------------------------------------------------------------------------- TUM
+def _build_tum(vehicle_dir: Path, files: list[FileEntry], acc: _Acc) -> pl.DataFrame | None:
+    from pipelines.ingest.tum_source import tum_samples
+
+    parts = []
+    for e in files:
+        try:
+            s = tum_samples(vehicle_dir / e.name, vehicle_dir)
+        except IngestError as exc:
+            acc.issues.append(exc.issue())
+            continue
+        acc.files.append(e.name)
+        acc.frames_read += s.height
+        parts.append(s)
+    if not parts:
+        return None
+    raw = pl.concat(parts).sort("ts_us")
+    dup = raw.is_duplicated() if raw.height else None
+    if dup is not None and dup.any():
+        acc.dropped["duplicate"] += int(dup.sum())
+        raw = raw.unique(maintain_order=True)
+    raw = raw.with_columns(pl.col("elevation_m").alias("alt_m"), pl.col("speed_kmh").alias("speed_can_kmh"))
+    aggs = {
+        "battery_voltage_v": MEAN,
+        "battery_current_a": MEAN,
+        "battery_power_kw": MEAN,
+        "speed_can_kmh": MEAN,
+        "alt_m": MEAN,
+        "heater_power_w": MEAN,
+        "hvac_on": ANY,
+        "source_trip": last(1),
+    }
+    df = resample(
+        raw,
+        aggs,
+        [(raw.select("ts_us", "soc_pct", "ambient_c"), {"soc_pct": last(10), "ambient_c": last(60)})],
+    )
+    df = df.with_columns(
+        pl.lit(None, dtype=pl.Float64).alias(c)
+        for c in ("lat", "lon", "gids", "charge_limit_kw", "discharge_limit_kw")
+    )
+    df = df.with_columns(pl.lit(False).alias("gps_fix"))
+    return derive(df, cadence_s=1.0, has_can_speed=True)
+
+
+# ------------------------------------------------------------------------------------- Leaf Spy
+def _build_leafspy(
+    vehicle_dir: Path, config: VehicleConfig, files: list[FileEntry], acc: _Acc
+) -> pl.DataFrame | None:
+    from pipelines.ingest.leafspy import leafspy_day
+
+    return leafspy_day(vehicle_dir, config, files, acc)

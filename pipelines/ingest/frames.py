@@ -1,0 +1,100 @@
+"""Raw CAN frames of one or more files as columns (the common form of every bus-log reader)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Frames:
+    """Frames as parallel arrays: ``ts_us`` int64 (UTC epoch µs), ``can_id`` uint32, ``dlc`` uint8,
+    ``data`` (N, 8) uint8 zero-padded, ``line`` int64 (1-based line or record number in its file)
+    and ``file_idx`` int16 (index into ``files``)."""
+
+    ts_us: np.ndarray
+    can_id: np.ndarray
+    dlc: np.ndarray
+    data: np.ndarray
+    line: np.ndarray
+    file_idx: np.ndarray
+    files: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.ts_us)
+
+    @staticmethod
+    def empty() -> Frames:
+        """No frames."""
+        return Frames(
+            np.zeros(0, np.int64),
+            np.zeros(0, np.uint32),
+            np.zeros(0, np.uint8),
+            np.zeros((0, 8), np.uint8),
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int16),
+        )
+
+    def take(self, idx: np.ndarray) -> Frames:
+        """Subset by index or boolean mask."""
+        return Frames(
+            self.ts_us[idx],
+            self.can_id[idx],
+            self.dlc[idx],
+            self.data[idx],
+            self.line[idx],
+            self.file_idx[idx],
+            self.files,
+        )
+
+    @staticmethod
+    def concat(parts: list[Frames]) -> Frames:
+        """Concatenate frames of several files; ``file_idx`` is renumbered into one ``files`` list."""
+        if not parts:
+            return Frames.empty()
+        files: list[str] = []
+        idx = []
+        for p in parts:
+            remap = np.array([len(files) + i for i in range(len(p.files))] or [0], dtype=np.int16)
+            files.extend(p.files)
+            idx.append(remap[p.file_idx] if len(p) else p.file_idx)
+        return Frames(
+            np.concatenate([p.ts_us for p in parts]),
+            np.concatenate([p.can_id for p in parts]),
+            np.concatenate([p.dlc for p in parts]),
+            np.concatenate([p.data for p in parts]),
+            np.concatenate([p.line for p in parts]),
+            np.concatenate(idx),
+            files,
+        )
+
+
+def sort_dedupe(fr: Frames) -> tuple[Frames, int]:
+    """Sort by (time, id, payload) and drop exact duplicates; returns the frames and the number dropped."""
+    if len(fr) == 0:
+        return fr, 0
+    word = np.ascontiguousarray(fr.data).view(">u8").ravel()
+    order = np.lexsort((word, fr.can_id, fr.ts_us))
+    fr = fr.take(order)
+    word = word[order]
+    dup = np.r_[
+        False, (fr.ts_us[1:] == fr.ts_us[:-1]) & (fr.can_id[1:] == fr.can_id[:-1]) & (word[1:] == word[:-1])
+    ]
+    n = int(dup.sum())
+    return (fr.take(~dup) if n else fr), n
+
+
+def clock_jumps_back(ts_us: np.ndarray, tolerance_us: int = 1_000_000) -> tuple[np.ndarray, np.ndarray]:
+    """Frames (in file order) that lie before the latest time already seen by more than the tolerance.
+
+    Returns (mask of frames to drop, indices where a backward jump starts). Small jitter within the
+    tolerance is fixed by sorting; a clock that jumps back further would mix two periods, so the
+    frames until the clock catches up are dropped and reported.
+    """
+    if len(ts_us) == 0:
+        return np.zeros(0, bool), np.zeros(0, np.int64)
+    running = np.maximum.accumulate(ts_us)
+    behind = ts_us < running - tolerance_us
+    starts = np.flatnonzero(behind & ~np.r_[False, behind[:-1]])
+    return behind, starts
