@@ -44,3 +44,15 @@ def days_by_vehicle(partition_keys: Iterable[str]) -> dict[str, list[date]]:
         dims = vehicle_day_partitions.get_partition_key_from_str(str(key)).keys_by_dimension
         grouped[dims[VEHICLE]].append(date.fromisoformat(dims[DATE]))
     return {vehicle: sorted(days) for vehicle, days in sorted(grouped.items())}
+
+
+def partition_range_tags(vehicle_id: str, first: date, last: date) -> dict[str, str]:
+    """Run tags that make one run cover the days ``first``..``last`` of one vehicle.
+
+    A multi-partition range is a rectangle (dates × a run of vehicles), so one vehicle per run keeps
+    it exact; the asset bodies then receive every key in ``context.partition_keys``.
+    """
+    return {
+        "dagster/asset_partition_range_start": str(vehicle_day_key(vehicle_id, first)),
+        "dagster/asset_partition_range_end": str(vehicle_day_key(vehicle_id, last)),
+    }

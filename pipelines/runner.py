@@ -15,7 +15,7 @@ from pathlib import Path
 import dagster as dg
 from rich.console import Console
 
-from pipelines.partitions import VEHICLE, vehicle_day_key
+from pipelines.partitions import VEHICLE, partition_range_tags
 
 console = Console(stderr=False, highlight=False)
 
@@ -33,14 +33,6 @@ def instance_for_run() -> dg.DagsterInstance:
     import os
 
     return dg.DagsterInstance.get() if os.environ.get("DAGSTER_HOME") else dg.DagsterInstance.ephemeral()
-
-
-def partition_range_tags(vehicle_id: str, first: date, last: date) -> dict[str, str]:
-    """Run tags that make one run cover a rectangle of vehicle×day partitions."""
-    return {
-        "dagster/asset_partition_range_start": str(vehicle_day_key(vehicle_id, first)),
-        "dagster/asset_partition_range_end": str(vehicle_day_key(vehicle_id, last)),
-    }
 
 
 def discover(landing: Path, home: Path, vehicles: list[str] | None) -> dict[str, list[date]]:
