@@ -1,0 +1,40 @@
+"""Trips, segments and the analysts' DuckDB warehouse (SQL in the repository's ``sql/``).
+
+Public API (wired into Dagster by ``assets``):
+
+- :class:`Warehouse` — build database, ``connect()``, ``publish()``, ``refresh_telemetry_view()``.
+- :func:`build_trips`, :func:`build_trips_range` — trip detection per vehicle and local day(s).
+- :func:`build_segments`, :func:`build_segments_range` — 2/5/10-minute segments of those trips.
+- :func:`build_trips_and_segments_range` — both from one telemetry scan (backfills).
+- :func:`segments_sum_to_trips` — the cross-table check (``sql/checks/segments_sum_to_trips.sql``).
+- :func:`load_sql` — read a file from ``sql/``.
+"""
+
+from .build import (
+    build_segments,
+    build_segments_range,
+    build_trips,
+    build_trips_and_segments_range,
+    build_trips_range,
+)
+from .checks import segments_sum_to_trips
+from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
+from .sql import load_sql
+from .store import Warehouse, WarehouseBusyError, ensure_schema, refresh_telemetry_view
+
+__all__ = [
+    "DEFAULT_RULES",
+    "SEGMENT_MINUTES",
+    "TripRules",
+    "Warehouse",
+    "WarehouseBusyError",
+    "build_segments",
+    "build_segments_range",
+    "build_trips",
+    "build_trips_and_segments_range",
+    "build_trips_range",
+    "ensure_schema",
+    "load_sql",
+    "refresh_telemetry_view",
+    "segments_sum_to_trips",
+]

@@ -1,0 +1,217 @@
+"""Build the trips and segments of vehicle-days from the telemetry_1hz lake (SQL in ``sql/``).
+
+Each call reads the Parquet partitions it needs once (the requested days plus their neighbours, see
+:func:`pipelines.warehouse.lake.context_days`), computes the rows in temporary tables, then deletes
+the requested vehicle-days and inserts the new rows in one transaction, so a rerun never duplicates
+and a reader of the database never sees half a day. The ``*_range`` variants do many days in one SQL
+pass (backfills); the single-day functions are the same code with one day.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from datetime import date
+from pathlib import Path
+
+import duckdb
+
+from .lake import context_days, telemetry_files
+from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
+from .runner import run_sql, transaction
+
+__all__ = [
+    "build_segments",
+    "build_segments_range",
+    "build_trips",
+    "build_trips_and_segments_range",
+    "build_trips_range",
+    "load_telemetry_steps",
+]
+
+
+def _days(days: Iterable[date]) -> list[date]:
+    out = sorted(set(days))
+    if not out:
+        raise ValueError("no days given")
+    return out
+
+
+def load_telemetry_steps(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    days: Sequence[date],
+    rules: TripRules = DEFAULT_RULES,
+) -> int:
+    """Fill the temp table ``telemetry_steps`` with the telemetry the trips of ``days`` need.
+
+    Returns the number of rows read (0 when no partition exists or all are quarantined; the table
+    is then absent).
+    """
+    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+    files = telemetry_files(lake_root, vehicle_id, context_days(days))
+    if not files:
+        return 0
+    p = rules.params()
+    run_sql(
+        con,
+        "telemetry_steps",
+        {
+            "files": files,
+            "vehicle_id": vehicle_id,
+            "moving_kmh": p["moving_kmh"],
+            "gap_s": p["gap_s"],
+            "lapse_s": p["lapse_s"],
+        },
+    )
+    row = con.execute("SELECT count(*) FROM telemetry_steps").fetchone()
+    return int(row[0]) if row else 0
+
+
+def _detect_trips(
+    con: duckdb.DuckDBPyConnection, vehicle_id: str, days: list[date], timezone: str, rules: TripRules
+) -> None:
+    p = rules.params()
+    run_sql(
+        con,
+        "trips",
+        {
+            "vehicle_id": vehicle_id,
+            "timezone": timezone,
+            "days": days,
+            "standstill_s": p["standstill_s"],
+            "min_distance_km": p["min_distance_km"],
+            "min_moving_s": p["min_moving_s"],
+            "frame_shortfall": p["frame_shortfall"],
+        },
+    )
+
+
+def _empty_staging(con: duckdb.DuckDBPyConnection, table: str, like: str) -> None:
+    # Same columns as the target, no rows: the write step then only deletes (a day whose
+    # telemetry vanished or was quarantined loses its rows).
+    con.execute(f"CREATE OR REPLACE TEMP TABLE {table} AS SELECT * FROM main.{like} LIMIT 0")
+
+
+def _write(con: duckdb.DuckDBPyConnection, name: str, staging: str, vehicle_id: str, days: list[date]) -> int:
+    row = con.execute(f"SELECT count(*) FROM {staging}").fetchone()
+    n = int(row[0]) if row else 0
+    with transaction(con):
+        run_sql(con, name, {"vehicle_id": vehicle_id, "days": days})
+    con.execute(f"DROP TABLE IF EXISTS temp.{staging}")
+    return n
+
+
+def _segments_staging(
+    con: duckdb.DuckDBPyConnection, vehicle_id: str, days: list[date], segment_minutes: Sequence[int]
+) -> None:
+    run_sql(
+        con,
+        "segments",
+        {"vehicle_id": vehicle_id, "days": days, "segment_minutes": [int(m) for m in segment_minutes]},
+    )
+
+
+def build_trips_range(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    days: Iterable[date],
+    timezone: str,
+    rules: TripRules = DEFAULT_RULES,
+) -> int:
+    """Detect and write the trips of ``vehicle_id`` starting on any of ``days`` (local, ``timezone``).
+
+    Returns the number of trip rows written.
+    """
+    day_list = _days(days)
+    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+        _detect_trips(con, vehicle_id, day_list, timezone, rules)
+    else:
+        _empty_staging(con, "trips_staging", "trips")
+    n = _write(con, "trips_write", "trips_staging", vehicle_id, day_list)
+    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+    return n
+
+
+def build_trips(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    day: date,
+    timezone: str,
+    rules: TripRules = DEFAULT_RULES,
+) -> int:
+    """Detect and write the trips of ``vehicle_id`` starting on local day ``day``; rows written."""
+    return build_trips_range(con, lake_root, vehicle_id, [day], timezone, rules)
+
+
+def build_segments_range(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    days: Iterable[date],
+    rules: TripRules = DEFAULT_RULES,
+    segment_minutes: Sequence[int] = SEGMENT_MINUTES,
+) -> int:
+    """Cut the trips of ``days`` (already in ``trips``) into blocks and write them; rows written.
+
+    Reads the same telemetry as the trips (the partitions are local days, so no time zone is
+    needed) and uses the same ``rules`` so the per-step quantities are the trips' exactly.
+    """
+    day_list = _days(days)
+    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+        _segments_staging(con, vehicle_id, day_list, segment_minutes)
+    else:
+        _empty_staging(con, "segments_staging", "segments")
+    n = _write(con, "segments_write", "segments_staging", vehicle_id, day_list)
+    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+    return n
+
+
+def build_segments(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    day: date,
+    rules: TripRules = DEFAULT_RULES,
+) -> int:
+    """Write the 2/5/10-minute segments of the trips of ``vehicle_id`` on ``day``; rows written."""
+    return build_segments_range(con, lake_root, vehicle_id, [day], rules)
+
+
+def build_trips_and_segments_range(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    days: Iterable[date],
+    timezone: str,
+    rules: TripRules = DEFAULT_RULES,
+    segment_minutes: Sequence[int] = SEGMENT_MINUTES,
+) -> tuple[int, int]:
+    """Trips and segments of ``days`` from one read of the telemetry, written in one transaction.
+
+    The backfill path: one Parquet scan for both tables. Returns (trip rows, segment rows).
+    """
+    day_list = _days(days)
+    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+        _detect_trips(con, vehicle_id, day_list, timezone, rules)
+    else:
+        _empty_staging(con, "trips_staging", "trips")
+    row = con.execute("SELECT count(*) FROM trips_staging").fetchone()
+    n_trips = int(row[0]) if row else 0
+    with transaction(con):
+        run_sql(con, "trips_write", {"vehicle_id": vehicle_id, "days": day_list})
+        # Segments are cut from the trips just inserted (visible inside the transaction).
+        if con.execute(
+            "SELECT count(*) FROM duckdb_tables() WHERE table_name = 'telemetry_steps'"
+        ).fetchone()[0]:
+            _segments_staging(con, vehicle_id, day_list, segment_minutes)
+        else:
+            _empty_staging(con, "segments_staging", "segments")
+        row = con.execute("SELECT count(*) FROM segments_staging").fetchone()
+        n_segments = int(row[0]) if row else 0
+        run_sql(con, "segments_write", {"vehicle_id": vehicle_id, "days": day_list})
+    for t in ("trips_staging", "segments_staging", "telemetry_steps"):
+        con.execute(f"DROP TABLE IF EXISTS temp.{t}")
+    return n_trips, n_segments

@@ -1,0 +1,61 @@
+"""Find the telemetry_1hz partitions of a vehicle's days in the Parquet lake, minus the quarantine."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from datetime import date, timedelta
+from pathlib import Path
+
+import duckdb
+
+__all__ = ["context_days", "quarantine_path", "quarantined_days", "telemetry_files", "telemetry_root"]
+
+
+def telemetry_root(lake_root: Path) -> Path:
+    """``lake_root/telemetry_1hz``."""
+    return Path(lake_root) / "telemetry_1hz"
+
+
+def quarantine_path(lake_root: Path) -> Path:
+    """``lake_root/quarantine/telemetry_1hz.parquet`` (may not exist)."""
+    return Path(lake_root) / "quarantine" / "telemetry_1hz.parquet"
+
+
+def quarantined_days(lake_root: Path, vehicle_id: str) -> set[date]:
+    """Local days of ``vehicle_id`` recorded in the quarantine (empty when there is none)."""
+    path = quarantine_path(lake_root)
+    if not path.is_file():
+        return set()
+    con = duckdb.connect()
+    try:
+        rows = con.execute(
+            "SELECT DISTINCT CAST(date AS DATE) FROM read_parquet($path) WHERE vehicle_id = $vehicle_id",
+            {"path": str(path), "vehicle_id": vehicle_id},
+        ).fetchall()
+    finally:
+        con.close()
+    return {r[0] for r in rows}
+
+
+def context_days(days: Iterable[date]) -> list[date]:
+    """The days whose telemetry the trips of ``days`` need: each day, the one before and the one after.
+
+    The day after keeps a trip that runs past local midnight whole; the day before tells whether the
+    car was already driving at midnight (that trip belongs to the previous day, not a new one).
+    """
+    out: set[date] = set()
+    for d in days:
+        out.update((d - timedelta(days=1), d, d + timedelta(days=1)))
+    return sorted(out)
+
+
+def telemetry_files(lake_root: Path, vehicle_id: str, days: Iterable[date]) -> list[str]:
+    """Absolute paths of the existing, non-quarantined Parquet files of ``vehicle_id`` on ``days``."""
+    root = telemetry_root(lake_root).resolve() / f"vehicle={vehicle_id}"
+    bad = quarantined_days(lake_root, vehicle_id)
+    files: list[str] = []
+    for d in sorted(set(days)):
+        if d in bad:
+            continue
+        files.extend(str(p) for p in sorted((root / f"date={d.isoformat()}").glob("*.parquet")))
+    return files

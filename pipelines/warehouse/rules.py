@@ -1,0 +1,41 @@
+"""Thresholds of the trip rule and the segment lengths (passed to the SQL as parameters)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+__all__ = ["DEFAULT_RULES", "SEGMENT_MINUTES", "TripRules"]
+
+#: Micro-trip block lengths, minutes (paper section 4.2).
+SEGMENT_MINUTES: tuple[int, ...] = (2, 5, 10)
+
+
+@dataclass(frozen=True)
+class TripRules:
+    """Trip detection thresholds; see ``sql/trips.sql`` and ``docs/warehouse.md`` for the rule.
+
+    Attributes:
+        moving_kmh: a second is moving above this speed, km/h.
+        standstill_s: a standstill of at least this many seconds without movement ends a trip, s.
+        gap_s: a logger gap (time step) longer than this ends a trip, s.
+        lapse_s: a time step longer than this counts as a lapse (quality evidence), s.
+        min_distance_km: shorter candidates are not trips, km.
+        min_moving_s: candidates with no more moving seconds than this are not trips, s.
+        frame_shortfall: a second with fewer frames than this share of the trip's median frames per
+            second counts its shortfall as dropped frames.
+    """
+
+    moving_kmh: float = 2.0
+    standstill_s: float = 900.0
+    gap_s: float = 300.0
+    lapse_s: float = 3.0
+    min_distance_km: float = 0.1
+    min_moving_s: float = 30.0
+    frame_shortfall: float = 0.9
+
+    def params(self) -> dict[str, float]:
+        """The thresholds as SQL parameters (``$moving_kmh`` ...)."""
+        return {k: float(v) for k, v in asdict(self).items()}
+
+
+DEFAULT_RULES = TripRules()

@@ -1,0 +1,48 @@
+"""Run a SQL file from ``sql/`` statement by statement with DuckDB parameters."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+import duckdb
+
+from .sql import load_sql, split_statements
+
+__all__ = ["run_sql", "transaction"]
+
+_PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def run_sql(
+    con: duckdb.DuckDBPyConnection, name: str, params: Mapping[str, Any] | None = None
+) -> duckdb.DuckDBPyConnection:
+    """Execute every statement of ``sql/<name>``; returns the connection after the last one.
+
+    Each statement receives exactly the ``$name`` parameters it references: DuckDB rejects named
+    parameters a statement does not use, and binds parameters to one statement at a time. Values are
+    never formatted into the SQL text.
+    """
+    params = dict(params or {})
+    result = con
+    for statement in split_statements(load_sql(name)):
+        used = set(_PARAM.findall(statement))
+        missing = used - params.keys()
+        if missing:
+            raise KeyError(f"sql/{name}: missing parameters {sorted(missing)}")
+        result = con.execute(statement, {k: params[k] for k in used}) if used else con.execute(statement)
+    return result
+
+
+@contextmanager
+def transaction(con: duckdb.DuckDBPyConnection) -> Iterator[duckdb.DuckDBPyConnection]:
+    """``BEGIN`` ... ``COMMIT``, rolled back if the body raises."""
+    con.begin()
+    try:
+        yield con
+    except BaseException:
+        con.rollback()
+        raise
+    con.commit()

@@ -1,0 +1,213 @@
+"""The analysts' warehouse: a private build database and its atomically published copy.
+
+DuckDB lets one process hold a database file for writing and no other process open it meanwhile
+(not even read-only). So the pipeline writes only ``HOME/.build/warehouse.duckdb``, and
+:meth:`Warehouse.publish` checkpoints it and copies it to ``HOME/warehouse.duckdb`` through a
+temporary file in ``HOME`` (same file system), ``fsync`` and ``os.replace``. Analysts open only the
+published copy, read-only: a reader keeps the inode it opened (the old complete state) while a
+publish swaps the name to the new complete file; new readers get the new one. Neither side waits for
+the other.
+
+Writers of the build database are serialised by an advisory ``flock`` on ``HOME/.build/warehouse.lock``
+held by :meth:`Warehouse.connect` and :meth:`Warehouse.publish`; publish refuses (after a short wait)
+while a connection is open, because the copy must not race a write.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+
+import duckdb
+
+from .lake import quarantine_path, telemetry_root
+from .runner import run_sql
+from .sql import load_sql, split_statements, sql_dir
+
+__all__ = ["Warehouse", "WarehouseBusyError", "ensure_schema", "refresh_telemetry_view"]
+
+
+class WarehouseBusyError(RuntimeError):
+    """The build database is held by another connection (this or another process)."""
+
+
+def ensure_schema(con: duckdb.DuckDBPyConnection) -> None:
+    """Create the warehouse tables and their comments (``sql/schema/*.sql``, idempotent)."""
+    for path in sorted((sql_dir() / "schema").glob("*.sql")):
+        run_sql(con, f"schema/{path.name}")
+
+
+def _sql_string(value: str) -> str:
+    # DuckDB cannot prepare CREATE VIEW, so the lake path is the one value written into SQL text:
+    # quoted as a string literal (quotes doubled), never spliced raw.
+    if "\x00" in value:
+        raise ValueError("NUL in path")
+    return "'" + value.replace("'", "''") + "'"
+
+
+def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path) -> None:
+    """(Re)create the ``telemetry`` view over ``lake_root/telemetry_1hz/**/*.parquet``.
+
+    Hive partitioning gives the ``date`` column (local day); quarantined vehicle-days are left out
+    through a copy of the quarantine list (``telemetry_quarantine``) taken now, so the view needs no
+    quarantine file at query time. The glob is absolute, so the view works from any working
+    directory, including in the published copy. With no Parquet file yet the view is empty but typed.
+    """
+    lake_root = Path(lake_root).resolve()
+    qpath = quarantine_path(lake_root)
+    if qpath.is_file():
+        run_sql(con, "telemetry_quarantine", {"path": str(qpath)})
+    else:
+        con.execute("DELETE FROM telemetry_quarantine")
+    root = telemetry_root(lake_root)
+    if root.is_dir() and next(root.glob("**/*.parquet"), None) is not None:
+        glob = _sql_string(str(root / "**" / "*.parquet"))
+        con.execute(
+            "CREATE OR REPLACE VIEW telemetry AS\n"
+            "SELECT t.* EXCLUDE (vehicle)\n"
+            f"FROM read_parquet({glob}, hive_partitioning = true, union_by_name = true) AS t\n"
+            "WHERE NOT EXISTS (SELECT 1 FROM telemetry_quarantine AS q\n"
+            "                  WHERE q.vehicle_id = t.vehicle_id AND q.date = t.date)"
+        )
+    else:
+        run_sql(con, "telemetry_view_empty")
+    columns = {
+        r[0]
+        for r in con.execute(
+            "SELECT column_name FROM duckdb_columns() WHERE table_name = 'telemetry'"
+        ).fetchall()
+    }
+    for statement in split_statements(load_sql("telemetry_view_comments")):
+        target = statement.split(" IS ", 1)[0]
+        if "COLUMN telemetry." in target and target.rsplit(".", 1)[1].strip() not in columns:
+            continue  # a lake written without this column: nothing to comment
+        con.execute(statement)
+    run_sql(con, "warehouse_info_set", {"key": "lake_root", "value": str(lake_root)})
+
+
+class Warehouse:
+    """The warehouse of one ``HOME``: build database, published copy, and the lock between them."""
+
+    def __init__(self, home: Path, lock_timeout_s: float = 600.0) -> None:
+        """``home``: the pipeline's HOME; ``lock_timeout_s``: how long connect() waits for the lock."""
+        self.home = Path(home).resolve()
+        self.lock_timeout_s = lock_timeout_s
+
+    @property
+    def build_path(self) -> Path:
+        """``home/.build/warehouse.duckdb``: the pipeline's private database."""
+        return self.home / ".build" / "warehouse.duckdb"
+
+    @property
+    def published_path(self) -> Path:
+        """``home/warehouse.duckdb``: the copy analysts open read-only."""
+        return self.home / "warehouse.duckdb"
+
+    @property
+    def lock_path(self) -> Path:
+        """Advisory lock serialising writers of the build database and publish."""
+        return self.home / ".build" / "warehouse.lock"
+
+    @contextlib.contextmanager
+    def _lock(self, timeout_s: float) -> Iterator[None]:
+        self.lock_path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            deadline = time.monotonic() + timeout_s
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except OSError as e:
+                    if e.errno not in (errno.EAGAIN, errno.EACCES) or time.monotonic() >= deadline:
+                        raise WarehouseBusyError(
+                            f"{self.build_path} is held by another connection (lock {self.lock_path})"
+                        ) from e
+                    time.sleep(0.05)
+            yield
+        finally:
+            os.close(fd)  # closing the descriptor releases the flock
+
+    @contextlib.contextmanager
+    def connect(self) -> Iterator[duckdb.DuckDBPyConnection]:
+        """A read-write connection to the build database, with the schema ensured; closed on exit.
+
+        Holds the build lock for the duration, so publish() cannot copy mid-write.
+        """
+        with self._lock(self.lock_timeout_s):
+            con = duckdb.connect(str(self.build_path))
+            try:
+                ensure_schema(con)
+                yield con
+            finally:
+                con.close()
+
+    def refresh_telemetry_view(self, con: duckdb.DuckDBPyConnection, lake_root: Path) -> None:
+        """See :func:`refresh_telemetry_view`."""
+        refresh_telemetry_view(con, lake_root)
+
+    def add_trip_note(
+        self, trip_id: str, note: str, author: str | None = None, decision: str | None = None
+    ) -> None:
+        """Record an analyst's note (and optional ``keep``/``exclude`` decision) on a trip.
+
+        Written to the build database (the published copy is read-only) and published with the next
+        run; the pipeline never deletes notes.
+        """
+        with self.connect() as con:
+            con.execute(
+                "INSERT INTO trip_notes (trip_id, author, note, decision) VALUES ($trip_id, $author, $note, $decision)",
+                {"trip_id": trip_id, "author": author, "note": note, "decision": decision},
+            )
+
+    def publish(self, wait_s: float = 5.0) -> Path:
+        """Copy the finished build database to :attr:`published_path` atomically; returns that path.
+
+        The build database must not be open (no :meth:`connect` context active, here or in another
+        process): publish takes the build lock, waiting at most ``wait_s``, then raises
+        :class:`WarehouseBusyError`. It opens the database itself to stamp ``published_at`` and
+        ``CHECKPOINT`` (so the main file holds every committed change and no WAL is left), closes it,
+        copies it to a temporary file in ``HOME``, fsyncs it, renames it over the published copy and
+        fsyncs the directory.
+        """
+        self.home.mkdir(parents=True, exist_ok=True)
+        with self._lock(wait_s):
+            con = duckdb.connect(str(self.build_path))
+            try:
+                ensure_schema(con)
+                run_sql(
+                    con, "warehouse_info_set", {"key": "published_at", "value": datetime.now(UTC).isoformat()}
+                )
+                con.execute("CHECKPOINT")
+            finally:
+                con.close()
+            wal = self.build_path.with_name(self.build_path.name + ".wal")
+            if wal.exists():
+                # Another handle on the same database in this process keeps a WAL alive: the main
+                # file alone would miss committed changes.
+                raise WarehouseBusyError(
+                    f"{wal} still exists after checkpoint: the build database is open elsewhere"
+                )
+            tmp = self.home / f".warehouse.duckdb.tmp-{os.getpid()}"
+            try:
+                with open(self.build_path, "rb") as src, open(tmp, "wb") as dst:
+                    shutil.copyfileobj(src, dst, length=16 * 1024 * 1024)
+                    dst.flush()
+                    os.fsync(dst.fileno())
+                os.replace(tmp, self.published_path)
+            finally:
+                with contextlib.suppress(FileNotFoundError):
+                    tmp.unlink()
+            dir_fd = os.open(self.home, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)
+            finally:
+                os.close(dir_fd)
+        return self.published_path

@@ -1,0 +1,93 @@
+-- telemetry_steps: one vehicle's 1 Hz telemetry from the given Parquet files, with the per-step
+-- quantities every trip and segment regressor sums. Step i is the interval from the previous row to
+-- row i, and everything about it (distance, energy, v^2 change, altitude change, time) sits on row i.
+--
+-- Parameters:
+--   $files        VARCHAR[]  telemetry_1hz partitions to read (quarantined ones already left out)
+--   $vehicle_id   VARCHAR
+--   $moving_kmh   DOUBLE     a second is "moving" above this speed (and never while charging)
+--   $gap_s        DOUBLE     a time step longer than this is a logger gap (ends a trip)
+--   $lapse_s      DOUBLE     a time step longer than this is a lapse (quality evidence), 3 s at 1 Hz
+--
+-- Why we recompute dt from ts: ingest leaves lapse_s NULL on the first row of each partition, so at
+-- local midnight the step is missing from the file; we rebuild it from the previous day's last row
+-- (the reader always passes the neighbouring days), with the same trapezoid rules as ingest.
+CREATE OR REPLACE TEMP TABLE telemetry_steps AS
+WITH raw AS (
+    SELECT
+        ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw,
+        alt_smooth_m, ambient_c, hvac_on, soc_pct, coalesce(charging, false) AS charging,
+        gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source
+    FROM read_parquet($files, hive_partitioning = true, union_by_name = true)
+    WHERE vehicle_id = $vehicle_id
+),
+lagged AS (
+    SELECT
+        *,
+        lag(ts) OVER w AS prev_ts,
+        lag(speed_kmh) OVER w AS prev_speed_kmh,
+        lag(alt_smooth_m) OVER w AS prev_alt_m,
+        lag(battery_power_kw) OVER w AS prev_power_kw,
+        lag(source_trip) OVER w AS prev_source_trip,
+        lag(ts) OVER w IS NOT NULL AND source_trip IS DISTINCT FROM lag(source_trip) OVER w AS trip_change
+    FROM raw
+    WINDOW w AS (ORDER BY ts)
+),
+stepped AS (
+    SELECT
+        *,
+        epoch(ts - prev_ts) AS dt_s,
+        -- Step distance and energy as ingest wrote them; rebuilt only where the file has no step
+        -- (first row of a partition) and the previous row is close enough to belong to the same drive.
+        CASE
+            WHEN prev_ts IS NULL THEN NULL
+            WHEN lapse_s IS NOT NULL AND step_distance_km IS NOT NULL THEN step_distance_km
+            WHEN epoch(ts - prev_ts) <= $gap_s
+                THEN (coalesce(speed_kmh, 0) + coalesce(prev_speed_kmh, 0)) / 2 * epoch(ts - prev_ts) / 3600
+        END AS d_km,
+        CASE
+            WHEN prev_ts IS NULL THEN NULL
+            WHEN lapse_s IS NOT NULL AND step_energy_kwh IS NOT NULL THEN step_energy_kwh
+            WHEN epoch(ts - prev_ts) <= $gap_s
+                THEN (battery_power_kw + prev_power_kw) / 2 * epoch(ts - prev_ts) / 3600
+        END AS e_kwh
+    FROM lagged
+),
+flagged AS (
+    SELECT
+        *,
+        speed_kmh > $moving_kmh AND NOT charging AS moving,
+        -- Events that end a trip wherever they fall between two moving seconds.
+        (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip,
+        coalesce(is_lapse, false) OR (lapse_s IS NULL AND dt_s > $lapse_s) AS lapse_step,
+        -- Positive and negative parts of the trapezoid of battery power over the step; where power
+        -- changes sign inside the step the crossing splits the trapezoid into two triangles.
+        CASE
+            WHEN prev_power_kw IS NULL OR battery_power_kw IS NULL THEN greatest(e_kwh, 0)
+            WHEN prev_power_kw >= 0 AND battery_power_kw >= 0 THEN (prev_power_kw + battery_power_kw) / 2 * dt_s / 3600
+            WHEN prev_power_kw <= 0 AND battery_power_kw <= 0 THEN 0
+            ELSE greatest(prev_power_kw, battery_power_kw) ^ 2
+                 / (2 * abs(battery_power_kw - prev_power_kw)) * dt_s / 3600
+        END AS pos_kwh,
+        CASE
+            WHEN prev_power_kw IS NULL OR battery_power_kw IS NULL THEN greatest(-e_kwh, 0)
+            WHEN prev_power_kw <= 0 AND battery_power_kw <= 0 THEN -(prev_power_kw + battery_power_kw) / 2 * dt_s / 3600
+            WHEN prev_power_kw >= 0 AND battery_power_kw >= 0 THEN 0
+            ELSE least(prev_power_kw, battery_power_kw) ^ 2
+                 / (2 * abs(battery_power_kw - prev_power_kw)) * dt_s / 3600
+        END AS neg_kwh,
+        speed_kmh ^ 2 * d_km AS aero_step,
+        speed_kmh ^ 2 - prev_speed_kmh ^ 2 AS dv2,
+        greatest(alt_smooth_m - prev_alt_m, 0) AS climb_step,
+        greatest(prev_alt_m - alt_smooth_m, 0) AS descent_step
+    FROM stepped
+)
+SELECT
+    ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,
+    aero_step, dv2, climb_step, descent_step, ambient_c, hvac_on, soc_pct, charging, moving,
+    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames,
+    -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
+    -- event lies after the first and up to the second.
+    sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count
+FROM flagged
+ORDER BY ts;

@@ -1,0 +1,36 @@
+-- Comments on the telemetry view (re-applied after every CREATE OR REPLACE VIEW). Units per
+-- docs/contracts.md §2. Columns a lake lacks are skipped by the caller.
+COMMENT ON VIEW telemetry IS 'telemetry_1hz Parquet lake (one file per vehicle and local day, 1 Hz rows only where data exists), quarantined partitions left out. Reads the files at query time by absolute path.';
+COMMENT ON COLUMN telemetry.vehicle_id IS 'Vehicle identifier';
+COMMENT ON COLUMN telemetry.ts IS 'Start of the 1-second bin, UTC';
+COMMENT ON COLUMN telemetry.source IS 'Log format: candump, asc, blf, trc, mf4, leafspy, tum_i3';
+COMMENT ON COLUMN telemetry.source_trip IS 'Trip index of sources already cut into trips; NULL otherwise';
+COMMENT ON COLUMN telemetry.battery_voltage_v IS 'Mean pack voltage, V';
+COMMENT ON COLUMN telemetry.battery_current_a IS 'Mean pack current, A, + = discharge';
+COMMENT ON COLUMN telemetry.battery_power_kw IS 'Mean per-frame V*I / 1000, kW, + = discharge';
+COMMENT ON COLUMN telemetry.soc_pct IS 'State of charge, % (last value, max age 10 s)';
+COMMENT ON COLUMN telemetry.gids IS 'Leaf GIDs (energy counter units), last value';
+COMMENT ON COLUMN telemetry.ambient_c IS 'Ambient temperature, degC (last value, max age 60 s)';
+COMMENT ON COLUMN telemetry.hvac_on IS 'Climate on';
+COMMENT ON COLUMN telemetry.heater_power_w IS 'Heater power estimate, W';
+COMMENT ON COLUMN telemetry.charge_limit_kw IS 'BMS charge power limit, kW';
+COMMENT ON COLUMN telemetry.discharge_limit_kw IS 'BMS discharge power limit, kW';
+COMMENT ON COLUMN telemetry.speed_can_kmh IS 'Vehicle speed from CAN, km/h';
+COMMENT ON COLUMN telemetry.speed_gps_kmh IS 'Speed from consecutive GPS positions, km/h';
+COMMENT ON COLUMN telemetry.speed_kmh IS 'Speed used by the regressors (CAN where available, else GPS), km/h';
+COMMENT ON COLUMN telemetry.speed_source IS 'can or gps';
+COMMENT ON COLUMN telemetry.lat IS 'Latitude, degrees WGS84 (NULL without fix)';
+COMMENT ON COLUMN telemetry.lon IS 'Longitude, degrees WGS84 (NULL without fix)';
+COMMENT ON COLUMN telemetry.alt_m IS 'GPS altitude above MSL, raw, m';
+COMMENT ON COLUMN telemetry.alt_smooth_m IS 'Altitude smoothed along distance, m';
+COMMENT ON COLUMN telemetry.step_distance_km IS 'Distance from the previous row, km';
+COMMENT ON COLUMN telemetry.accel_mps2 IS 'Acceleration averaged over up to three monotonic points, m/s^2';
+COMMENT ON COLUMN telemetry.step_energy_kwh IS 'Trapezoid of battery power from the previous row, kWh, + = discharge';
+COMMENT ON COLUMN telemetry.n_frames IS 'Raw frames in the second, count';
+COMMENT ON COLUMN telemetry.lapse_s IS 'Seconds since the previous row, s';
+COMMENT ON COLUMN telemetry.is_lapse IS 'Time lapse (> 3 s at 1 Hz)';
+COMMENT ON COLUMN telemetry.gps_fix IS 'Valid GPS fix in the second';
+COMMENT ON COLUMN telemetry.position_jump IS 'Position moved further than the speed allows';
+COMMENT ON COLUMN telemetry.speed_spike IS 'GPS speed far above CAN speed or > 200 km/h';
+COMMENT ON COLUMN telemetry.charging IS 'Plugged in / charging';
+COMMENT ON COLUMN telemetry.date IS 'Local day of the partition (hive key date=)';

@@ -1,0 +1,139 @@
+-- trips_staging: trips detected in telemetry_steps (sql/telemetry_steps.sql), kept when they start on
+-- one of the requested local days. Columns as the trips table (sql/schema/trips.sql).
+--
+-- The rule (also in docs/warehouse.md):
+--   * A second is moving when speed_kmh > $moving_kmh and the car is not charging.
+--   * Consecutive moving seconds belong to the same trip unless, between them, (a) more than
+--     $standstill_s seconds pass (a standstill of >= $standstill_s s with no movement: parked),
+--     (b) a time step longer than $gap_s lies (logger gap), (c) a row is charging, or
+--     (d) source_trip changes (sources already cut into trips).
+--   * A trip runs from its first to its last moving second; the standstills inside it (lights,
+--     queues, short stops with the car on) are part of it; standing before the first and after the
+--     last moving second (pre-conditioning at home, charging, parked with the climate on) is not.
+--   * Kept only with distance > $min_distance_km and more than $min_moving_s moving seconds.
+--   * The first row contributes no step: its step (distance, energy, ...) belongs to the time before
+--     the trip. Steps of rows start_ts < ts <= end_ts are summed.
+--   * date = local calendar day of start_ts in $timezone; the caller passes the neighbouring days'
+--     telemetry so trips across midnight stay whole and a trip already running at midnight is not
+--     cut into a second one.
+--
+-- Parameters: $vehicle_id, $timezone, $days DATE[], $moving_kmh is applied in telemetry_steps,
+--   $standstill_s, $min_distance_km, $min_moving_s, $frame_shortfall (share of the trip's median
+--   frames per second below which a second counts as having dropped frames).
+CREATE OR REPLACE TEMP TABLE trips_staging AS
+WITH moving AS (
+    SELECT
+        ts,
+        break_count,
+        lag(ts) OVER w AS prev_moving_ts,
+        lag(break_count) OVER w AS prev_break_count
+    FROM telemetry_steps
+    WHERE moving
+    WINDOW w AS (ORDER BY ts)
+),
+numbered AS (
+    SELECT
+        ts,
+        sum(CASE
+                WHEN prev_moving_ts IS NULL
+                  OR epoch(ts - prev_moving_ts) > $standstill_s
+                  OR break_count <> prev_break_count THEN 1
+                ELSE 0
+            END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS seq
+    FROM moving
+),
+spans AS (
+    SELECT seq, min(ts) AS start_ts, max(ts) AS end_ts, count(*) AS moving_s
+    FROM numbered
+    GROUP BY seq
+),
+spans_kept AS (
+    -- Only candidates that can start on a requested day; the rest only served as context.
+    SELECT *
+    FROM spans
+    WHERE CAST(start_ts AT TIME ZONE $timezone AS DATE) IN (SELECT unnest($days::DATE[]))
+      AND moving_s > $min_moving_s
+),
+trip_rows AS (
+    -- Every row from a candidate's first to its last moving second: the latest start at or before
+    -- the row (as-of join), while the row is not past that candidate's end.
+    SELECT
+        s.*,
+        sp.seq, sp.start_ts, sp.end_ts, sp.moving_s,
+        s.ts > sp.start_ts AS is_step,
+        median(s.n_frames) OVER (PARTITION BY sp.seq) AS nominal_frames
+    FROM telemetry_steps AS s
+    ASOF JOIN spans_kept AS sp ON s.ts >= sp.start_ts
+    WHERE s.ts <= sp.end_ts
+),
+agg AS (
+    SELECT
+        seq,
+        any_value(start_ts) AS start_ts,
+        any_value(end_ts) AS end_ts,
+        count(*) AS n_samples,
+        epoch(any_value(end_ts) - any_value(start_ts)) / 3600 AS duration_h,
+        coalesce(sum(d_km) FILTER (WHERE is_step), 0) AS distance_km,
+        coalesce(sum(aero_step) FILTER (WHERE is_step), 0) AS aero,
+        coalesce(sum(abs(dv2)) FILTER (WHERE is_step), 0) AS kinetic,
+        coalesce(sum(greatest(dv2, 0)) FILTER (WHERE is_step), 0) AS kinetic_pos,
+        coalesce(sum(greatest(-dv2, 0)) FILTER (WHERE is_step), 0) AS kinetic_neg,
+        coalesce(sum(climb_step) FILTER (WHERE is_step), 0) AS climb_m,
+        coalesce(sum(descent_step) FILTER (WHERE is_step), 0) AS descent_m,
+        sum(ambient_c * dt_s) FILTER (WHERE is_step AND ambient_c IS NOT NULL)
+            / sum(dt_s) FILTER (WHERE is_step AND ambient_c IS NOT NULL) AS mean_ambient_c,
+        coalesce(sum(dt_s) FILTER (WHERE is_step AND hvac_on), 0)
+            / sum(dt_s) FILTER (WHERE is_step AND hvac_on IS NOT NULL) AS hvac_share,
+        coalesce(sum(e_kwh) FILTER (WHERE is_step), 0) AS energy_kwh,
+        coalesce(sum(pos_kwh) FILTER (WHERE is_step), 0) AS traction_kwh,
+        coalesce(sum(neg_kwh) FILTER (WHERE is_step), 0) AS regen_kwh,
+        arg_min(soc_pct, ts) FILTER (WHERE soc_pct IS NOT NULL) AS soc_start_pct,
+        arg_max(soc_pct, ts) FILTER (WHERE soc_pct IS NOT NULL) AS soc_end_pct,
+        mode(speed_source) AS speed_source,
+        count(*) FILTER (WHERE is_step AND lapse_step) AS lapse_count,
+        coalesce(max(dt_s) FILTER (WHERE is_step), 0) AS longest_lapse_s,
+        count(*) FILTER (WHERE is_step AND NOT coalesce(gps_fix, false)) AS gps_loss_s,
+        count(*) FILTER (WHERE is_step AND position_jump) AS position_jumps,
+        count(*) FILTER (WHERE is_step AND speed_spike) AS speed_spikes,
+        coalesce(sum(nominal_frames - n_frames)
+            FILTER (WHERE n_frames < $frame_shortfall * nominal_frames), 0) AS dropped_frames
+    FROM trip_rows
+    GROUP BY seq
+)
+SELECT
+    $vehicle_id || ':' || strftime(start_ts AT TIME ZONE 'UTC', '%Y%m%dT%H%M%SZ') AS trip_id,
+    CAST($vehicle_id AS VARCHAR) AS vehicle_id,
+    CAST(start_ts AT TIME ZONE $timezone AS DATE) AS date,
+    start_ts,
+    end_ts,
+    CAST(n_samples AS INTEGER) AS n_samples,
+    duration_h,
+    distance_km,
+    distance_km / duration_h AS mean_speed_kmh,
+    (distance_km / duration_h) ^ 2 * distance_km AS aero_macro,
+    aero,
+    abs(20 - mean_ambient_c) * hvac_share * duration_h AS aux,
+    kinetic,
+    kinetic_pos,
+    kinetic_neg,
+    climb_m,
+    descent_m,
+    kinetic / nullif(distance_km, 0) / 12960 AS cmf,
+    mean_ambient_c,
+    hvac_share,
+    energy_kwh,
+    traction_kwh,
+    regen_kwh,
+    regen_kwh / nullif(traction_kwh, 0) AS regen_share,
+    soc_start_pct,
+    soc_end_pct,
+    speed_source,
+    CAST(lapse_count AS INTEGER) AS lapse_count,
+    CAST(longest_lapse_s AS DOUBLE) AS longest_lapse_s,
+    CAST(gps_loss_s AS INTEGER) AS gps_loss_s,
+    CAST(position_jumps AS INTEGER) AS position_jumps,
+    CAST(speed_spikes AS INTEGER) AS speed_spikes,
+    CAST(round(dropped_frames) AS INTEGER) AS dropped_frames
+FROM agg
+WHERE distance_km > $min_distance_km
+ORDER BY start_ts;
