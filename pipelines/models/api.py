@@ -1,0 +1,263 @@
+"""``fit_all``: every fit key, screened and fitted, with the tables the warehouse publishes."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from pipelines.models.fingerprint import MODELS_VERSION, fit_fingerprint
+from pipelines.models.predict import predict_from_fit
+from pipelines.models.publish import coefficient_rows, fit_row
+from pipelines.models.screening import (
+    ScreeningRules,
+    decisions_frame,
+    load_decisions,
+    rules_json,
+    screen_and_fit,
+    trip_evidence,
+)
+from pipelines.models.terms import MODELS, key_mask, to_pandas, units, with_year
+from pipelines.models.validation import accuracy, kfold_predictions
+
+KEY = ["model", "year", "vehicle_id"]
+
+
+@dataclass
+class ModelOutputs:
+    """The published tables. Every table has ``run_id``, ``code_version`` and its data window."""
+
+    coefficients: pd.DataFrame
+    fits: pd.DataFrame
+    screening: pd.DataFrame
+    predictions: pd.DataFrame
+    accuracy: pd.DataFrame
+    reused: list[tuple] = field(default_factory=list)  # fit keys taken unchanged from ``previous``
+
+
+def _decisions(decisions: Any) -> pd.DataFrame:
+    if isinstance(decisions, str | Path):
+        return load_decisions(decisions)
+    return decisions_frame(decisions)
+
+
+def _scopes(trips: pd.DataFrame, years, vehicles: bool, fleet: bool):
+    """Fit keys' (year, vehicle) scopes: each year and all years (None), per vehicle and fleet (None)."""
+    ys = sorted(int(y) for y in trips["year"].unique()) if years is None else sorted(int(y) for y in years)
+    vs = sorted(trips["vehicle_id"].unique()) if vehicles else []
+    scopes_v: list[str | None] = [*vs, *([None] if fleet else [])]
+    return [(y, v) for y in [*ys, None] for v in scopes_v], ys
+
+
+def _subset(trips: pd.DataFrame, year, vehicle, years: list[int]) -> pd.DataFrame:
+    t = trips[trips["year"].isin(years)] if year is None else trips[trips["year"] == year]
+    return t if vehicle is None else t[t["vehicle_id"] == vehicle]
+
+
+def _window(t: pd.DataFrame) -> tuple[str | None, str | None]:
+    if t.empty:
+        return None, None
+    d = pd.to_datetime(t["date"])
+    return str(d.min().date()), str(d.max().date())
+
+
+def fit_all(
+    trips: Any,
+    segments: Any,
+    decisions: Any = None,
+    *,
+    years: list[int] | None = None,
+    vehicles: bool = True,
+    fleet: bool = True,
+    run_id: str,
+    code_version: str,
+    models: tuple[str, ...] = MODELS,
+    rules: ScreeningRules | None = None,
+    previous: ModelOutputs | None = None,
+    kfolds: int = 5,
+    level: float = 0.99,
+) -> ModelOutputs:
+    """Screen and fit every (model, year, vehicle) key and build the published tables.
+
+    Args:
+        trips, segments: ``trips`` and ``segments`` tables (pandas or polars) as in docs/contracts.md;
+            ``year`` is derived from ``date`` if absent.
+        decisions: analyst decisions: a path to ``screening_decisions.toml``, a list of dicts, a
+            DataFrame, or None.
+        years: years to fit (default: all in the data); ``year`` None in the outputs = all those years.
+        vehicles, fleet: fit per vehicle, and pooled over the fleet (``vehicle_id`` None).
+        previous: outputs of an earlier run; keys whose fingerprint is unchanged are copied from it.
+        kfolds: folds of the cross-validation (0 = none); level: coverage of published intervals.
+
+    Returns:
+        :class:`ModelOutputs`. Predictions: ``method`` is ``in_sample`` (the key's own fit, for all its
+        trips, ``excluded`` marking those screened out), ``year_ahead`` (fleet fit of year y predicting
+        the screened trips of y+1) or ``kfold`` (all-years fleet, screened trips).
+    """
+    rules = rules or ScreeningRules()
+    trips_pd = with_year(trips)
+    seg_pd = to_pandas(segments) if segments is not None else None
+    dec = _decisions(decisions)
+    evidence = trip_evidence(trips_pd, rules)
+    rj = rules_json(rules)
+    scopes, ys = _scopes(trips_pd, years, vehicles, fleet)
+    prov = {"run_id": run_id, "code_version": code_version, "models_version": MODELS_VERSION}
+
+    prev_fits = previous.fits.set_index(KEY) if previous is not None and len(previous.fits) else None
+    fits, coefs, screens, preds = [], [], [], []
+    published: dict[tuple, dict] = {}
+    included: dict[tuple, pd.DataFrame] = {}
+    reused: list[tuple] = []
+    for model in models:
+        for year, vehicle in scopes:
+            t = _subset(trips_pd, year, vehicle, ys)
+            rows = units(model, t, seg_pd)
+            key = {"model": model, "year": year, "vehicle_id": vehicle}
+            ktuple = (model, year, vehicle)
+            start, end = _window(t)
+            fp = fit_fingerprint(model, year, vehicle, rows, t, dec, rj)
+            meta = {"fingerprint": fp, "data_start": start, "data_end": end, **prov}
+            if prev_fits is not None and _same(prev_fits, ktuple, fp):
+                f_row, c_rows, s_rows, p_rows = _reuse(previous, ktuple, prov)
+                excluded = (
+                    set(s_rows.loc[s_rows["decision"] == "exclude", "trip_id"]) if len(s_rows) else set()
+                )
+                reused.append(ktuple)
+            else:
+                fit, excluded, s_rows = screen_and_fit(model, rows, evidence, dec, rules)
+                f_row = {**fit_row(fit, key), "n_excluded": len(excluded), **meta}
+                c_rows = pd.DataFrame(coefficient_rows(fit, key)).assign(**meta)
+                s_rows = s_rows.assign(**key, **meta)
+                p_rows = pd.DataFrame()
+                if fit.status != "not_estimable" and len(t):
+                    p_rows = predict_from_fit(f_row, t, seg_pd, level=level)
+                    p_rows = p_rows.assign(
+                        **key, method="in_sample", fold=None, level=level, df=f_row["df"], **meta
+                    )
+                    p_rows["excluded"] = p_rows["trip_id"].isin(excluded)
+            fits.append(f_row)
+            coefs.append(c_rows)
+            screens.append(s_rows)
+            preds.append(p_rows)
+            published[ktuple] = f_row
+            included[ktuple] = t[~t["trip_id"].isin(excluded)]
+
+    preds += _out_of_sample(models, ys, published, included, seg_pd, kfolds, level, prov)
+    predictions = _concat(preds)
+    acc = pd.DataFrame()
+    if len(predictions):
+        scored = predictions[~predictions["excluded"].fillna(False).astype(bool)]
+        fleet_all = scored["vehicle_id"].isna() & ((scored["method"] != "in_sample") | scored["year"].isna())
+        acc = accuracy(scored[fleet_all], ["model", "method"])
+        start, end = _window(trips_pd[trips_pd["year"].isin(ys)])
+        acc = acc.assign(data_start=start, data_end=end, **prov)
+    return ModelOutputs(
+        coefficients=_typed(_concat(coefs)),
+        fits=_typed(pd.DataFrame(fits)),
+        screening=_typed(_concat(screens)),
+        predictions=_typed(predictions),
+        accuracy=acc,
+        reused=reused,
+    )
+
+
+def _out_of_sample(models, ys, published, included, seg_pd, kfolds, level, prov) -> list[pd.DataFrame]:
+    out = []
+    for model in models:
+        for y0, y1 in itertools.pairwise(ys):
+            train = published.get((model, y0, None))
+            test = included.get((model, y1, None))
+            if train is None or test is None or test.empty or train["status"] == "not_estimable":
+                continue
+            p = predict_from_fit(train, test, seg_pd, level=level)
+            out.append(
+                p.assign(
+                    model=model,
+                    year=y0,
+                    vehicle_id=None,
+                    method="year_ahead",
+                    fold=None,
+                    level=level,
+                    df=train["df"],
+                    excluded=False,
+                    fingerprint=train["fingerprint"],
+                    data_start=train["data_start"],
+                    data_end=train["data_end"],
+                    **prov,
+                )
+            )
+        everything = included.get((model, None, None))
+        if kfolds and everything is not None and len(everything) >= 2 * kfolds:
+            p = kfold_predictions(model, everything, seg_pd, k=kfolds, level=level)
+            if len(p):
+                start, end = _window(everything)
+                out.append(
+                    p.assign(
+                        model=model,
+                        year=None,
+                        vehicle_id=None,
+                        method="kfold",
+                        level=level,
+                        excluded=False,
+                        fingerprint=published[(model, None, None)]["fingerprint"],
+                        data_start=start,
+                        data_end=end,
+                        **prov,
+                    )
+                )
+    return out
+
+
+def _same(prev_fits: pd.DataFrame, ktuple: tuple, fp: str) -> bool:
+    try:
+        return bool(prev_fits.loc[[ktuple], "fingerprint"].iloc[0] == fp)
+    except KeyError:
+        return False
+
+
+def _match(frame: pd.DataFrame, ktuple: tuple) -> pd.Series:
+    model, year, vehicle = ktuple
+    return (
+        key_mask(frame, "model", model)
+        & key_mask(frame, "year", year)
+        & key_mask(frame, "vehicle_id", vehicle)
+    )
+
+
+def _reuse(
+    previous: ModelOutputs, ktuple: tuple, prov: dict
+) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Copy an unchanged fit's rows from a previous run (keeping their original run id and version)."""
+    f = previous.fits[_match(previous.fits, ktuple)].iloc[0].to_dict()
+    f = {k: (None if isinstance(v, float) and np.isnan(v) and k in ("year",) else v) for k, v in f.items()}
+    f["year"], f["vehicle_id"] = ktuple[1], ktuple[2]
+    c = previous.coefficients[_match(previous.coefficients, ktuple)]
+    s = (
+        previous.screening[_match(previous.screening, ktuple)]
+        if len(previous.screening)
+        else previous.screening
+    )
+    p = previous.predictions
+    if len(p):
+        p = p[_match(p, ktuple) & (p["method"] == "in_sample")]
+    return f, c, s, p
+
+
+def _concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    frames = [f for f in frames if f is not None and len(f)]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _typed(frame: pd.DataFrame) -> pd.DataFrame:
+    """Nullable integer year and string vehicle id, so NULL (all years, fleet) survives the warehouse."""
+    if frame.empty:
+        return frame
+    if "year" in frame:
+        frame["year"] = pd.array(frame["year"].astype("Float64").round(), dtype="Int64")
+    if "vehicle_id" in frame:
+        frame["vehicle_id"] = frame["vehicle_id"].astype("string")
+    return frame

@@ -1,0 +1,63 @@
+"""Content fingerprints of fit keys, so the asset refits only what new data touches.
+
+A fit key is (model, year, vehicle_id); year None = all years, vehicle None = fleet. Its fingerprint is a
+SHA-256 over everything that determines the fit's result: the model definition and ``MODELS_VERSION``,
+the screening rules, the rows that go in (regressors, energy and the quality evidence, sorted by key),
+and the analyst decisions that concern those trips. A new day of 2014 changes the 2014 and all-years
+fingerprints and leaves 2013's alone. The repository's code version is deliberately not part of it: any
+unrelated commit would otherwise refit everything; bump ``MODELS_VERSION`` when the fitting math changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import pandas as pd
+
+from pipelines.models.terms import EVIDENCE_COLUMNS, MODEL_TERMS, is_micro, term_column
+
+# Bump when a change in pipelines/models changes any published number for unchanged inputs.
+MODELS_VERSION = "1"
+
+
+def _canonical(frame: pd.DataFrame, columns: list[str], sort: list[str]) -> bytes:
+    cols = [c for c in columns if c in frame.columns]
+    body = frame[cols].sort_values(sort, kind="stable")
+    # CSV with repr-precision floats is stable across runs, platforms and pandas versions.
+    return body.to_csv(index=False, float_format="%.17g", na_rep="NULL").encode()
+
+
+def fit_fingerprint(
+    model: str,
+    year: int | None,
+    vehicle_id: str | None,
+    rows: pd.DataFrame,
+    trips: pd.DataFrame,
+    decisions: pd.DataFrame,
+    rules_json: str,
+) -> str:
+    """Fingerprint of one fit key.
+
+    Args:
+        rows: the rows fitted (trips, or segments of the model's duration), before screening.
+        trips: those rows' trips (their evidence columns decide screening).
+        decisions: analyst decisions (only those about these trips count).
+        rules_json: :func:`pipelines.models.screening.rules_json`.
+    """
+    h = hashlib.sha256()
+    h.update(f"{MODELS_VERSION}|{model}|{year}|{vehicle_id}|{','.join(MODEL_TERMS[model])}|".encode())
+    h.update(rules_json.encode())
+    value_cols = ["trip_id", "energy_kwh"]
+    value_cols += [term_column(model, t) for t in MODEL_TERMS[model][1:]]
+    sort = ["trip_id"]
+    if is_micro(model):
+        value_cols += ["segment_minutes", "segment_index"]
+        sort = ["trip_id", "segment_index"]
+    h.update(_canonical(rows, value_cols, sort))
+    trip_ids = set(rows["trip_id"])
+    t = trips[trips["trip_id"].isin(trip_ids)]
+    h.update(_canonical(t, ["trip_id", "energy_kwh", *EVIDENCE_COLUMNS], ["trip_id"]))
+    if len(decisions):
+        d = decisions[decisions["trip_id"].isin(trip_ids)]
+        h.update(_canonical(d.astype(str), list(d.columns), ["trip_id"]))
+    return h.hexdigest()

@@ -1,0 +1,218 @@
+"""OLS fit of one model on one set of rows, with the diagnostics the paper reports and a few it does not.
+
+Classical standard errors are the paper's (Tables 1-2); HC3 (heteroskedasticity-robust) errors sit beside
+them because trip energy errors grow with trip size. Micro models are fitted on segments whose errors are
+correlated within a trip, so they also get trip-clustered errors, and the within-trip residual correlation
+is estimated for the prediction intervals of whole trips (see ``predict.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import statsmodels.api as sm
+from statsmodels.stats.outliers_influence import variance_inflation_factor
+
+from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro
+
+# "say fewer than five per parameter": below this many trips per estimated coefficient a fit is not sound.
+MIN_TRIPS_PER_PARAMETER = 5
+
+
+@dataclass
+class FitResult:
+    """Everything one OLS fit publishes. Arrays are aligned with ``terms`` (estimated terms only)."""
+
+    model: str
+    terms: list[str]
+    dropped_terms: list[str]
+    params: np.ndarray
+    cov: np.ndarray  # classical (nonrobust) covariance of the coefficients
+    cov_pred: np.ndarray  # covariance used for prediction: classical, or trip-clustered for micro models
+    cov_pred_type: str
+    se: np.ndarray
+    se_hc3: np.ndarray
+    se_cluster: np.ndarray | None
+    pvalues: np.ndarray
+    beta: np.ndarray
+    contribution_pct: np.ndarray
+    vif: dict[str, float]
+    input_ranges: dict[str, list[float]]
+    sigma2: float
+    df_resid: float
+    df_pred: float
+    within_trip_rho: float
+    nobs: int
+    n_trips: int
+    r2: float
+    adj_r2: float
+    status: str
+    why: str
+    # Per-row diagnostics, indexed like the rows that were fitted.
+    resid: pd.Series = field(repr=False)
+    fitted: pd.Series = field(repr=False)
+    std_resid: pd.Series = field(repr=False)
+    cooks: pd.Series = field(repr=False)
+
+
+def _within_trip_correlation(resid: np.ndarray, trip_ids: np.ndarray, sigma2: float) -> float:
+    """Exchangeable within-trip correlation of segment residuals (moment estimator).
+
+    ρ = Σ_trips Σ_{i≠j} e_i e_j / (σ² Σ_trips k(k−1)). Negative estimates are set to 0: a trip interval
+    narrower than the independent-errors one is not something the data here can justify.
+    """
+    frame = pd.DataFrame({"e": resid, "t": trip_ids})
+    g = frame.groupby("t", sort=False)["e"]
+    sums, sumsq, k = g.sum(), (frame["e"] ** 2).groupby(frame["t"], sort=False).sum(), g.size()
+    pairs = float((k * (k - 1)).sum())
+    if pairs <= 0 or sigma2 <= 0:
+        return 0.0
+    rho = float(((sums**2 - sumsq).sum()) / (sigma2 * pairs))
+    return float(np.clip(rho, 0.0, 0.999))
+
+
+def _vifs(x: pd.DataFrame) -> dict[str, float]:
+    """Variance inflation factor of every non-constant term (computed with the intercept in the design)."""
+    values = x.to_numpy(float)
+    out: dict[str, float] = {}
+    for i, term in enumerate(x.columns):
+        if term == "constant":
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[term] = float(variance_inflation_factor(values, i))
+    return out
+
+
+def empty_fit(model: str, rows: pd.DataFrame, status: str, why: str) -> FitResult:
+    """A FitResult that carries only why nothing could be estimated."""
+    terms = list(MODEL_TERMS[model])
+    nan = np.full(len(terms), np.nan)
+    empty = pd.Series(dtype=float)
+    n_trips = int(rows["trip_id"].nunique()) if "trip_id" in rows else len(rows)
+    return FitResult(
+        model=model,
+        terms=terms,
+        dropped_terms=[],
+        params=nan,
+        cov=np.full((len(terms), len(terms)), np.nan),
+        cov_pred=np.full((len(terms), len(terms)), np.nan),
+        cov_pred_type="none",
+        se=nan,
+        se_hc3=nan,
+        se_cluster=None,
+        pvalues=nan,
+        beta=nan,
+        contribution_pct=nan,
+        vif={},
+        input_ranges={},
+        sigma2=float("nan"),
+        df_resid=float("nan"),
+        df_pred=float("nan"),
+        within_trip_rho=float("nan"),
+        nobs=len(rows),
+        n_trips=n_trips,
+        r2=float("nan"),
+        adj_r2=float("nan"),
+        status=status,
+        why=why,
+        resid=empty,
+        fitted=empty,
+        std_resid=empty,
+        cooks=empty,
+    )
+
+
+def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
+    """Fit ``energy_kwh ~ terms`` by OLS with an intercept on ``rows`` (trips, or one duration's segments).
+
+    Rows with a missing regressor or energy are left out of the fit (they are counted in ``why``). A term
+    that does not vary in the data (e.g. ``aux`` on a source without climate data) cannot be estimated: it
+    is dropped and listed in ``dropped_terms`` rather than making the whole fit singular.
+
+    ``status`` is ``ok``; ``too_few_trips`` (fewer than five trips per parameter: estimated but not sound);
+    ``not_estimable`` (no more rows than parameters, or a singular design: nothing estimated).
+    """
+    x_all = design_matrix(model, rows)
+    y_all = pd.to_numeric(rows["energy_kwh"], errors="coerce").astype(float)
+    ok = x_all.notna().all(axis=1) & y_all.notna() & np.isfinite(y_all)
+    n_missing = int((~ok).sum())
+    x, y = x_all[ok], y_all[ok]
+    trip_ids = rows.loc[ok, "trip_id"].to_numpy() if "trip_id" in rows else np.arange(len(x))
+    n_trips = len(pd.unique(trip_ids))
+    notes = [f"{n_missing} rows with missing values left out"] if n_missing else []
+
+    dropped = [t for t in x.columns if t != "constant" and len(x) and np.ptp(x[t].to_numpy()) == 0]
+    x = x.drop(columns=dropped)
+    if dropped:
+        notes.append("not identifiable (constant in the data): " + ", ".join(dropped))
+    terms = list(x.columns)
+    p = len(terms)
+    if len(x) <= p:
+        return empty_fit(
+            model, rows, "not_estimable", "; ".join([f"{len(x)} rows for {p} parameters", *notes])
+        )
+    if np.linalg.matrix_rank(x.to_numpy(float)) < p:
+        return empty_fit(model, rows, "not_estimable", "; ".join(["singular design", *notes]))
+
+    res = sm.OLS(y.to_numpy(float), x.to_numpy(float)).fit()
+    hc3 = res.get_robustcov_results(cov_type="HC3")
+    micro = is_micro(model)
+    se_cluster = None
+    cov_pred, cov_pred_type, df_pred = res.cov_params(), "nonrobust", float(res.df_resid)
+    rho = 0.0
+    if micro:
+        codes = pd.factorize(trip_ids)[0]
+        if n_trips > p:
+            cl = res.get_robustcov_results(cov_type="cluster", groups=codes)
+            se_cluster = np.asarray(cl.bse)
+            cov_pred, cov_pred_type = np.asarray(cl.cov_params()), "cluster_trip"
+            df_pred = float(n_trips - 1)
+        rho = _within_trip_correlation(np.asarray(res.resid), trip_ids, float(res.mse_resid))
+
+    infl = res.get_influence()
+    sd_y = float(np.std(y, ddof=1))
+    sd_x = x.std(ddof=1).to_numpy()
+    beta = np.where(np.array(terms) == "constant", np.nan, res.params * sd_x / sd_y)
+    total = float(y.sum())
+    contribution = res.params * x.sum().to_numpy() / total * 100.0
+
+    status, why = "ok", ""
+    if n_trips < MIN_TRIPS_PER_PARAMETER * p:
+        status = "too_few_trips"
+        why = f"{n_trips} trips for {p} parameters (need {MIN_TRIPS_PER_PARAMETER * p})"
+    why = "; ".join([w for w in [why, *notes] if w])
+
+    index = x.index
+    return FitResult(
+        model=model,
+        terms=terms,
+        dropped_terms=dropped,
+        params=np.asarray(res.params),
+        cov=np.asarray(res.cov_params()),
+        cov_pred=np.asarray(cov_pred),
+        cov_pred_type=cov_pred_type,
+        se=np.asarray(res.bse),
+        se_hc3=np.asarray(hc3.bse),
+        se_cluster=se_cluster,
+        pvalues=np.asarray(res.pvalues),
+        beta=beta,
+        contribution_pct=np.asarray(contribution),
+        vif=_vifs(x),
+        input_ranges={t: [float(x[t].min()), float(x[t].max())] for t in terms if t != "constant"},
+        sigma2=float(res.mse_resid),
+        df_resid=float(res.df_resid),
+        df_pred=df_pred,
+        within_trip_rho=rho,
+        nobs=len(x),
+        n_trips=n_trips,
+        r2=float(res.rsquared),
+        adj_r2=float(res.rsquared_adj),
+        status=status,
+        why=why,
+        resid=pd.Series(np.asarray(res.resid), index=index),
+        fitted=pd.Series(np.asarray(res.fittedvalues), index=index),
+        std_resid=pd.Series(np.asarray(infl.resid_studentized_internal), index=index),
+        cooks=pd.Series(np.asarray(infl.cooks_distance[0]), index=index),
+    )

@@ -1,0 +1,177 @@
+"""Model definitions (De Cauwer et al. 2015, Eqs. 3, 7 and 8) and their design matrices.
+
+A *model* is a list of regressor terms plus an intercept. Macro and hybrid are fitted on trips; the micro
+models on segments of 2, 5 or 10 minutes, whose predictions are summed back to trips. Every function here
+takes the ``trips``/``segments`` columns of ``docs/contracts.md`` (pandas or polars) and returns pandas.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+MODELS: tuple[str, ...] = ("macro", "hybrid", "micro_2min", "micro_5min", "micro_10min")
+TERMS: tuple[str, ...] = (
+    "constant",
+    "distance",
+    "aero",
+    "aux",
+    "kinetic",
+    "kinetic_pos",
+    "kinetic_neg",
+    "climb",
+    "descent",
+)
+
+# Regressor terms per model, in the order the paper's tables list them (the intercept comes first).
+MODEL_TERMS: dict[str, tuple[str, ...]] = {
+    "macro": ("constant", "distance", "aero", "aux", "climb", "descent"),
+    "hybrid": ("constant", "distance", "kinetic", "aero", "aux", "climb", "descent"),
+    **{
+        f"micro_{m}min": (
+            "constant",
+            "distance",
+            "kinetic_pos",
+            "kinetic_neg",
+            "aero",
+            "aux",
+            "climb",
+            "descent",
+        )
+        for m in (2, 5, 10)
+    },
+}
+
+# Source column of each term. Macro's aerodynamic term is <v>²·Δs (Eq. 3); everywhere else Σv²Δs (Eq. 4).
+_COLUMNS: dict[str, str] = {
+    "distance": "distance_km",
+    "aero": "aero",
+    "aux": "aux",
+    "kinetic": "kinetic",
+    "kinetic_pos": "kinetic_pos",
+    "kinetic_neg": "kinetic_neg",
+    "climb": "climb_m",
+    "descent": "descent_m",
+}
+
+TERM_LABELS: dict[str, str] = {
+    "constant": "Constant",
+    "distance": "Rolling resistance",
+    "kinetic": "Acceleration",
+    "kinetic_pos": "Acceleration (pos)",
+    "kinetic_neg": "Acceleration (neg)",
+    "aero": "Aerodynamic",
+    "aux": "Auxiliaries",
+    "climb": "Pos. elevation",
+    "descent": "Neg. elevation",
+}
+
+# Columns of `trips` that carry data-quality evidence (screening) and enter the fit fingerprint.
+EVIDENCE_COLUMNS: tuple[str, ...] = (
+    "lapse_count",
+    "longest_lapse_s",
+    "gps_loss_s",
+    "position_jumps",
+    "speed_spikes",
+    "dropped_frames",
+    "traction_kwh",
+    "regen_kwh",
+    "soc_start_pct",
+    "soc_end_pct",
+    "duration_h",
+    "n_samples",
+)
+
+
+def term_column(model: str, term: str) -> str:
+    """Return the `trips`/`segments` column a model's term is read from."""
+    if term == "aero" and model == "macro":
+        return "aero_macro"
+    return _COLUMNS[term]
+
+
+def segment_minutes(model: str) -> int | None:
+    """Segment duration of a micro model in minutes, or None for trip-level models."""
+    if model.startswith("micro_"):
+        return int(model.removeprefix("micro_").removesuffix("min"))
+    return None
+
+
+def is_micro(model: str) -> bool:
+    """True for the segment-level models."""
+    return segment_minutes(model) is not None
+
+
+def to_pandas(frame: Any) -> pd.DataFrame:
+    """Accept a pandas or polars DataFrame and return pandas (a copy, never a view of the caller's)."""
+    if isinstance(frame, pd.DataFrame):
+        return frame.copy()
+    if hasattr(frame, "to_pandas"):
+        return frame.to_pandas()
+    return pd.DataFrame(frame)
+
+
+def with_year(trips: Any) -> pd.DataFrame:
+    """Trips as pandas with an integer ``year`` taken from ``date`` (the local day the trip starts on)."""
+    out = to_pandas(trips)
+    if "year" not in out.columns:
+        out["year"] = pd.to_datetime(out["date"]).dt.year.astype("int64")
+    return out
+
+
+def units(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.DataFrame:
+    """Rows a model is fitted on: trips for macro/hybrid, that model's segments for micro models.
+
+    Segments get the trip's ``year`` and ``vehicle_id`` (a trip crossing midnight on New Year's Eve
+    belongs to the year it starts in), and only segments of trips present in ``trips`` are kept.
+    """
+    minutes = segment_minutes(model)
+    if minutes is None:
+        return trips
+    if segments is None or len(segments) == 0:
+        return pd.DataFrame(columns=[*segments.columns] if segments is not None else ["trip_id"])
+    seg = segments[segments["segment_minutes"] == minutes]
+    keep = trips[["trip_id", "year"]]
+    seg = seg.drop(columns=[c for c in ("year",) if c in seg.columns]).merge(keep, on="trip_id")
+    return seg.sort_values(["trip_id", "segment_index"], kind="stable").reset_index(drop=True)
+
+
+def design_matrix(model: str, frame: pd.DataFrame) -> pd.DataFrame:
+    """Design matrix of a model: one column per term (``constant`` = 1), float64, NaN where missing."""
+    cols: dict[str, np.ndarray] = {"constant": np.ones(len(frame))}
+    for term in MODEL_TERMS[model][1:]:
+        cols[term] = pd.to_numeric(frame[term_column(model, term)], errors="coerce").to_numpy(float)
+    return pd.DataFrame(cols, index=frame.index)
+
+
+def trip_design(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.DataFrame:
+    """Per-trip design rows: the trip's own row, or for micro models the sum of its segments' rows.
+
+    The sum of segment rows (the constant column then counts the segments) times the coefficients is the
+    sum of the segment predictions, which is how the paper predicts a trip with the micro model. The
+    result is indexed by ``trip_id`` and carries ``n_segments`` (1 for trip-level models).
+    """
+    if not is_micro(model):
+        x = design_matrix(model, trips)
+        x.index = trips["trip_id"].to_numpy()
+        x["n_segments"] = 1
+        return x
+    seg = units(model, trips, segments)
+    x = design_matrix(model, seg)
+    x["trip_id"] = seg["trip_id"].to_numpy()
+    grouped = x.groupby("trip_id", sort=False)
+    summed = grouped.sum()
+    summed["n_segments"] = grouped.size()
+    return summed
+
+
+def key_mask(frame: pd.DataFrame, column: str, value: Any) -> pd.Series:
+    """Rows whose ``column`` equals ``value``, where None selects NULL (all years, fleet).
+
+    Null-safe: nullable columns compare to NA, which must count as no match, not as an error.
+    """
+    if value is None:
+        return frame[column].isna().astype(bool)
+    return frame[column].eq(value).fillna(False).astype(bool)
