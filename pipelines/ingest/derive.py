@@ -124,7 +124,8 @@ def derive(df: pl.DataFrame, cadence_s: float, has_can_speed: bool) -> pl.DataFr
     still = pl.Series(v).rolling_max(11, min_samples=1, center=True).to_numpy() < 0.5
     charging = (np.nan_to_num(current, nan=0.0) < -1.0) & still
     if "plugged" in df.columns:
-        charging |= df["plugged"].fill_null(False).to_numpy() & still
+        # a plugged car standing is charging whatever its neighbours (rows may be minutes apart)
+        charging |= df["plugged"].fill_null(False).to_numpy() & (v < 0.5)
 
     return df.with_columns(
         pl.Series("speed_gps_kmh", speed_gps),

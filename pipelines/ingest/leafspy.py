@@ -1,0 +1,230 @@
+"""Leaf Spy Pro CSV logs (OBD-II dongle + phone GPS), see ../shared/docs/leafspy-format.md.
+
+One row about every 5 s. Layouts of 155, 158, 159 or 160 columns; continuation files (``_2``)
+may have no header (then the 155-column layout); a header can reappear part-way with another
+layout; trailing commas and corrupt lines with far too many fields happen. The VIN column and
+the VIN in the file name never leave this module.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING
+from zoneinfo import ZoneInfo
+
+import numpy as np
+import polars as pl
+
+from pipelines.ingest.derive import derive
+from pipelines.ingest.discover import FileEntry
+from pipelines.ingest.errors import IngestIssue
+from pipelines.ingest.resample import ANY, MEAN, resample
+from pipelines.ingest.tum import read_bytes
+
+if TYPE_CHECKING:
+    from pipelines.ingest.build import _Acc
+
+_HEAD = (
+    "Date/Time,Lat,Long,Elv,Speed,Gids,SOC,AHr,Pack Volts,Pack Amps,Max CP mV,Min CP mV,Avg CP mV,CP mV Diff,"
+    "Judgment Value,Pack T1 F,Pack T1 C,Pack T2 F,Pack T2 C,Pack T3 F,Pack T3 C,Pack T4 F,Pack T4 C"
+)
+_TAIL = (
+    "12v Bat Amps,VIN,Hx,12v Bat Volts,Odo(km),QC,L1/L2,TP-FL,TP-FR,TP-RR,TP-RL,Ambient,SOH,RegenWh,BLevel,"
+    "epoch time,Motor Pwr(100w),Aux Pwr(100w),A/C Pwr(250w),A/C Comp(0.1MPa),Est Pwr A/C(50w),Est Pwr Htr(250w),"
+    "Plug State,Charge Mode,OBC Out Pwr,Gear,HVolt1,HVolt2,GPS Status,Power SW,BMS,OBC,Debug,Motor Temp,"
+    "Inverter 2 Temp,Inverter 4 Temp"
+)
+HEADER_155: tuple[str, ...] = (*_HEAD.split(","), *(f"CP{i}" for i in range(1, 97)), *_TAIL.split(","))
+EXTRA = (" Speed1", " Speed2", "Wiper Status", "Torque Nm")
+LAYOUTS = {
+    155: HEADER_155,
+    158: HEADER_155 + EXTRA[:3],
+    159: HEADER_155 + EXTRA,
+    160: (*HEADER_155, *EXTRA, "extra160"),
+}
+_MISSING = {"", "na", "none", "n/a", "nan"}
+_VIN_IN_NAME = re.compile(r"(Log_)[A-Za-z0-9]{6,17}(_)")
+
+
+def redact_name(name: str) -> str:
+    """A Leaf Spy file name with the VIN part replaced (for tables and reports)."""
+    return _VIN_IN_NAME.sub(r"\1<vin>\2", name)
+
+
+def _degmin(s: str | None) -> float | None:
+    """``9 56.29469`` -> 9.938245, ``-84 6.17203`` -> -84.102867 (sign on the degrees)."""
+    if s is None:
+        return None
+    parts = s.split()
+    try:
+        if len(parts) == 2:
+            deg = float(parts[0])
+            val = abs(deg) + float(parts[1]) / 60
+            return -val if parts[0].startswith("-") else val
+        return float(s)
+    except ValueError:
+        return None
+
+
+def _split_rows(
+    text: str, name: str, issues: list[IngestIssue]
+) -> list[tuple[int, tuple[str, ...], list[str]]]:
+    """(line number, header in force, fields) per data row; headers switch the layout."""
+    header: tuple[str, ...] | None = None
+    out = []
+    bad: list[int] = []
+    for no, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        fields = line.split(",")
+        if fields[0].strip() == "Date/Time":
+            while fields and fields[-1].strip() == "":
+                fields.pop()
+            header = tuple(fields)
+            continue
+        layout = header
+        if layout is None:
+            n = len(fields) - (1 if fields[-1] == "" else 0)
+            layout = LAYOUTS.get(n, HEADER_155)
+        if fields and fields[-1] == "" and len(fields) == len(layout) + 1:
+            fields = fields[:-1]  # trailing comma
+        if len(fields) != len(layout):
+            bad.append(no)
+            continue
+        out.append((no, layout, fields))
+    if bad:
+        shown = ", ".join(str(b) for b in bad[:5])
+        issues.append(
+            IngestIssue(
+                name,
+                bad[0],
+                "warning",
+                f"{len(bad)} line(s) with a wrong number of fields were skipped (lines {shown})",
+            )
+        )
+    return out
+
+
+def _num(v: str | None) -> float | None:
+    if v is None or v.strip().lower() in _MISSING:
+        return None
+    try:
+        return float(v)
+    except ValueError:
+        return None
+
+
+def read_leafspy(
+    path: Path, name: str, tz: ZoneInfo
+) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
+    """Rows with ``ts_us`` (UTC), battery, speed, position, SOC/GIDs, ambient °C, HVAC, plug state."""
+    from datetime import datetime
+
+    issues: list[IngestIssue] = []
+    try:
+        text = read_bytes(path).decode("utf-8", "replace")
+    except (OSError, EOFError) as exc:
+        return pl.DataFrame(), {}, [IngestIssue(name, None, "error", f"cannot read the file ({exc})")]
+    rows = _split_rows(text, name, issues)
+    recs = []
+    bad_time: list[int] = []
+    for no, layout, f in rows:
+        get = dict(zip(layout, f, strict=True)).get
+        epoch = _num(get("epoch time"))
+        ts = None
+        if epoch is not None and epoch > 946_684_800:
+            ts = int(epoch * 1e6)
+        else:
+            try:
+                ts = int(
+                    datetime.strptime(str(get("Date/Time")).strip(), "%m/%d/%Y %H:%M:%S")
+                    .replace(tzinfo=tz)
+                    .timestamp()
+                    * 1e6
+                )
+            except ValueError:
+                bad_time.append(no)
+                continue
+        soc = _num(get("SOC"))
+        amb_f = _num(get("Ambient"))
+        htr = _num(get("Est Pwr Htr(250w)"))
+        ac = _num(get("A/C Pwr(250w)"))
+        plug = _num(get("Plug State"))
+        lat, lon = _degmin(get("Lat")), _degmin(get("Long"))
+        recs.append(
+            {
+                "ts_us": ts,
+                "line": no,
+                "battery_voltage_v": _num(get("Pack Volts")),
+                "battery_current_a": _num(get("Pack Amps")),  # already + = discharge
+                "speed_can_kmh": _num(get("Speed")),
+                "gids": _num(get("Gids")),
+                "soc_pct": None if soc is None else soc / 10_000,
+                "ambient_c": None if amb_f is None else (amb_f - 32) * 5 / 9,
+                "heater_power_w": None if htr is None else htr * 250,
+                "hvac_on": bool((htr or 0) > 0 or (ac or 0) > 0),
+                "plugged": bool((plug or 0) > 0),
+                "lat": lat,
+                "lon": lon,
+                "alt_m": _num(get("Elv")),
+            }
+        )
+    if bad_time:
+        issues.append(
+            IngestIssue(
+                name, bad_time[0], "warning", f"{len(bad_time)} row(s) without a readable time were skipped"
+            )
+        )
+    schema = {
+        "ts_us": pl.Int64, "line": pl.Int64, "battery_voltage_v": pl.Float64, "battery_current_a": pl.Float64,
+        "speed_can_kmh": pl.Float64, "gids": pl.Float64, "soc_pct": pl.Float64, "ambient_c": pl.Float64,
+        "heater_power_w": pl.Float64, "hvac_on": pl.Boolean, "plugged": pl.Boolean, "lat": pl.Float64,
+        "lon": pl.Float64, "alt_m": pl.Float64,
+    }  # fmt: skip
+    df = pl.DataFrame(recs, schema=schema)
+    fix = (
+        pl.col("lat").is_not_null()
+        & pl.col("lon").is_not_null()
+        & ~((pl.col("lat") == 0) & (pl.col("lon") == 0))
+    )
+    df = df.with_columns(
+        fix.alias("gps_fix"),
+        (pl.col("battery_voltage_v") * pl.col("battery_current_a") / 1000).alias("battery_power_kw"),
+    )
+    return (
+        df,
+        {"frames_read": len(rows), "corrupt_line": sum(1 for i in issues if "wrong number" in i.message)},
+        issues,
+    )
+
+
+def leafspy_day(vehicle_dir: Path, config, files: list[FileEntry], acc: _Acc) -> pl.DataFrame | None:
+    """Leaf Spy rows of the day's files at their own cadence (no invented rows), derived columns added."""
+    parts = []
+    for e in files:
+        df, counts, issues = read_leafspy(vehicle_dir / e.name, e.name, config.tz)
+        acc.issues.extend(issues)
+        acc.frames_read += counts.get("frames_read", 0)
+        acc.dropped["corrupt_line"] += counts.get("corrupt_line", 0)
+        if df.height:
+            acc.files.append(redact_name(e.name))
+            parts.append(df)
+    if not parts:
+        return None
+    raw = pl.concat(parts).sort("ts_us")
+    n = raw.height
+    raw = raw.unique("ts_us", keep="first", maintain_order=True)
+    acc.dropped["duplicate"] += n - raw.height
+    aggs = {c: MEAN for c in ("battery_voltage_v", "battery_current_a", "battery_power_kw", "speed_can_kmh", "gids",
+                              "soc_pct", "ambient_c", "heater_power_w", "lat", "lon", "alt_m")}  # fmt: skip
+    aggs.update({"hvac_on": ANY, "plugged": ANY, "gps_fix": ANY})
+    df = resample(raw, aggs, [])
+    cadence = float(np.median(np.diff(df["ts_us"].to_numpy()))) / 1e6 if df.height > 2 else 5.0
+    df = df.with_columns(
+        pl.lit(None, dtype=pl.Int32).alias("source_trip"),
+        pl.lit(None, dtype=pl.Float64).alias("charge_limit_kw"),
+        pl.lit(None, dtype=pl.Float64).alias("discharge_limit_kw"),
+    )
+    acc.extra["nominal_cadence_s"] = cadence
+    return derive(df, cadence_s=max(cadence, 1.0), has_can_speed=True)

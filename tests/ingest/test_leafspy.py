@@ -1,0 +1,126 @@
+"""Leaf Spy Pro CSV in every layout of leafspy-format.md, generated with a known truth."""
+
+from __future__ import annotations
+
+from datetime import UTC, date, datetime
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+
+from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config, write_partition
+from pipelines.ingest.leafspy import EXTRA, HEADER_155
+
+VIN = "SJNFAAZE0U6012345"
+T0 = int(datetime(2014, 7, 1, 7, 30, tzinfo=UTC).timestamp())  # 09:30 Brussels (CEST)
+
+
+def _degmin(x: float) -> str:
+    deg = int(abs(x))
+    s = f"{deg} {(abs(x) - deg) * 60:.5f}"
+    return "-" + s if x < 0 else s
+
+
+def _row(i: int, t: int, ncols: int, charging: bool = False) -> list[str]:
+    names = HEADER_155 + EXTRA + ("extra160",)
+    v = {n: "0" for n in names[:ncols]}
+    speed = 0.0 if charging else 40 + 20 * np.sin(i / 10)
+    amps = -12.0 if charging else 30 + speed * 0.5
+    v.update(
+        {
+            "Date/Time": datetime.fromtimestamp(t, UTC).astimezone().strftime("%m/%d/%Y %H:%M:%S"),
+            "Lat": _degmin(50.85 + i * 1e-4),
+            "Long": _degmin(4.35),
+            "Elv": "55",
+            "Speed": f"{speed:.2f}",
+            "Gids": "180",
+            "SOC": "652086",
+            "Pack Volts": "375.5",
+            "Pack Amps": f"{amps:.2f}",
+            "VIN": VIN,
+            "Ambient": "59",  # °F = 15 °C
+            "epoch time": str(t),
+            "Est Pwr Htr(250w)": "2",
+            "Plug State": "1" if charging else "0",
+            "Pack T4 F": "none",
+        }
+    )
+    return [v[n] for n in names[:ncols]]
+
+
+def _truth(rows: list[tuple[int, float, float, float]]) -> tuple[float, float]:
+    t = np.array([r[0] for r in rows], float)
+    p = np.array([r[1] * r[2] for r in rows])
+    s = np.array([r[3] for r in rows])
+    return float(np.trapezoid(p, t) / 3.6e6), float(np.trapezoid(s, t) / 3600)
+
+
+def test_all_layouts_headerless_switch_and_corrupt_line(tmp_path: Path) -> None:
+    vd = tmp_path / "leafspy01"
+    vd.mkdir()
+    truth_rows = []
+    lines_a = [",".join(HEADER_155)]
+    t = T0
+    i = 0
+    for _ in range(40):  # 155 columns, some rows with a trailing comma
+        r = _row(i, t, 155)
+        lines_a.append(",".join(r) + ("," if i % 3 == 0 else ""))
+        truth_rows.append((t, 375.5, float(r[9]), float(r[4])))
+        t, i = t + 5, i + 1
+    lines_a.append(",".join(["1"] * 400))  # corrupt line: far too many fields
+    lines_a.append(",".join((*HEADER_155, *EXTRA)))  # layout switch to 159 part-way
+    for _ in range(40):
+        r = _row(i, t, 159)
+        lines_a.append(",".join(r))
+        truth_rows.append((t, 375.5, float(r[9]), float(r[4])))
+        t, i = t + 5, i + 1
+    (vd / "Log_U6012345_140701_3A7C.csv").write_text("\n".join(lines_a) + "\n")
+    lines_b = []  # continuation file: no header, 155-column layout
+    for _ in range(40):
+        r = _row(i, t, 155)
+        lines_b.append(",".join(r))
+        truth_rows.append((t, 375.5, float(r[9]), float(r[4])))
+        t, i = t + 5, i + 1
+    (vd / "Log_U6012345_140701_3A7C_2.csv").write_text("\r\n".join(lines_b) + "\r\n")
+    lines_c = [",".join((*HEADER_155, *EXTRA[:3]))]  # 158 and 160 layouts in a third file
+    for _ in range(20):
+        r = _row(i, t, 158)
+        lines_c.append(",".join(r))
+        truth_rows.append((t, 375.5, float(r[9]), float(r[4])))
+        t, i = t + 5, i + 1
+    lines_c.append(",".join((*HEADER_155, *EXTRA, "extra160")))
+    for _ in range(20):
+        r = _row(i, t, 160)
+        lines_c.append(",".join(r))
+        truth_rows.append((t, 375.5, float(r[9]), float(r[4])))
+        t, i = t + 5, i + 1
+    t += 600  # parked, then charging rows
+    for _ in range(12):
+        lines_c.append(",".join(_row(i, t, 160, charging=True)))
+        t += 5
+    (vd / "Log_U6012345_140701_3A7C_3.csv").write_text("\n".join(lines_c) + "\n")
+
+    cfg = read_vehicle_config(vd)
+    assert discover_days(vd, cfg) == [date(2014, 7, 1)]
+    r = build_telemetry_day(vd, cfg, date(2014, 7, 1))
+    corrupt = [x for x in r.issues if "wrong number of fields" in x.message]
+    assert len(corrupt) == 1 and corrupt[0].line == 42 and corrupt[0].file.endswith("3A7C.csv")
+    df = pl.from_arrow(r.table)
+    drive = df.filter(~pl.col("charging"))
+    assert df.height == 160 + 12 and drive.height == 160
+    assert df.filter(pl.col("charging")).height == 12  # plugged, current into the pack, standing
+    e_true, d_true = _truth(truth_rows)
+    assert drive["step_energy_kwh"].sum() == pytest.approx(e_true, rel=0.005)
+    assert drive["step_distance_km"].sum() == pytest.approx(d_true, rel=0.01)
+    assert df["soc_pct"][0] == pytest.approx(65.2086)
+    assert df["ambient_c"][0] == pytest.approx(15.0)
+    assert df["lat"][0] == pytest.approx(50.85) and df["heater_power_w"][0] == 500
+    # 5 s cadence: steps of 5 s are not lapses, the 600 s parking gap is
+    assert df["is_lapse"].sum() == 1 and r.report["nominal_cadence_s"] == 5.0
+    assert set(df["speed_source"].unique()) == {"can"}
+    # the telemetry carries no VIN, not even the part in the file names
+    path = write_partition(tmp_path / "lake", "leafspy01", date(2014, 7, 1), r.table, r.report)
+    assert b"U6012345" not in path.read_bytes() and VIN.encode() not in path.read_bytes()
+    assert "U6012345" not in str(pq.read_schema(path).metadata)
