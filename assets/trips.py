@@ -63,13 +63,12 @@ def trips(
     kinds={"duckdb", "sql"},
 )
 def segments(
-    context: dg.AssetExecutionContext, landing: LandingZone, lake: Lake, warehouse: WarehouseResource
+    context: dg.AssetExecutionContext, lake: Lake, warehouse: WarehouseResource
 ) -> dg.MaterializeResult:
     """Consecutive 2, 5 and 10-minute blocks of every trip from its start (table `segments`), with
     the micro regressors (CMF⁺ and CMF⁻ apart); the last, shorter block is kept and flagged
     `partial`, so a trip's segments add up to the trip.
     """
-    from pipelines.ingest import read_vehicle_config
     from pipelines.warehouse import build_segments_range
 
     wh = warehouse.get()
@@ -77,8 +76,7 @@ def segments(
     by_vehicle = days_by_vehicle(context.partition_keys)
     with wh.connect() as con:
         for vehicle_id, days in by_vehicle.items():
-            tz = read_vehicle_config(landing.vehicle_dir(vehicle_id)).timezone
-            written += build_segments_range(con, lake.root, vehicle_id, days, tz)
+            written += build_segments_range(con, lake.root, vehicle_id, days)
         counts = dict(
             con.execute("SELECT segment_minutes, count(*) FROM segments GROUP BY ALL ORDER BY 1").fetchall()
         )

@@ -91,13 +91,19 @@ def landing_days_of(landing: LandingZone, lake: Lake) -> Callable[[str, list[str
     """The local days each vehicle's named files hold data for, through the ingest file index."""
 
     def days_of(vehicle_id: str, files: list[str]) -> list[date]:
-        from pipelines.ingest import file_days, read_vehicle_config
+        from pipelines.ingest import read_vehicle_config
+        from pipelines.ingest.discover import build_index, local_days
 
         vehicle_dir = landing.vehicle_dir(vehicle_id)
         config = read_vehicle_config(vehicle_dir)
-        index = lake.state_dir / "file_index" / f"{vehicle_id}.json"
-        per_file = file_days(vehicle_dir, config, index_path=index)
-        return sorted({d for name in files for d in per_file.get(name, [])})
+        index = build_index(vehicle_dir, config, lake.state_dir / "file_index" / f"{vehicle_id}.json")
+        wanted = set(files)
+        days: set[date] = set()
+        # Side files (GPS) count too: a late NMEA upload changes the day's telemetry.
+        for entry in index:
+            if entry.name in wanted and entry.start_us is not None and entry.end_us is not None:
+                days.update(local_days(entry.start_us, entry.end_us, config.tz))
+        return sorted(days)
 
     return days_of
 

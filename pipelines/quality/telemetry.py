@@ -25,14 +25,10 @@ class TelemetryVerdict:
 
 
 def crc_pass_rate(report: Mapping[str, Any]) -> float:
-    """Share of CRC-protected frames that passed, from an ingest report (1.0 when none were protected)."""
-    dropped = report.get("dropped", {}) or {}
-    bad = int(dropped.get("bad_crc", 0))
-    checked = int(report.get("crc_checked", 0) or 0)
-    if checked <= 0:
-        frames = int(report.get("frames_read", 0) or 0)
-        checked = frames
-    return 1.0 if checked <= 0 else max(0.0, 1.0 - bad / checked)
+    """Share of the day's frames that passed their CRC, from an ingest report (1.0 with no frames)."""
+    dropped = report.get("frames_dropped", {}) or {}
+    frames = int(report.get("crc_checked") or report.get("frames_read") or 0)
+    return 1.0 if frames <= 0 else max(0.0, 1.0 - int(dropped.get("bad_crc", 0)) / frames)
 
 
 def validation_frame(

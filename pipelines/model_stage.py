@@ -1,0 +1,134 @@
+"""The model stage between the warehouse and the pure model code: read trips, fit, write, publish.
+
+``pipelines.models.fit_all`` does the science on DataFrames; this module moves the data: trips and
+segments out of the build database, the outputs back in (one transaction), a published copy of the
+warehouse, and the files under ``HOME/published/``. Fits whose inputs did not change are reused
+from the previous outputs (their fingerprints match), so a new day of 2014 refits 2014 and all
+years, not 2013.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import duckdb
+import pandas as pd
+
+from pipelines.storage import atomic_path, atomic_write_text
+
+OUTPUT_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
+
+
+@dataclass
+class StageSummary:
+    metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
+    published: list[Path] = field(default_factory=list)
+
+
+def _table_exists(con: duckdb.DuckDBPyConnection, name: str) -> bool:
+    return bool(
+        con.execute(
+            "SELECT count(*) FROM information_schema.tables WHERE table_schema = 'main' AND table_name = ?",
+            [name],
+        ).fetchone()[0]
+    )
+
+
+def _read(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:
+    return con.execute(f'SELECT * FROM "{name}"').df() if _table_exists(con, name) else pd.DataFrame()
+
+
+def load_previous(con: duckdb.DuckDBPyConnection) -> Any:
+    """The outputs of the last run, for reuse of unchanged fits (None on the first run)."""
+    from pipelines.models import ModelOutputs
+
+    frames = {name: _read(con, name) for name in OUTPUT_TABLES}
+    if frames["fits"].empty or "fingerprint" not in frames["fits"]:
+        return None
+    return ModelOutputs(**frames)
+
+
+def replace_table(con: duckdb.DuckDBPyConnection, name: str, frame: pd.DataFrame) -> None:
+    """Replace a model output table with ``frame`` (columns as the model code defines them)."""
+    con.register("_frame", frame)
+    try:
+        con.execute(f'CREATE OR REPLACE TABLE "{name}" AS SELECT * FROM _frame')
+    finally:
+        con.unregister("_frame")
+
+
+def run_models_stage(
+    warehouse: Any,
+    published_dir: Path,
+    state_dir: Path,
+    decisions_path: Path,
+    run_id: str,
+    code_version: str,
+    log: logging.Logger | Any,
+) -> StageSummary:
+    from pipelines.models import fit_all
+
+    with warehouse.connect() as con:
+        trips = _read(con, "trips")
+        segments = _read(con, "segments")
+        previous = load_previous(con)
+        log.info(f"fitting on {len(trips)} trips and {len(segments)} segments")
+        outputs = fit_all(
+            trips,
+            segments,
+            decisions_path if decisions_path.exists() else None,
+            run_id=run_id,
+            code_version=code_version,
+            previous=previous,
+        )
+        con.execute("BEGIN TRANSACTION")
+        for name in OUTPUT_TABLES:
+            replace_table(con, name, getattr(outputs, name))
+        con.execute("COMMIT")
+    warehouse.publish()
+    summary = StageSummary()
+    summary.published = publish_files(outputs, published_dir)
+    summary.metadata = _metadata(outputs)
+    return summary
+
+
+def publish_files(outputs: Any, published_dir: Path) -> list[Path]:
+    """Coefficient tables as CSV, Parquet and Markdown (paper layout), and the other outputs as Parquet."""
+    from pipelines.models.tables import render_year
+
+    published_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    coefficients = outputs.coefficients
+    with atomic_path(published_dir / "coefficients.csv") as tmp:
+        coefficients.to_csv(tmp, index=False)
+    written.append(published_dir / "coefficients.csv")
+    for name in ("coefficients", "fits", "predictions", "screening", "accuracy"):
+        frame = getattr(outputs, name)
+        with atomic_path(published_dir / f"{name}.parquet") as tmp:
+            frame.to_parquet(tmp, index=False)
+        written.append(published_dir / f"{name}.parquet")
+    fleet = coefficients[coefficients["vehicle_id"].isna()] if len(coefficients) else coefficients
+    years = sorted({int(y) for y in fleet["year"].dropna()}) if len(fleet) else []
+    parts = ["# Coefficient tables\n"]
+    parts += [render_year(coefficients, year, fmt="markdown") for year in [*years, None]]
+    written.append(atomic_write_text(published_dir / "coefficients.md", "\n".join(parts)))
+    return written
+
+
+def _metadata(outputs: Any) -> dict[str, dict[str, Any]]:
+    fits = outputs.fits
+    screening = outputs.screening
+    excluded = int((screening["decision"] == "exclude").sum()) if len(screening) else 0
+    return {
+        "screening": {"candidates": len(screening), "exclusions": excluded},
+        "fits": {
+            "fits": len(fits),
+            "reused_unchanged": len(outputs.reused),
+            "estimable": int((fits["status"] != "not_estimable").sum()) if len(fits) else 0,
+        },
+        "coefficients": {"rows": len(outputs.coefficients)},
+        "predictions": {"rows": len(outputs.predictions)},
+    }

@@ -1,0 +1,110 @@
+"""Every stage materializes through Dagster on simulated vehicle-days, and the GX check gates them."""
+
+from __future__ import annotations
+
+import gzip
+import shutil
+from datetime import date
+from pathlib import Path
+
+import dagster as dg
+import duckdb
+import pyarrow.parquet as pq
+import pytest
+
+from assets.telemetry import EXPECTATIONS_CHECK, telemetry_1hz
+from assets.trips import segments, trips
+from pipelines.partitions import VEHICLE, vehicle_day_key
+from pipelines.resources import build_resources
+
+VEHICLE_ID = "leaf01"
+
+
+def _landing_copy(src: Path, dst: Path, days: list[date]) -> Path:
+    """A landing zone with only the given days of the simulated vehicle (files are copied, never moved)."""
+    (dst / VEHICLE_ID).mkdir(parents=True)
+    for path in (src / VEHICLE_ID).iterdir():
+        if path.name == "vehicle.toml" or any(d.isoformat() in path.name for d in days):
+            shutil.copy2(path, dst / VEHICLE_ID / path.name)
+    return dst
+
+
+def _corrupt_crc(log: Path) -> None:
+    """Flip the CRC byte of every 0x1DB frame: far more than the 5 % of bad frames the suite tolerates."""
+    with gzip.open(log, "rt") as fh:
+        lines = fh.read().splitlines()
+    out = []
+    for line in lines:
+        if " 1DB#" in line and len(line) >= 2:
+            last = int(line[-2:], 16) ^ 0xFF
+            line = f"{line[:-2]}{last:02X}"
+        out.append(line)
+    with gzip.open(log, "wt") as fh:
+        fh.write("\n".join(out) + "\n")
+
+
+def _materialize(landing: Path, home: Path, keys: list[str]) -> dg.ExecuteInProcessResult:
+    with dg.instance_for_test() as instance:
+        instance.add_dynamic_partitions(VEHICLE, [VEHICLE_ID])
+        tags = {
+            "dagster/asset_partition_range_start": keys[0],
+            "dagster/asset_partition_range_end": keys[-1],
+        }
+        return dg.materialize(
+            [telemetry_1hz, trips, segments],
+            instance=instance,
+            resources=build_resources(landing, home),
+            tags=tags,
+            raise_on_error=False,
+        )
+
+
+def _trip_days(home: Path) -> set[date]:
+    path = home / "warehouse.duckdb"
+    if not path.exists():
+        return set()
+    with duckdb.connect(str(path), read_only=True) as con:
+        return {row[0] for row in con.execute("SELECT DISTINCT date FROM trips").fetchall()}
+
+
+@pytest.fixture
+def two_days(sim_week: tuple[Path, Path], tmp_path: Path) -> tuple[Path, date, date]:
+    landing, _ = sim_week
+    good, bad = date(2013, 1, 8), date(2013, 1, 9)
+    copy = _landing_copy(landing, tmp_path / "landing", [good, bad])
+    _corrupt_crc(copy / VEHICLE_ID / f"{VEHICLE_ID}_{bad.isoformat()}.log.gz")
+    return copy, good, bad
+
+
+def test_check_blocks_a_bad_partition(two_days: tuple[Path, date, date], tmp_path: Path) -> None:
+    landing, _, bad = two_days
+    result = _materialize(landing, tmp_path / "home", [str(vehicle_day_key(VEHICLE_ID, bad))])
+    [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
+    assert not check.passed
+    planned_trips = [e for e in result.get_step_success_events() if e.step_key in ("trips", "segments")]
+    assert planned_trips == [], "a blocking check failure must stop trips and segments"
+    assert _trip_days(tmp_path / "home") == set()
+
+
+def test_check_lets_a_good_partition_through(two_days: tuple[Path, date, date], tmp_path: Path) -> None:
+    landing, good, _ = two_days
+    home = tmp_path / "home"
+    result = _materialize(landing, home, [str(vehicle_day_key(VEHICLE_ID, good))])
+    assert result.success
+    [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
+    assert check.passed
+    assert good in _trip_days(home)
+
+
+def test_one_bad_day_is_quarantined_and_the_other_flows(
+    two_days: tuple[Path, date, date], tmp_path: Path
+) -> None:
+    landing, good, bad = two_days
+    home = tmp_path / "home"
+    keys = [str(vehicle_day_key(VEHICLE_ID, d)) for d in (good, bad)]
+    result = _materialize(landing, home, keys)
+    assert result.success
+    quarantine = pq.read_table(home / "lake" / "quarantine" / "telemetry_1hz.parquet").to_pylist()
+    assert [(q["vehicle_id"], q["date"]) for q in quarantine] == [(VEHICLE_ID, bad)]
+    assert "crc_pass_rate" in quarantine[0]["reason"]
+    assert _trip_days(home) == {good}

@@ -1,0 +1,157 @@
+"""The Dagster UI in a real browser: the asset graph lists every asset and check, and a
+materialization launched from the UI succeeds.
+
+Headless Debian chromium driven by Playwright; `scripts/test.sh` installs chromium when it can.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = Path(os.environ.get("EV_ENERGY_CHROMIUM", "/usr/bin/chromium"))
+REPO = Path(__file__).resolve().parents[1]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not CHROMIUM.exists(), reason=f"no chromium at {CHROMIUM} (scripts/test.sh installs it)"
+    ),
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _graphql(url: str, query: str, variables: dict | None = None) -> dict:
+    body = json.dumps({"query": query, "variables": variables or {}}).encode()
+    request = urllib.request.Request(f"{url}/graphql", body, {"Content-Type": "application/json"})
+    with urllib.request.urlopen(request, timeout=10) as response:
+        return json.loads(response.read())
+
+
+def _wait_loaded(url: str, process: subprocess.Popen, timeout: float = 180) -> None:
+    query = "{ workspaceOrError { ... on Workspace { locationEntries { name loadStatus } } } }"
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"dagster dev exited with {process.returncode}")
+        try:
+            entries = _graphql(url, query)["data"]["workspaceOrError"]["locationEntries"]
+            if entries and all(e["loadStatus"] == "LOADED" for e in entries):
+                return
+        except (OSError, KeyError, TypeError, ValueError):
+            pass
+        time.sleep(1)
+    raise TimeoutError("the code location did not load")
+
+
+@pytest.fixture(scope="module")
+def dagster_ui(sim_week: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    landing, _ = sim_week
+    root = tmp_path_factory.mktemp("ui")
+    dagster_home = root / "dagster_home"
+    dagster_home.mkdir()
+    shutil.copy(REPO / "deploy" / "dagster.yaml", dagster_home / "dagster.yaml")
+    port = _free_port()
+    env = {
+        **os.environ,
+        "DAGSTER_HOME": str(dagster_home),
+        "EV_ENERGY_LANDING": str(landing),
+        "EV_ENERGY_HOME": str(root / "home"),
+        "EV_ENERGY_START_DATE": "2013-01-01",
+        "GX_ANALYTICS_ENABLED": "false",
+    }
+    dagster = Path(sys.executable).with_name("dagster")
+    log = open(root / "dagster.log", "w")  # noqa: SIM115 - closed in the teardown below
+    process = subprocess.Popen(
+        [str(dagster), "dev", "-w", str(REPO / "workspace.yaml"), "-h", "127.0.0.1", "-p", str(port)],
+        cwd=REPO,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        _wait_loaded(url, process)
+        yield url
+    finally:
+        os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def page(dagster_ui: str) -> Iterator:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+        context = browser.new_context(viewport={"width": 1600, "height": 1000})
+        page = context.new_page()
+        page.set_default_timeout(30_000)
+        yield page
+        browser.close()
+
+
+def test_catalog_lists_every_asset_and_check(dagster_ui: str, page) -> None:
+    from playwright.sync_api import expect
+
+    from pipelines.definitions import defs
+
+    graph = defs.resolve_asset_graph()
+    page.goto(f"{dagster_ui}/assets")
+    for key in graph.get_all_asset_keys():
+        expect(page.get_by_role("link", name=key.to_user_string(), exact=True).first).to_be_visible()
+    for check in graph.asset_check_keys:
+        asset = check.asset_key.to_user_string()
+        page.goto(f"{dagster_ui}/assets/{asset}?view=checks")
+        expect(page.get_by_text(check.name, exact=True).first).to_be_visible()
+
+
+def test_materialization_launched_from_the_ui_succeeds(dagster_ui: str, page) -> None:
+    from playwright.sync_api import expect
+
+    page.goto(f"{dagster_ui}/assets/screening")
+    button = page.get_by_role("button", name=re.compile(r"Materialize( all)?$"))
+    expect(button.first).to_be_visible()
+    button.first.click()
+    query = "{ runsOrError { ... on Runs { results { runId status } } } }"
+    deadline = time.monotonic() + 240
+    status = None
+    while time.monotonic() < deadline:
+        runs = _graphql(dagster_ui, query)["data"]["runsOrError"]["results"]
+        if runs:
+            status = runs[0]["status"]
+            if status in ("SUCCESS", "FAILURE", "CANCELED"):
+                break
+        time.sleep(2)
+    assert status == "SUCCESS", f"the run launched from the UI ended {status}"
