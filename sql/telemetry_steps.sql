@@ -61,16 +61,23 @@ flagged AS (
         (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip,
         coalesce(is_lapse, false) OR (lapse_s IS NULL AND dt_s > $lapse_s) AS lapse_step,
         -- Positive and negative parts of the trapezoid of battery power over the step; where power
-        -- changes sign inside the step the crossing splits the trapezoid into two triangles.
+        -- changes sign inside the step the crossing splits the trapezoid into two triangles. Where
+        -- the step energy is not that trapezoid (ingest integrates nothing across a long gap or a
+        -- source_trip change, or a power is missing) the parts follow the step energy's sign, so that
+        -- energy = traction - regen holds on every step.
         CASE
-            WHEN prev_power_kw IS NULL OR battery_power_kw IS NULL THEN greatest(e_kwh, 0)
+            WHEN prev_power_kw IS NULL OR battery_power_kw IS NULL
+              OR abs((prev_power_kw + battery_power_kw) / 2 * dt_s / 3600 - e_kwh) > 1e-9 + 1e-6 * abs(e_kwh)
+                THEN greatest(e_kwh, 0)
             WHEN prev_power_kw >= 0 AND battery_power_kw >= 0 THEN (prev_power_kw + battery_power_kw) / 2 * dt_s / 3600
             WHEN prev_power_kw <= 0 AND battery_power_kw <= 0 THEN 0
             ELSE greatest(prev_power_kw, battery_power_kw) ^ 2
                  / (2 * abs(battery_power_kw - prev_power_kw)) * dt_s / 3600
         END AS pos_kwh,
         CASE
-            WHEN prev_power_kw IS NULL OR battery_power_kw IS NULL THEN greatest(-e_kwh, 0)
+            WHEN prev_power_kw IS NULL OR battery_power_kw IS NULL
+              OR abs((prev_power_kw + battery_power_kw) / 2 * dt_s / 3600 - e_kwh) > 1e-9 + 1e-6 * abs(e_kwh)
+                THEN greatest(-e_kwh, 0)
             WHEN prev_power_kw <= 0 AND battery_power_kw <= 0 THEN -(prev_power_kw + battery_power_kw) / 2 * dt_s / 3600
             WHEN prev_power_kw >= 0 AND battery_power_kw >= 0 THEN 0
             ELSE least(prev_power_kw, battery_power_kw) ^ 2

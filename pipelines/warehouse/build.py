@@ -151,13 +151,15 @@ def build_segments_range(
     lake_root: Path,
     vehicle_id: str,
     days: Iterable[date],
+    timezone: str | None = None,
     rules: TripRules = DEFAULT_RULES,
     segment_minutes: Sequence[int] = SEGMENT_MINUTES,
 ) -> int:
     """Cut the trips of ``days`` (already in ``trips``) into blocks and write them; rows written.
 
-    Reads the same telemetry as the trips (the partitions are local days, so no time zone is
-    needed) and uses the same ``rules`` so the per-step quantities are the trips' exactly.
+    Reads the same telemetry as the trips and uses the same ``rules``, so the per-step quantities
+    are the trips' exactly. ``timezone`` is accepted for symmetry with :func:`build_trips_range`
+    and not needed: lake partitions and ``trips.date`` are already local days.
     """
     day_list = _days(days)
     if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
@@ -174,10 +176,11 @@ def build_segments(
     lake_root: Path,
     vehicle_id: str,
     day: date,
+    timezone: str | None = None,
     rules: TripRules = DEFAULT_RULES,
 ) -> int:
     """Write the 2/5/10-minute segments of the trips of ``vehicle_id`` on ``day``; rows written."""
-    return build_segments_range(con, lake_root, vehicle_id, [day], rules)
+    return build_segments_range(con, lake_root, vehicle_id, [day], timezone, rules)
 
 
 def build_trips_and_segments_range(

@@ -1,0 +1,188 @@
+"""The warehouse file: schema and comments, telemetry view, notes, and publishing under a reader."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import duckdb
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from pipelines.warehouse import Warehouse, WarehouseBusyError, build_trips_and_segments_range, load_sql
+
+from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D
+
+TABLES = ["trips", "segments", "screening", "coefficients", "predictions", "trip_notes"]
+
+
+def test_paths(tmp_path: Path) -> None:
+    wh = Warehouse(tmp_path)
+    assert wh.build_path == tmp_path.resolve() / ".build" / "warehouse.duckdb"
+    assert wh.published_path == tmp_path.resolve() / "warehouse.duckdb"
+
+
+def test_load_sql_and_override(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert "CREATE TABLE IF NOT EXISTS trips" in load_sql("schema/trips")
+    (tmp_path / "x.sql").write_text("SELECT 1;")
+    monkeypatch.setenv("EV_ENERGY_SQL_DIR", str(tmp_path))
+    assert load_sql("x") == "SELECT 1;"
+    with pytest.raises(FileNotFoundError):
+        load_sql("trips")
+
+
+def test_schema_is_idempotent_and_every_column_commented(wh: Warehouse, lake: Path) -> None:
+    with wh.connect() as con:
+        wh.refresh_telemetry_view(con, lake)
+    with wh.connect() as con:  # second open re-runs the schema files
+        wh.refresh_telemetry_view(con, lake)
+        tables = dict(con.execute("SELECT table_name, comment FROM duckdb_tables()").fetchall())
+        views = dict(
+            con.execute("SELECT view_name, comment FROM duckdb_views() WHERE NOT internal").fetchall()
+        )
+        cols = con.execute(
+            "SELECT table_name, column_name, comment FROM duckdb_columns()"
+            " WHERE table_name IN (SELECT unnest($t::VARCHAR[]))",
+            {"t": [*TABLES, "telemetry"]},
+        ).fetchall()
+    for t in TABLES:
+        assert tables.get(t), t
+    assert views.get("telemetry")
+    missing = [(t, c) for t, c, comment in cols if not comment]
+    assert missing == []
+    assert {t for t, _, _ in cols} == {*TABLES, "telemetry"}
+
+
+def test_contract_columns(wh: Warehouse) -> None:
+    with wh.connect() as con:
+        trips = [r[0] for r in con.execute("DESCRIBE trips").fetchall()]
+        segs = [r[0] for r in con.execute("DESCRIBE segments").fetchall()]
+        coef = {r[0] for r in con.execute("DESCRIBE coefficients").fetchall()}
+    assert trips[:5] == ["trip_id", "vehicle_id", "date", "start_ts", "end_ts"] and len(trips) == 33
+    assert segs == [
+        "trip_id", "vehicle_id", "date", "segment_minutes", "segment_index", "start_ts", "end_ts", "partial",
+        "n_samples", "duration_h", "distance_km", "aero", "aux", "kinetic", "kinetic_pos", "kinetic_neg",
+        "climb_m", "descent_m", "cmf", "cmf_pos", "cmf_neg", "mean_ambient_c", "hvac_share", "energy_kwh",
+        "traction_kwh", "regen_kwh",
+    ]  # fmt: skip
+    assert {"model", "year", "vehicle_id", "term", "b", "se", "beta", "p_value", "contribution_pct",
+            "adj_r2", "n"} <= coef  # fmt: skip
+
+
+def test_telemetry_view_empty_lake_then_files_then_quarantine(tmp_path: Path, lake: Path) -> None:
+    wh = Warehouse(tmp_path / "h")
+    with wh.connect() as con:
+        wh.refresh_telemetry_view(con, tmp_path / "no-lake-yet")
+        assert con.execute("SELECT count(*) FROM telemetry").fetchone()[0] == 0
+        wh.refresh_telemetry_view(con, lake)
+        per_day = dict(con.execute("SELECT date, count(*) FROM telemetry GROUP BY ALL").fetchall())
+        assert set(per_day) == {D_PREV, D, D_NEXT}
+        q = lake / "quarantine" / "telemetry_1hz.parquet"
+        q.parent.mkdir(parents=True)
+        pq.write_table(pa.table({"vehicle_id": [VEHICLE], "date": [D], "reason": ["bad"]}), q)
+        wh.refresh_telemetry_view(con, lake)
+        assert set(dict(con.execute("SELECT date, count(*) FROM telemetry GROUP BY ALL").fetchall())) == {
+            D_PREV,
+            D_NEXT,
+        }
+    # The published view reads by absolute path: open it from another working directory.
+    published = wh.publish()
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    out = subprocess.run(
+        [sys.executable, "-c", "import duckdb,sys; c=duckdb.connect(sys.argv[1], read_only=True);"
+         " print(c.execute('SELECT count(*) FROM telemetry').fetchone()[0])", str(published)],
+        cwd=other, capture_output=True, text=True, check=True, timeout=60,
+    )  # fmt: skip
+    assert int(out.stdout) == per_day[D_PREV] + per_day[D_NEXT]
+
+
+def test_notes_survive_rebuilds_and_publish(wh: Warehouse, lake: Path) -> None:
+    with wh.connect() as con:
+        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
+        trip_id = con.execute("SELECT min(trip_id) FROM trips").fetchone()[0]
+    wh.add_trip_note(trip_id, "GPS looked wrong near the tunnel", author="ana", decision="exclude")
+    with wh.connect() as con:
+        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
+    con = duckdb.connect(str(wh.publish()), read_only=True)
+    try:
+        assert con.execute("SELECT n.decision FROM trip_notes n JOIN trips t USING (trip_id)").fetchall() == [
+            ("exclude",)
+        ]
+    finally:
+        con.close()
+
+
+def test_publish_refuses_while_build_db_is_open(wh: Warehouse) -> None:
+    with wh.connect(), pytest.raises(WarehouseBusyError):
+        wh.publish(wait_s=0.2)
+    assert wh.publish().is_file()  # fine once closed
+
+
+def _state(path: Path) -> list:
+    con = duckdb.connect(str(path), read_only=True)
+    try:
+        from .reader_proc import STATE
+
+        return list(con.execute(STATE).fetchone())
+    finally:
+        con.close()
+
+
+def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
+    with wh.connect() as con:
+        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
+    old = _state(wh.publish())
+    script = str(Path(__file__).with_name("reader_proc.py"))
+    readers = {
+        mode: subprocess.Popen(
+            [sys.executable, script, str(wh.published_path), mode],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        for mode in ("held", "fresh")
+    }
+    results = {}
+    try:
+        for r in readers.values():
+            assert r.stdout.readline().strip() == "ready"
+        time.sleep(0.2)
+        t0 = time.monotonic()
+        # The writer neither fails nor waits: it opens, rewrites and publishes while one reader holds
+        # the published file open and another keeps opening it.
+        with wh.connect() as con:
+            build_trips_and_segments_range(con, lake, VEHICLE, [D_PREV, D, D_NEXT], TZ)
+        wh.publish()
+        elapsed = time.monotonic() - t0
+        new = _state(wh.published_path)
+        time.sleep(0.3)
+        for mode, r in readers.items():
+            r.stdin.write("stop\n")
+            r.stdin.flush()
+            out, err = r.communicate(timeout=60)
+            assert r.returncode == 0, err
+            results[mode] = json.loads(out.strip().splitlines()[-1])
+    finally:
+        for r in readers.values():
+            if r.poll() is None:
+                r.kill()
+                r.wait()
+    assert results["held"]["errors"] == [] and results["fresh"]["errors"] == []
+    assert new != old and new[1] > old[1]
+    assert elapsed < 10
+    # The long-lived connection keeps the state it opened; fresh connections see old, then new,
+    # never anything in between, and switch once.
+    held, fresh = results["held"]["states"], results["fresh"]["states"]
+    assert held and all(s == old for s in held)
+    assert fresh and all(s in (old, new) for s in fresh)
+    assert fresh[0] == old and fresh[-1] == new
+    assert sum(fresh[i] != fresh[i - 1] for i in range(1, len(fresh))) == 1
+    assert not list(wh.home.glob(".warehouse.duckdb.tmp-*"))
+    assert os.path.exists(wh.build_path) and not os.path.exists(str(wh.build_path) + ".wal")
