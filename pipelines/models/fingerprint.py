@@ -57,7 +57,7 @@ def fit_fingerprint(
     trip_ids = set(rows["trip_id"])
     t = trips[trips["trip_id"].isin(trip_ids)]
     h.update(_canonical(t, ["trip_id", "energy_kwh", *EVIDENCE_COLUMNS], ["trip_id"]))
-    if len(decisions):
-        d = decisions[decisions["trip_id"].isin(trip_ids)]
+    d = decisions[decisions["trip_id"].isin(trip_ids)] if len(decisions) else decisions
+    if len(d):  # no decision about these trips must hash the same as no decisions file
         h.update(_canonical(d.astype(str), list(d.columns), ["trip_id"]))
     return h.hexdigest()

@@ -44,6 +44,8 @@ class FitResult:
     df_resid: float
     df_pred: float
     within_trip_rho: float
+    # Micro models: Var(trip sum of residuals) = tau2 + per_segment·k + pair·k(k−1); None for trip models.
+    trip_var: dict[str, float] | None
     nobs: int
     n_trips: int
     r2: float
@@ -71,6 +73,25 @@ def _within_trip_correlation(resid: np.ndarray, trip_ids: np.ndarray, sigma2: fl
         return 0.0
     rho = float(((sums**2 - sumsq).sum()) / (sigma2 * pairs))
     return float(np.clip(rho, 0.0, 0.999))
+
+
+def _trip_variance(resid: np.ndarray, trip_ids: np.ndarray) -> dict[str, float]:
+    """Variance of a trip's summed segment residuals as a function of its number of segments k.
+
+    Var(Σe) = τ² + s·k + c·k(k−1): τ² is error that belongs to the trip whatever its length (warm-up,
+    integration error), s the independent per-segment part, c the covariance of two segments of the same
+    trip (exchangeable). Fitted by non-negative least squares of the squared trip sums on (1, k, k(k−1)).
+    The exchangeable model alone (τ² = 0) makes short trips' intervals too narrow when part of the error
+    is per trip; the independent model (τ² = c = 0) makes all of them too narrow.
+    """
+    from scipy.optimize import nnls
+
+    frame = pd.DataFrame({"e": resid, "t": trip_ids})
+    g = frame.groupby("t", sort=False)["e"]
+    sums, k = g.sum().to_numpy(), g.size().to_numpy(float)
+    a = np.column_stack([np.ones_like(k), k, k * (k - 1.0)])
+    coef, _ = nnls(a, sums**2)
+    return {"tau2": float(coef[0]), "per_segment": float(coef[1]), "pair": float(coef[2])}
 
 
 def _vifs(x: pd.DataFrame) -> dict[str, float]:
@@ -111,6 +132,7 @@ def empty_fit(model: str, rows: pd.DataFrame, status: str, why: str) -> FitResul
         df_resid=float("nan"),
         df_pred=float("nan"),
         within_trip_rho=float("nan"),
+        trip_var=None,
         nobs=len(rows),
         n_trips=n_trips,
         r2=float("nan"),
@@ -170,6 +192,9 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
             cov_pred, cov_pred_type = np.asarray(cl.cov_params()), "cluster_trip"
             df_pred = float(n_trips - 1)
         rho = _within_trip_correlation(np.asarray(res.resid), trip_ids, float(res.mse_resid))
+        trip_var = _trip_variance(np.asarray(res.resid), trip_ids)
+    else:
+        trip_var = None
 
     infl = res.get_influence()
     sd_y = float(np.std(y, ddof=1))
@@ -205,6 +230,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         df_resid=float(res.df_resid),
         df_pred=df_pred,
         within_trip_rho=rho,
+        trip_var=trip_var,
         nobs=len(x),
         n_trips=n_trips,
         r2=float(res.rsquared),

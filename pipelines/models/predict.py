@@ -32,6 +32,7 @@ def predict_energy(
     *,
     n_segments: np.ndarray | float = 1.0,
     rho: float = 0.0,
+    trip_var: Mapping[str, float] | None = None,
     level: float = 0.99,
 ) -> pd.DataFrame:
     """Predicted energy and its ``level`` prediction interval for rows of a (summed) design matrix.
@@ -42,6 +43,7 @@ def predict_energy(
         params, cov: coefficients and the covariance to propagate (classical, or clustered for micro).
         sigma2: residual variance of one fitted row (trip or segment); df: degrees of freedom for t.
         n_segments: segments per trip (1 for macro/hybrid); rho: within-trip error correlation.
+        trip_var: ``{"tau2", "per_segment", "pair"}`` of a micro fit; when given it replaces σ² and ρ.
         level: two-sided coverage of the interval.
 
     Returns:
@@ -51,7 +53,10 @@ def predict_energy(
     k = np.broadcast_to(np.asarray(n_segments, float), (x.shape[0],))
     mean = x @ np.asarray(params, float)
     var_mean = np.einsum("ij,jk,ik->i", x, np.asarray(cov, float), x)
-    var_resid = sigma2 * (k + k * (k - 1.0) * rho)
+    if trip_var is not None:
+        var_resid = trip_var["tau2"] + trip_var["per_segment"] * k + trip_var["pair"] * k * (k - 1.0)
+    else:
+        var_resid = sigma2 * (k + k * (k - 1.0) * rho)
     se_pred = np.sqrt(var_mean + var_resid)
     t = float(stats.t.ppf(0.5 + level / 2.0, df))
     return pd.DataFrame(
@@ -80,8 +85,14 @@ def parse_fit(fit: Mapping[str, Any]) -> dict[str, Any]:
         "sigma2": float(fit["sigma2"]),
         "df": float(fit["df"]),
         "rho": float(fit["within_trip_rho"]),
-        "input_ranges": json.loads(fit["input_ranges_json"]) if fit.get("input_ranges_json") else {},
+        "trip_var": _json_or(fit.get("trip_var_json"), None),
+        "input_ranges": _json_or(fit.get("input_ranges_json"), {}),
     }
+
+
+def _json_or(value: Any, default: Any) -> Any:
+    """JSON column value, or ``default`` when NULL (None, NaN or pandas NA after a round trip)."""
+    return json.loads(value) if isinstance(value, str | bytes) and value else default
 
 
 def predict_from_fit(
@@ -108,6 +119,7 @@ def predict_from_fit(
         f["df"],
         n_segments=design["n_segments"].to_numpy(float),
         rho=f["rho"],
+        trip_var=f["trip_var"],
         level=level,
     )
     out.insert(0, "trip_id", design.index.to_numpy())

@@ -31,6 +31,7 @@ def fit_row(fit: FitResult, key: dict[str, Any]) -> dict[str, Any]:
         "df": _num(fit.df_pred),
         "df_resid": _num(fit.df_resid),
         "within_trip_rho": _num(fit.within_trip_rho),
+        "trip_var_json": None if fit.trip_var is None else json.dumps(fit.trip_var),
         "cov_type": fit.cov_pred_type,
         "params_json": json.dumps({t: float(b) for t, b in zip(terms, fit.params, strict=True)}),
         "cov_json": json.dumps(

@@ -175,7 +175,7 @@ def trip_diagnostics(fit: FitResult, rows: pd.DataFrame) -> pd.DataFrame:
     """Per-trip standardised residual and Cook's distance of a fit.
 
     Trip models: internally studentised residual and Cook's distance of the trip's row. Micro models: the
-    trip's summed segment residual over its standard deviation σ·sqrt(k + k(k−1)ρ), and the largest
+    trip's summed segment residual over its standard deviation (the fit's trip variance function), and the largest
     Cook's distance among its segments (a segment model judges whole trips: evidence is per trip).
     """
     trip_id = rows.loc[fit.resid.index, "trip_id"].to_numpy()
@@ -186,7 +186,8 @@ def trip_diagnostics(fit: FitResult, rows: pd.DataFrame) -> pd.DataFrame:
     frame = pd.DataFrame({"e": fit.resid.to_numpy(), "c": fit.cooks.to_numpy(), "t": trip_id})
     g = frame.groupby("t", sort=False)
     k = g.size().astype(float)
-    sd = np.sqrt(fit.sigma2 * (k + k * (k - 1.0) * fit.within_trip_rho))
+    tv = fit.trip_var or {"tau2": 0.0, "per_segment": fit.sigma2, "pair": fit.sigma2 * fit.within_trip_rho}
+    sd = np.sqrt(tv["tau2"] + tv["per_segment"] * k + tv["pair"] * k * (k - 1.0))
     return pd.DataFrame({"std_resid": g["e"].sum() / sd, "cooks_d": g["c"].max()})
 
 

@@ -1,0 +1,156 @@
+"""Physics checks, fingerprints (refit only what new data touches) and micro interval coverage."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipelines.models import fit_all, predict_energy
+from pipelines.models.fit import fit_ols
+from pipelines.models.physics import physics_checks
+from pipelines.models.predict import predict_from_fit
+from pipelines.models.publish import fit_row
+from pipelines.models.terms import key_mask, units, with_year
+
+from .synthetic import make_synthetic
+
+
+@pytest.fixture(scope="module")
+def synth():
+    return make_synthetic(500, seed=4)
+
+
+def test_physics_checks_pass_on_physical_truth_and_fail_on_flipped_sign(synth):
+    out = fit_all(
+        synth.trips,
+        synth.segments,
+        None,
+        run_id="r",
+        code_version="t",
+        kfolds=0,
+        models=("macro", "hybrid"),
+        vehicles=False,
+    )
+    checks = physics_checks(out.coefficients, mass_kg=1700)
+    assert set(checks["severity"]) == {"warn"}
+    signs = checks[checks["check"].str.startswith("sign_") | (checks["check"] == "descent_below_climb")]
+    assert signs["passed"].all(), signs[~signs["passed"]]
+    # Truth B_climb = 5e-3 kWh/m with 1700 kg: η = 1700·9.81/(3.6e6·5e-3) ≈ 0.93.
+    eta = checks[checks["check"] == "climb_efficiency"]["value"]
+    assert eta.between(0.8, 1.0).all(), eta
+    bad = out.coefficients.copy()
+    bad.loc[bad["term"] == "descent", "b"] *= -1
+    flipped = physics_checks(bad)
+    assert not flipped.loc[flipped["check"] == "sign_descent", "passed"].any()
+
+
+def test_new_day_of_2014_refits_2014_and_all_years_only(synth):
+    t = synth.trips
+    last_day = t.loc[t["year"] == 2014, "date"].max()
+    before = t[t["date"] != last_day]
+    kw = dict(run_id="r1", code_version="t", kfolds=0, models=("hybrid", "micro_5min"), vehicles=False)
+    first = fit_all(before, synth.segments, None, **kw)
+    second = fit_all(t, synth.segments, None, previous=first, **{**kw, "run_id": "r2"})
+    reused = set(second.reused)
+    assert reused == {("hybrid", 2013, None), ("micro_5min", 2013, None)}
+    fits = second.fits.set_index(["model", "year"])
+    # Reused rows keep the run that produced them; refitted rows carry the new run.
+    assert fits.loc[("hybrid", 2013), "run_id"] == "r1"
+    assert fits[fits.index.get_level_values("year").isna()]["run_id"].eq("r2").all()
+    fresh = fit_all(t, synth.segments, None, **{**kw, "run_id": "r2"})
+    pd.testing.assert_series_equal(
+        second.fits.sort_values(["model", "year"])["fingerprint"].reset_index(drop=True),
+        fresh.fits.sort_values(["model", "year"])["fingerprint"].reset_index(drop=True),
+    )
+    same = second.coefficients.merge(fresh.coefficients, on=["model", "year", "vehicle_id", "term"])
+    np.testing.assert_allclose(same["b_x"], same["b_y"], rtol=1e-12)
+
+
+def test_decision_changes_fingerprint_of_its_trips_only(synth):
+    kw = dict(run_id="r", code_version="t", kfolds=0, models=("hybrid",), vehicles=False)
+    a = fit_all(synth.trips, synth.segments, None, **kw)
+    trip = synth.trips.loc[synth.trips["year"] == 2013, "trip_id"].iloc[0]
+    dec = [{"trip_id": trip, "action": "exclude", "reason": "test", "analyst": "x", "date": "2026-01-01"}]
+    b = fit_all(synth.trips, synth.segments, dec, **kw)
+    fa, fb = a.fits.set_index("year")["fingerprint"], b.fits.set_index("year")["fingerprint"]
+    assert fa.loc[2014] == fb.loc[2014]
+    assert fa.loc[2013] != fb.loc[2013]
+
+
+def test_too_few_trips_is_marked_not_published_as_sound(synth):
+    small = synth.trips.head(20)
+    out = fit_all(
+        small,
+        synth.segments,
+        None,
+        run_id="r",
+        code_version="t",
+        kfolds=0,
+        models=("hybrid",),
+        vehicles=False,
+        years=[2013],
+    )
+    c = out.coefficients
+    assert (c["status"] != "ok").all()
+    assert c["why"].str.contains("trips for 7 parameters").all()
+
+
+def test_dropped_constant_term_is_not_estimable_but_fit_stays(synth):
+    t = synth.trips.assign(aux=0.0)
+    out = fit_all(t, None, None, run_id="r", code_version="t", kfolds=0, models=("macro",), vehicles=False)
+    c = out.coefficients
+    aux = c[c["term"] == "aux"]
+    assert aux["b"].isna().all() and (aux["term_status"] == "dropped").all()
+    assert (out.fits["status"] == "ok").all()
+    assert out.fits["dropped_terms"].eq("aux").all()
+
+
+def test_micro_trip_intervals_need_within_trip_correlation():
+    """With correlated segment errors, clustered intervals cover at nominal rate; independent ones do not."""
+    s = make_synthetic(
+        1200,
+        seed=7,
+        corrupt_share=0,
+        genuine_share=0,
+        constant_per="segment",
+        sigma_trip=0.25,
+        sigma_minute=0.01,
+    )
+    trips = with_year(s.trips)
+    train, test = trips[trips["year"] == 2013], trips[trips["year"] == 2014]
+    fit = fit_ols("micro_2min", units("micro_2min", train, s.segments))
+    assert fit.within_trip_rho > 0.3
+    row = fit_row(fit, {"model": "micro_2min"})
+    p = predict_from_fit(row, test, s.segments, level=0.99)
+    inside = ((p["measured_kwh"] >= p["lower"]) & (p["measured_kwh"] <= p["upper"])).mean()
+    assert inside >= 0.97, inside
+    from pipelines.models.terms import trip_design
+
+    x = trip_design("micro_2min", test, s.segments)
+    naive = predict_energy(
+        x[fit.terms].to_numpy(),
+        fit.params,
+        fit.cov,
+        fit.sigma2,
+        fit.df_resid,
+        n_segments=x["n_segments"].to_numpy(),
+        rho=0.0,
+        level=0.99,
+    )
+    measured = test.set_index("trip_id").loc[x.index, "energy_kwh"].to_numpy()
+    naive_inside = ((measured >= naive["lower"]) & (measured <= naive["upper"])).mean()
+    assert naive_inside < inside - 0.05, (naive_inside, inside)
+
+
+def test_trip_model_interval_coverage_matches_nominal():
+    s = make_synthetic(1200, seed=8, corrupt_share=0, genuine_share=0)
+    trips = with_year(s.trips)
+    fit = fit_ols("hybrid", trips[trips["year"] == 2013])
+    p = predict_from_fit(fit_row(fit, {"model": "hybrid"}), trips[trips["year"] == 2014])
+    for level, lo in ((0.9, 0.85), (0.99, 0.97)):
+        q = predict_from_fit(fit_row(fit, {"model": "hybrid"}), trips[trips["year"] == 2014], level=level)
+        inside = ((q["measured_kwh"] >= q["lower"]) & (q["measured_kwh"] <= q["upper"])).mean()
+        assert lo <= inside <= min(1.0, level + 0.05), (level, inside)
+    assert p["rel_error"].abs().median() < 0.1
+    assert key_mask(p, "trip_id", p["trip_id"].iloc[0]).sum() == 1
