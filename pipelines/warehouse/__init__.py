@@ -7,6 +7,7 @@ Public API (wired into Dagster by ``assets``):
 - :func:`build_segments`, :func:`build_segments_range` — 2/5/10-minute segments of those trips.
 - :func:`build_trips_and_segments_range` — both from one telemetry scan (backfills).
 - :func:`segments_sum_to_trips` — the cross-table check (``sql/checks/segments_sum_to_trips.sql``).
+- :func:`trips_frame`, :func:`segments_frame` — the frames the GX suites validate.
 - :func:`load_sql` — read a file from ``sql/``.
 """
 
@@ -17,7 +18,7 @@ from .build import (
     build_trips_and_segments_range,
     build_trips_range,
 )
-from .checks import segments_sum_to_trips
+from .checks import segments_frame, segments_sum_to_trips, trips_frame
 from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
 from .sql import load_sql
 from .store import Warehouse, WarehouseBusyError, ensure_schema, refresh_telemetry_view
@@ -36,5 +37,7 @@ __all__ = [
     "ensure_schema",
     "load_sql",
     "refresh_telemetry_view",
+    "segments_frame",
     "segments_sum_to_trips",
+    "trips_frame",
 ]

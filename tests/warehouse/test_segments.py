@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from datetime import timedelta
 from pathlib import Path
@@ -43,7 +44,7 @@ def test_blocks_tile_each_trip(built) -> None:
             total += len(rows)
             assert [r[0] for r in rows] == list(range(math.ceil(secs / (minutes * 60))))
             assert rows[0][1] == start and rows[-1][2] == end
-            for a, b in zip(rows, rows[1:], strict=False):
+            for a, b in itertools.pairwise(rows):
                 assert a[2] == b[1]  # contiguous
                 assert not a[3] and a[4] * 3600 == pytest.approx(minutes * 60, abs=11)  # A's lapse
             assert rows[-1][3] == (secs % (minutes * 60) != 0)

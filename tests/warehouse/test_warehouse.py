@@ -146,7 +146,7 @@ def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-        )  # fmt: skip
+        )
         for mode in ("held", "fresh")
     }
     results = {}
