@@ -109,12 +109,23 @@ def _template(line: bytes) -> tuple[int, int, int, int, int] | None:
     return m.end(1), m.end(2), m.end(3), m.end(4), m.end(5)
 
 
-def _digits(block: np.ndarray) -> np.ndarray:
-    """Decimal number per row from a (n, k) array of ASCII digits (int64)."""
-    out = np.zeros(block.shape[0], dtype=np.int64)
-    for j in range(block.shape[1]):
-        out = out * 10 + (block[:, j].astype(np.int64) - 48)
+def _digits(values: np.ndarray) -> np.ndarray:
+    """Decimal number per row from a (n, k) array of digit values 0-9 (int64)."""
+    out = np.zeros(values.shape[0], dtype=np.int64)
+    for j in range(values.shape[1]):
+        out = out * 10 + values[:, j]
     return out
+
+
+def _gather(arr: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
+    """(n, length) uint8 matrix of the lines starting at ``starts`` (a view when they are back to back)."""
+    n = len(starts)
+    s0 = int(starts[0])
+    if n == 1 or (int(starts[-1]) - s0 == (n - 1) * (length + 1) and np.all(np.diff(starts) == length + 1)):
+        # contiguous lines of equal length: a strided view, no copy
+        return np.lib.stride_tricks.as_strided(arr[s0:], shape=(n, length), strides=(length + 1, 1))
+    windows = np.lib.stride_tricks.sliding_window_view(arr, length)
+    return windows[starts]
 
 
 def _parse_group(
@@ -122,23 +133,25 @@ def _parse_group(
 ) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """Parse lines of one length and layout; returns (mask of lines that fit, column arrays)."""
     dot, close, iface_end, hsh, end = tpl
-    block = arr[starts[:, None] + np.arange(length)]
+    block = _gather(arr, starts, length)
     ok = (block[:, 0] == 40) & (block[:, dot] == 46) & (block[:, close] == 41) & (block[:, close + 1] == 32)
     ok &= (block[:, iface_end] == 32) & (block[:, hsh] == 35)
-    digit_cols = np.r_[1:dot, dot + 1 : close]
-    ok &= ((block[:, digit_cols] - 48) <= 9).all(axis=1)
+    sec_v = _HEX[block[:, 1:dot]]
+    frac_v = _HEX[block[:, dot + 1 : close]]
     hexv = _HEX[block[:, iface_end + 1 : hsh]]
     nib = _HEX[block[:, hsh + 1 : end]]
-    ok &= (hexv != 255).all(axis=1) & (nib != 255).all(axis=1)
-    block, hexv, nib = block[ok], hexv[ok], nib[ok]
-    sec = _digits(block[:, 1:dot])
+    ok &= (sec_v.max(axis=1) <= 9) & (frac_v.max(axis=1) <= 9)
+    ok &= (hexv.max(axis=1, initial=0) != 255) & (nib.max(axis=1, initial=0) != 255)
+    if not ok.all():
+        sec_v, frac_v, hexv, nib = sec_v[ok], frac_v[ok], hexv[ok], nib[ok]
+    sec = _digits(sec_v)
     frac_w = close - dot - 1
-    frac = _digits(block[:, dot + 1 : close])
+    frac = _digits(frac_v)
     us = frac * 10 ** (6 - frac_w) if frac_w <= 6 else frac // 10 ** (frac_w - 6)
     ts = sec * 1_000_000 + us
     can_id = np.zeros(len(ts), dtype=np.uint32)
     for j in range(hexv.shape[1]):
-        can_id = (can_id << np.uint32(4)) | hexv[:, j].astype(np.uint32)
+        can_id = (can_id << np.uint32(4)) | hexv[:, j]
     nbytes = (end - hsh - 1) // 2
     data = np.zeros((len(ts), 8), dtype=np.uint8)
     if nbytes:
@@ -225,7 +238,7 @@ def parse_chunk(chunk: bytes, first_line: int, stats: ReadStats, wanted: np.ndar
     data = np.concatenate([c[3] for c in cols])
     lines = np.concatenate(line_no) + first_line
     # restore file order (groups were parsed by length): needed to see a clock jumping back
-    order = np.argsort(lines, kind="stable")
+    order = np.arange(len(lines)) if len(cols) == 1 else np.argsort(lines, kind="stable")
     stats.frames += len(ts)
     if wanted is not None:
         order = order[np.isin(can_id[order], wanted)]
@@ -250,8 +263,9 @@ def read_candump(
             if truncated:
                 stats.truncated = True
                 break
+            before = stats.lines
             fr = parse_chunk(chunk, line, stats, wanted)
-            line += chunk.count(b"\n")
+            line += stats.lines - before
             if len(fr):
                 parts.append(fr)
     except OSError as exc:

@@ -75,9 +75,10 @@ def sort_dedupe(fr: Frames) -> tuple[Frames, int]:
     if len(fr) == 0:
         return fr, 0
     word = np.ascontiguousarray(fr.data).view(">u8").ravel()
-    order = np.lexsort((word, fr.can_id, fr.ts_us))
-    fr = fr.take(order)
-    word = word[order]
+    if not np.all(fr.ts_us[1:] >= fr.ts_us[:-1]):  # loggers write in time order: sort only if needed
+        order = np.lexsort((word, fr.can_id, fr.ts_us))
+        fr = fr.take(order)
+        word = word[order]
     dup = np.r_[
         False, (fr.ts_us[1:] == fr.ts_us[:-1]) & (fr.can_id[1:] == fr.can_id[:-1]) & (word[1:] == word[:-1])
     ]

@@ -1,0 +1,180 @@
+"""Benchmark: read-decode-resample of a full-rate Leaf vehicle-day (candump -L, gzip).
+
+Compares frames per second of
+  ours       build_telemetry_day (gzip read + vectorised parse + decode + 1 Hz resample + derive)
+  reference  python-can's LogReader + cantools decode_message per frame (on the first N frames)
+  gunzip     decompressing the same file only
+and the peak memory (max RSS) of ours in a fresh child process.
+
+    .venv/bin/python bench/bench_ingest.py --hours 2 --reference-frames 300000
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import zlib
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from pipelines.can.crc import crc8_rows  # noqa: E402
+
+# (id, frames per second): a ZE0 EV-CAN at about 760 frames/s
+SCHEDULE = [(0x1DB, 100), (0x1DC, 100), (0x1DA, 100), (0x1D4, 100), (0x11A, 100), (0x284, 50), (0x176, 50),
+            (0x55B, 10), (0x54C, 10), (0x54F, 10), (0x5C5, 10), (0x50C, 10), (0x59E, 10), (0x5BC, 2),
+            (0x180, 98)]  # fmt: skip
+HEX = np.frombuffer(b"0123456789ABCDEF", dtype=np.uint8)
+
+
+def make_day(path: Path, hours: float, t0: float) -> int:
+    """Write a gzip candump -L file of ``hours`` of driving at full bus rate; returns frames written."""
+    seconds = int(hours * 3600)
+    rng = np.random.default_rng(0)
+    with gzip.open(path, "wb", compresslevel=6) as out:
+        for block in range(0, seconds, 600):  # 10-minute blocks bound memory
+            n_s = min(600, seconds - block)
+            ids, ts = [], []
+            for fid, rate in SCHEDULE:
+                k = np.arange(n_s * rate)
+                ts.append(t0 + block + k / rate + (fid % 97) * 1e-5)
+                ids.append(np.full(len(k), fid, dtype=np.uint32))
+            t = np.concatenate(ts)
+            cid = np.concatenate(ids)
+            order = np.argsort(t, kind="stable")
+            t, cid = t[order], cid[order]
+            n = len(t)
+            data = rng.integers(0, 256, size=(n, 8), dtype=np.uint8)
+            m = cid == 0x1DB
+            cur = (rng.normal(-60, 40, m.sum()) * 2).astype(np.int64) & 0x7FF  # raw, + = into pack
+            volt = np.full(m.sum(), 760, dtype=np.int64)  # 380 V
+            data[m, 0] = cur >> 3
+            data[m, 1] = (cur & 7) << 5
+            data[m, 2] = volt >> 2
+            data[m, 3] = (volt & 3) << 6
+            data[m, 6] = np.arange(m.sum()) % 4
+            crc_ids = np.isin(cid, [0x1DB, 0x1DC, 0x55B, 0x1DA, 0x1D4, 0x50C])
+            data[crc_ids, 7] = crc8_rows(data[crc_ids], 7)
+            # fixed-width lines: "(SSSSSSSSSS.UUUUUU) can0 III#" + 16 hex + "\n" = 46 bytes
+            line = np.zeros((n, 46), dtype=np.uint8)
+            line[:, 0] = ord("(")
+            us = np.round(t * 1e6).astype(np.int64)
+            sec, frac = us // 1_000_000, us % 1_000_000
+            for j in range(10):
+                line[:, 10 - j] = 48 + (sec // 10**j) % 10
+            line[:, 11] = ord(".")
+            for j in range(6):
+                line[:, 17 - j] = 48 + (frac // 10**j) % 10
+            line[:, 18:25] = np.frombuffer(b") can0 ", dtype=np.uint8)
+            for j in range(3):
+                line[:, 27 - j] = HEX[(cid >> (4 * j)) & 0xF]
+            line[:, 28] = ord("#")
+            line[:, 29:45:2] = HEX[data >> 4]
+            line[:, 30:46:2] = HEX[data & 0xF]
+            line[:, 45] = 10
+            out.write(line.tobytes())
+            total = block
+    return int(hours * 3600 * sum(r for _, r in SCHEDULE)) if total is not None else 0
+
+
+def bench_gunzip(path: Path) -> float:
+    t = time.perf_counter()
+    dec = zlib.decompressobj(wbits=47)
+    with open(path, "rb") as fh:
+        while chunk := fh.read(4 << 20):
+            dec.decompress(chunk)
+    return time.perf_counter() - t
+
+
+def bench_ours(vehicle_dir: Path, day) -> tuple[float, int, dict]:  # noqa: ANN001
+    from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
+
+    cfg = read_vehicle_config(vehicle_dir)
+    index = vehicle_dir.parent / "index.json"
+    discover_days(vehicle_dir, cfg, index)  # the pipeline's sensor builds the file index beforehand
+    t = time.perf_counter()
+    r = build_telemetry_day(vehicle_dir, cfg, day, index)
+    return time.perf_counter() - t, r.table.num_rows, r.report
+
+
+def bench_reference(path: Path, limit: int) -> tuple[float, int]:
+    import can
+    import cantools
+
+    db = cantools.database.load_file(str(REPO / "pipelines" / "can" / "leaf.dbc"))
+    known = {m.frame_id for m in db.messages}
+    t = time.perf_counter()
+    n = 0
+    for msg in can.LogReader(str(path)):
+        if msg.arbitration_id in known:
+            db.decode_message(msg.arbitration_id, msg.data)
+        n += 1
+        if n >= limit:
+            break
+    return time.perf_counter() - t, n
+
+
+def child_peak_rss(vehicle_dir: Path, day: str) -> float:
+    """Max RSS (MiB) of a fresh process that runs the whole path once."""
+    code = (
+        f"import sys, resource; sys.path.insert(0, {str(REPO)!r});"
+        "from datetime import date; from pathlib import Path;"
+        "from pipelines.ingest import build_telemetry_day, read_vehicle_config;"
+        f"vd = Path({str(vehicle_dir)!r}); r = build_telemetry_day(vd, read_vehicle_config(vd), date.fromisoformat({day!r}));"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return int(out.stdout.strip().splitlines()[-1]) / 1024
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--hours", type=float, default=2.0, help="hours of full-rate driving in the day")
+    ap.add_argument(
+        "--reference-frames", type=int, default=300_000, help="frames for the per-frame reference"
+    )
+    ap.add_argument("--no-memory", action="store_true")
+    args = ap.parse_args()
+    t0 = datetime(2013, 6, 4, 6, 0, tzinfo=UTC).timestamp()
+    with tempfile.TemporaryDirectory() as tmp:
+        vd = Path(tmp) / "leafbench"
+        vd.mkdir()
+        path = vd / "leafbench_2013-06-04.log.gz"
+        g = time.perf_counter()
+        n = make_day(path, args.hours, t0)
+        print(
+            f"generated {n:,} frames ({path.stat().st_size / 2**20:.0f} MiB gzip) in {time.perf_counter() - g:.1f} s"
+        )
+        t_gz = bench_gunzip(path)
+        t_ours, rows, report = bench_ours(vd, datetime.fromtimestamp(t0, UTC).date())
+        t_ref, n_ref = bench_reference(path, args.reference_frames)
+        res = {
+            "frames": n,
+            "rows_1hz": rows,
+            "ours_fps": n / t_ours,
+            "reference_fps": n_ref / t_ref,
+            "gunzip_fps": n / t_gz,
+            "ours_s": t_ours,
+            "gunzip_s": t_gz,
+            "speedup_vs_reference": (n / t_ours) / (n_ref / t_ref),
+            "slowdown_vs_gunzip": t_ours / t_gz,
+            "frames_dropped": report["frames_dropped"],
+        }
+        if not args.no_memory:
+            res["peak_rss_mib"] = child_peak_rss(vd, datetime.fromtimestamp(t0, UTC).date().isoformat())
+        print(json.dumps(res, indent=2))
+    _ = resource  # imported for the child's measurement
+
+
+if __name__ == "__main__":
+    main()
