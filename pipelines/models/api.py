@@ -21,7 +21,7 @@ from pipelines.models.screening import (
     screen_and_fit,
     trip_evidence,
 )
-from pipelines.models.terms import MODELS, key_mask, to_pandas, units, with_year
+from pipelines.models.terms import MODEL_TERMS, MODELS, key_mask, to_pandas, units, with_year
 from pipelines.models.validation import accuracy, kfold_predictions
 
 KEY = ["model", "year", "vehicle_id"]
@@ -155,8 +155,13 @@ def fit_all(
         acc = accuracy(scored[fleet_all], ["model", "method"])
         start, end = _window(trips_pd[trips_pd["year"].isin(ys)])
         acc = acc.assign(data_start=start, data_end=end, **prov)
+    coefficients = _concat(coefs)
+    if len(coefficients):
+        # Recorded so the GX suite can check complete term sets after the table went through storage.
+        coefficients["n_terms"] = coefficients.groupby(KEY, dropna=False)["term"].transform("size")
+        coefficients["n_terms_model"] = coefficients["model"].map(lambda m: len(MODEL_TERMS[m]))
     return ModelOutputs(
-        coefficients=_typed(_concat(coefs)),
+        coefficients=_typed(coefficients),
         fits=_typed(pd.DataFrame(fits)),
         screening=_typed(_concat(screens)),
         predictions=_typed(predictions),
