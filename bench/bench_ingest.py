@@ -96,7 +96,7 @@ def bench_gunzip(path: Path) -> float:
     return time.perf_counter() - t
 
 
-def bench_ours(vehicle_dir: Path, day) -> tuple[float, int, dict]:  # noqa: ANN001
+def bench_ours(vehicle_dir: Path, day) -> tuple[float, int, dict]:
     from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
 
     cfg = read_vehicle_config(vehicle_dir)
