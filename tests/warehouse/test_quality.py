@@ -8,7 +8,7 @@ import pytest
 
 from pipelines.warehouse import Warehouse, build_trips_and_segments_range, segments_frame, trips_frame
 
-from .scenario import D, TZ, VEHICLE
+from .scenario import TZ, VEHICLE, D
 
 gx = pytest.importorskip("pipelines.quality.gx")
 

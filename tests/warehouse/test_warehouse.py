@@ -18,7 +18,7 @@ from pipelines.warehouse import Warehouse, WarehouseBusyError, build_trips_and_s
 
 from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D
 
-TABLES = ["trips", "segments", "screening", "coefficients", "predictions", "trip_notes"]
+TABLES = ["trips", "segments", "screening", "fits", "coefficients", "predictions", "accuracy", "trip_notes"]
 
 
 def test_paths(tmp_path: Path) -> None:

@@ -1,0 +1,187 @@
+"""Benchmark: telemetry_1hz Parquet -> trips and all segments, one vehicle over two years, then a fleet.
+
+    .venv/bin/python bench/bench_trips.py [--home /tmp/ev-energy-bench] [--fleet 20] [--daily]
+
+Setup (timed separately, cached in --home): simulate one Leaf over 2013-2014 at 1 Hz
+(``pipelines.simulate.simulate``) and ingest every day into the lake (``build_telemetry_day`` +
+``write_partition``). The measured part is Parquet to tables only:
+
+1. the two-year vehicle in one SQL pass (``build_trips_and_segments_range`` over its 730 days);
+2. optionally (``--daily``) the same day by day (``build_trips`` + ``build_segments`` per day), the
+   cost of the daily schedule's path when used for a backfill;
+3. a fleet of ``--fleet`` vehicles, one range pass each into one warehouse, to show how the cost
+   grows with vehicles. The fleet lake is made by cloning the simulated vehicle's partitions under
+   new vehicle ids (``--fleet-mode clone``, seconds); ``--fleet-mode sim`` simulates and ingests a real
+   fleet instead (hours on two cores: the ingest, not this stage, is the cost).
+
+Prints one line per measurement and a JSON summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from datetime import date
+from pathlib import Path
+
+import duckdb
+
+from pipelines.warehouse import (
+    Warehouse,
+    build_segments,
+    build_trips,
+    build_trips_and_segments_range,
+    segments_sum_to_trips,
+)
+
+TZ = "Europe/Brussels"
+
+
+def _lake_days(lake: Path, vehicle_id: str) -> list[date]:
+    root = lake / "telemetry_1hz" / f"vehicle={vehicle_id}"
+    return sorted(date.fromisoformat(p.name[5:]) for p in root.iterdir() if p.name.startswith("date="))
+
+
+def _vehicles(lake: Path) -> list[str]:
+    return sorted(p.name[8:] for p in (lake / "telemetry_1hz").iterdir() if p.name.startswith("vehicle="))
+
+
+def setup_sim_lake(base: Path, vehicles: int, start: date, end: date, seed: int) -> Path:
+    """Simulate and ingest into base/lake unless already there; returns the lake root."""
+    from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config, write_partition
+    from pipelines.simulate import simulate
+
+    lake = base / "lake"
+    done = base / "lake.done"
+    if done.exists():
+        return lake
+    t0 = time.perf_counter()
+    simulate(
+        base / "landing", base / "truth", vehicles=vehicles, start=start, end=end, seed=seed, progress=False
+    )
+    t_sim = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for vdir in sorted(p for p in (base / "landing").iterdir() if p.is_dir()):
+        cfg = read_vehicle_config(vdir)
+        for d in discover_days(vdir, cfg):
+            r = build_telemetry_day(vdir, cfg, d)
+            write_partition(lake, vdir.name, d, r.table, r.report)
+    print(f"setup: simulate {t_sim:.1f} s, ingest {time.perf_counter() - t0:.1f} s ({base})", flush=True)
+    done.write_text("ok\n")
+    return lake
+
+
+def clone_fleet(src_lake: Path, vehicle_id: str, dst_lake: Path, n: int) -> None:
+    """Copy one vehicle's partitions under ``n`` vehicle ids (fleet00..) in one DuckDB pass."""
+    if (dst_lake / "clone.done").exists():
+        return
+    shutil.rmtree(dst_lake, ignore_errors=True)
+    con = duckdb.connect()
+    src = sorted(str(p) for p in (src_lake / "telemetry_1hz" / f"vehicle={vehicle_id}").glob("*/*.parquet"))
+    con.execute(
+        "CREATE TEMP TABLE one AS SELECT * EXCLUDE (vehicle) FROM read_parquet($files, hive_partitioning = true)",
+        {"files": src},
+    )
+    out = str(dst_lake / "telemetry_1hz")
+    con.execute(
+        "CREATE TEMP TABLE fleet AS SELECT * REPLACE ('fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle_id),"
+        " 'fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle FROM one CROSS JOIN range($n) AS r(i)",
+        {"n": n},
+    )
+    # COPY cannot take a prepared parameter for its target; the path is ours (the bench's --home).
+    con.execute(f"COPY fleet TO '{out}' (FORMAT parquet, PARTITION_BY (vehicle, date), OVERWRITE_OR_IGNORE)")
+    con.close()
+    (dst_lake / "clone.done").write_text("ok\n")
+
+
+def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
+    """One range pass per vehicle into a fresh build db; returns counts and seconds."""
+    shutil.rmtree(home / ".build", ignore_errors=True)
+    wh = Warehouse(home)
+    per_vehicle = []
+    t_all = time.perf_counter()
+    with wh.connect() as con:
+        for v in vehicles:
+            days = _lake_days(lake, v)
+            t0 = time.perf_counter()
+            build_trips_and_segments_range(con, lake, v, days, TZ)
+            per_vehicle.append(time.perf_counter() - t0)
+        t_build = time.perf_counter() - t_all
+        bad = len(segments_sum_to_trips(con))
+        trips, segments = con.execute(
+            "SELECT (SELECT count(*) FROM trips), (SELECT count(*) FROM segments)"
+        ).fetchone()
+    t0 = time.perf_counter()
+    wh.publish()
+    t_publish = time.perf_counter() - t0
+    rows = duckdb.sql(
+        "SELECT count(*) FROM read_parquet($g)",
+        params={"g": str(lake / "telemetry_1hz" / "*" / "*" / "*.parquet")},
+    ).fetchone()[0]
+    return {
+        "vehicles": len(vehicles),
+        "telemetry_rows": rows,
+        "trips": trips,
+        "segments": segments,
+        "build_s": round(t_build, 2),
+        "per_vehicle_s_mean": round(sum(per_vehicle) / len(per_vehicle), 2),
+        "publish_s": round(t_publish, 2),
+        "db_mb": round(wh.published_path.stat().st_size / 1e6, 1),
+        "sum_check_offending_rows": bad,
+    }
+
+
+def bench_daily(home: Path, lake: Path, vehicle_id: str) -> dict:
+    shutil.rmtree(home / ".build", ignore_errors=True)
+    wh = Warehouse(home)
+    days = _lake_days(lake, vehicle_id)
+    t0 = time.perf_counter()
+    with wh.connect() as con:
+        n = 0
+        for d in days:
+            n += build_trips(con, lake, vehicle_id, d, TZ)
+            build_segments(con, lake, vehicle_id, d)
+    return {"days": len(days), "trips": n, "daily_s": round(time.perf_counter() - t0, 2)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--home", type=Path, default=Path("/tmp/ev-energy-bench"))
+    ap.add_argument("--fleet", type=int, default=20)
+    ap.add_argument("--fleet-mode", choices=["clone", "sim"], default="clone")
+    ap.add_argument("--daily", action="store_true", help="also time the day-by-day path")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    base = args.home.resolve()
+    summary: dict = {}
+
+    one_lake = setup_sim_lake(base / "one", 1, date(2013, 1, 1), date(2014, 12, 31), args.seed)
+    vid = _vehicles(one_lake)[0]
+    summary["one_vehicle"] = bench_range(base / "one", one_lake, [vid])
+    print("one vehicle, two years, one pass:", summary["one_vehicle"], flush=True)
+    if args.daily:
+        summary["one_vehicle_daily"] = bench_daily(base / "one", one_lake, vid)
+        print("one vehicle, day by day:", summary["one_vehicle_daily"], flush=True)
+
+    if args.fleet:
+        if args.fleet_mode == "sim":
+            fleet_lake = setup_sim_lake(
+                base / "fleet_sim", args.fleet, date(2013, 1, 1), date(2014, 12, 31), args.seed
+            )
+        else:
+            fleet_lake = base / "fleet" / "lake"
+            t0 = time.perf_counter()
+            clone_fleet(one_lake, vid, fleet_lake, args.fleet)
+            print(f"setup: cloned {args.fleet} vehicles in {time.perf_counter() - t0:.1f} s", flush=True)
+        summary["fleet"] = {
+            "mode": args.fleet_mode,
+            **bench_range(fleet_lake.parent, fleet_lake, _vehicles(fleet_lake)),
+        }
+        print(f"fleet of {args.fleet}:", summary["fleet"], flush=True)
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
