@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from datetime import date
 from pathlib import Path
 
@@ -83,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    # Dagster flags its beta APIs on every import; they are pinned and tested here, so say it once, in docs.
+    warnings.filterwarnings("ignore", message=".*is currently in (beta|preview)")
     try:
         if args.command == "simulate":
             return _simulate(args)
@@ -119,6 +122,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
+    # Before the definitions load: the daily partitions start at the first day of *this* landing zone.
+    os.environ["EV_ENERGY_LANDING"] = str(args.landing.resolve())
+    os.environ["EV_ENERGY_HOME"] = str(args.home.resolve())
     from pipelines.runner import run_pipeline
 
     outcome = run_pipeline(

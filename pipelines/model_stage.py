@@ -52,10 +52,17 @@ def load_previous(con: duckdb.DuckDBPyConnection) -> Any:
 
 
 def replace_table(con: duckdb.DuckDBPyConnection, name: str, frame: pd.DataFrame) -> None:
-    """Replace a model output table with ``frame`` (columns as the model code defines them)."""
+    """Replace a model output table's rows with ``frame``, matching columns by name.
+
+    The table's shape (and its comments) come from ``sql/schema/model_tables.sql``; a column the model
+    code adds without a schema change fails here, loudly, rather than silently reshaping the warehouse.
+    """
+    con.execute(f'DELETE FROM "{name}"')
+    if frame.empty:
+        return
     con.register("_frame", frame)
     try:
-        con.execute(f'CREATE OR REPLACE TABLE "{name}" AS SELECT * FROM _frame')
+        con.execute(f'INSERT INTO "{name}" BY NAME SELECT * FROM _frame')
     finally:
         con.unregister("_frame")
 
@@ -85,9 +92,13 @@ def run_models_stage(
             previous=previous,
         )
         con.execute("BEGIN TRANSACTION")
-        for name in OUTPUT_TABLES:
-            replace_table(con, name, getattr(outputs, name))
-        con.execute("COMMIT")
+        try:
+            for name in OUTPUT_TABLES:
+                replace_table(con, name, getattr(outputs, name))
+            con.execute("COMMIT")
+        except Exception:
+            con.execute("ROLLBACK")
+            raise
     warehouse.publish()
     summary = StageSummary()
     summary.published = publish_files(outputs, published_dir)

@@ -7,6 +7,7 @@ then the model stage runs once over the warehouse.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from datetime import date
@@ -17,7 +18,7 @@ from rich.console import Console
 
 from pipelines.partitions import VEHICLE, partition_range_tags
 
-console = Console(stderr=False, highlight=False)
+console = Console(stderr=False, highlight=False, soft_wrap=True)
 
 
 @dataclass
@@ -30,8 +31,6 @@ class RunOutcome:
 
 def instance_for_run() -> dg.DagsterInstance:
     """The instance under DAGSTER_HOME when set (runs then show in the UI), else an ephemeral one."""
-    import os
-
     return dg.DagsterInstance.get() if os.environ.get("DAGSTER_HOME") else dg.DagsterInstance.ephemeral()
 
 
@@ -78,6 +77,7 @@ def run_pipeline(
     days = discover(landing, home, vehicles)
     if not days:
         raise FileNotFoundError(f"no vehicle folders under {landing} (expected LANDING/<vehicle_id>/)")
+    _check_within_partitions(days)
     instance.add_dynamic_partitions(VEHICLE, list(days))
 
     outcome = RunOutcome(success=True)
@@ -93,7 +93,10 @@ def run_pipeline(
         first, last = (start or vehicle_days[0]), (end or vehicle_days[-1])
         console.print(f"{vehicle_id}: {len(vehicle_days)} days with data, {first} to {last}")
         result = job.execute_in_process(
-            instance=instance, tags=partition_range_tags(vehicle_id, first, last), raise_on_error=False
+            instance=instance,
+            tags=partition_range_tags(vehicle_id, first, last),
+            run_config=_log_config(),
+            raise_on_error=False,
         )
         outcome.runs.append(result.run_id)
         outcome.vehicle_days += (last - first).days + 1
@@ -101,12 +104,33 @@ def run_pipeline(
         if not result.success:
             console.print(f"[red]{vehicle_id}: run {result.run_id} failed[/red]")
 
-    result = defs.resolve_job_def(MODELS_JOB).execute_in_process(instance=instance, raise_on_error=False)
+    result = defs.resolve_job_def(MODELS_JOB).execute_in_process(
+        instance=instance, run_config=_log_config(), raise_on_error=False
+    )
     outcome.runs.append(result.run_id)
     outcome.success &= result.success
     outcome.seconds = time.perf_counter() - started
     _print_summary(home, outcome)
     return outcome
+
+
+def _log_config() -> dict:
+    """Dagster's console log level for in-process runs: ``EV_ENERGY_LOG_LEVEL`` (default WARNING)."""
+    level = os.environ.get("EV_ENERGY_LOG_LEVEL", "WARNING").upper()
+    return {"loggers": {"console": {"config": {"log_level": level}}}}
+
+
+def _check_within_partitions(days: dict[str, list[date]]) -> None:
+    from pipelines.partitions import daily_partitions
+
+    first_allowed = daily_partitions.start.date()
+    early = {v: d[0] for v, d in days.items() if d and d[0] < first_allowed}
+    if early:
+        detail = ", ".join(f"{v} from {d}" for v, d in sorted(early.items()))
+        raise ValueError(
+            f"data starts before the first daily partition ({first_allowed}): {detail}; "
+            "set EV_ENERGY_START_DATE=YYYY-MM-DD (or unset it to start at the first day in the data)"
+        )
 
 
 def _print_summary(home: Path, outcome: RunOutcome) -> None:
