@@ -30,7 +30,7 @@ ROUTE_LEGS: dict[str, tuple[tuple[str, float], ...]] = {
     "commute_a": (("urban", 2.0), ("ring", 8.0), ("motorway", 9.0), ("urban", 2.5)),
     "commute_b": (("urban", 1.5), ("rural", 7.5), ("urban", 4.0)),
     "shop": (("urban", 3.4),),
-    "school": (("urban", 2.4),),
+    "school": (("urban", 3.1),),
     "city": (("urban", 1.5), ("ring", 4.0), ("urban", 6.5)),
     "rural": (("urban", 1.0), ("rural", 14.0)),
     "sport": (("urban", 1.2), ("rural", 5.0), ("urban", 1.5)),

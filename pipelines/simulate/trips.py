@@ -19,7 +19,7 @@ import numpy as np
 from pipelines.simulate.drivers import Driver
 
 MIN_PARK_S = 15 * 60  # the car is always parked (logger asleep) at least this long between trips
-P_DRIVE_WEEKDAY = 0.87
+P_DRIVE_WEEKDAY = 0.865
 P_DRIVE_WEEKEND = 0.66
 P_DRIVE_HOLIDAY_FACTOR = 0.45
 ERRANDS = ("shop", "school", "city", "sport", "rural")

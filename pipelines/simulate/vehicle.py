@@ -6,7 +6,8 @@ Road load is the paper's Eq. 1 in power form (leaf-physics.md):
 
 Traction (P_wheel >= 0): the motor supplies P_wheel / (η_driveline·η_motor).
 Braking (P_wheel < 0, classified by the sign of wheel power, not of acceleration): the motor takes
-the share η_rb = exp(-0.0411/|a_b|) of the braking power, fading to zero below 5-10 km/h; the battery
+the share η_blend·η_rb, η_rb = exp(-0.0411/|a_b|), of the braking power, fading to zero below
+7-12 km/h (η_blend about 0.9: the blended brakes leave part of every stop to friction); the battery
 receives that share times η_driveline·η_motor, capped by the pack's charge-power limit; the friction
 brakes take the rest. a_b is the braking demand expressed as a deceleration, |P_wheel|/(m·v), so that
 holding speed down a hill (a ≈ 0, quadrant IV) still regenerates like a gentle brake.
@@ -22,7 +23,7 @@ G = 9.81
 RHO_AIR = 1.2256  # kg/m³ (VT-CPEM)
 MOTOR_FRACTION = np.array([0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0])
 MOTOR_EFFICIENCY = np.array([0.84, 0.86, 0.88, 0.90, 0.91, 0.92, 0.94, 0.95, 0.95, 0.94, 0.93])
-REGEN_FADE_KMH = (5.0, 10.0)  # no regen below the first, full above the second
+REGEN_FADE_KMH = (7.0, 12.0)  # no regen below the first, full above the second
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class VehicleParams:
     soh_pct: float = 100.0
     r_pack_ohm: float = 0.095
     regen_max_kw: float = 42.0  # the paper's data peak near 40 kW
+    regen_blend: float = 0.92  # the 2011-12 blended brakes always leave part of a stop to friction
     discharge_max_kw: float = 90.0
     charger_kw: float = 3.3  # on-board charger (wall side)
     charge_target_pct: float = 100.0  # 80 = "long life" mode
@@ -124,7 +126,7 @@ def power_flow(
     # Braking: demand as an equivalent deceleration, share taken by the motor.
     brake_w = np.where(trac, 0.0, -pw)
     decel = brake_w / (p.mass_kg * np.maximum(v_mps, 0.1))
-    motor_brake_w = brake_w * regen_efficiency(decel) * regen_fade(v_mps)
+    motor_brake_w = brake_w * p.regen_blend * regen_efficiency(decel) * regen_fade(v_mps)
     shaft_r = motor_brake_w * p.eta_driveline
     elec_r = shaft_r * motor_efficiency(p, shaft_r)
     # The pack's charge-power limit caps what reaches the battery; the excess goes to friction.

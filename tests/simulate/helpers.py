@@ -1,0 +1,79 @@
+"""Small readers for the simulator's output, written independently of the simulator's encoders."""
+
+from __future__ import annotations
+
+import gzip
+import re
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+LINE = re.compile(rb"^\((\d{10})\.(\d{6})\) can0 ([0-9A-F]{3})#([0-9A-F]{16})$")
+BREAK_GAP_S = 600  # the documented trip rule (docs/simulator.md)
+
+
+def read_candump(path: Path) -> tuple[list[tuple[float, int, bytes]], list[bytes]]:
+    """(frames, unparseable lines) of one gzip candump -L file."""
+    raw = path.read_bytes()
+    text = gzip.decompress(raw) if raw else b""
+    frames, bad = [], []
+    for line in text.split(b"\n"):
+        if not line:
+            continue
+        m = LINE.match(line)
+        if m is None:
+            bad.append(line)
+            continue
+        frames.append((int(m[1]) + int(m[2]) / 1e6, int(m[3], 16), bytes.fromhex(m[4].decode())))
+    return frames, bad
+
+
+def nmea_ok(line: bytes) -> bool:
+    """Whether an NMEA sentence carries a correct XOR checksum."""
+    m = re.match(rb"^\$([^*]*)\*([0-9A-F]{2})\r?$", line)
+    if m is None:
+        return False
+    cs = 0
+    for b in m[1]:
+        cs ^= b
+    return cs == int(m[2], 16)
+
+
+def telemetry_1hz(folder: Path) -> pl.DataFrame:
+    """Per-second speed, current (+ = discharge), voltage, charge limit from all logs of a vehicle.
+
+    Decoded by hand from leaf-can.md (not with the simulator's code), first frame of each second.
+    """
+    rows: dict[int, dict[str, float]] = {}
+    for f in sorted(folder.glob("*.log.gz")):
+        frames, _ = read_candump(f)
+        for ts, cid, d in frames:
+            r = rows.setdefault(int(ts), {})
+            if cid == 0x1DB and "current_a" not in r:
+                raw = (d[0] << 3) | (d[1] >> 5)
+                raw = raw - 2048 if raw & 0x400 else raw
+                r["current_a"] = -0.5 * raw
+                r["voltage_v"] = 0.5 * ((d[2] << 2) | (d[3] >> 6))
+            elif cid == 0x284 and "speed_kmh" not in r:
+                r["speed_kmh"] = 0.01 * ((d[4] << 8) | d[5])
+            elif cid == 0x1DC and "charge_lim_kw" not in r:
+                r["charge_lim_kw"] = 0.25 * (((d[1] & 0x3F) << 4) | (d[2] >> 4))
+    df = pl.DataFrame([{"ts": k, **v} for k, v in sorted(rows.items())], infer_schema_length=None)
+    return df.with_columns(power_w=pl.col("voltage_v") * pl.col("current_a"))
+
+
+def detect_trips(tel: pl.DataFrame) -> list[tuple[int, int]]:
+    """The documented rule: break at gaps > 600 s and at charging; trip = first to last moving second."""
+    ts = tel["ts"].to_numpy()
+    v = tel["speed_kmh"].fill_null(0.0).to_numpy()
+    cur = tel["current_a"].fill_null(0.0).to_numpy()
+    charging = (v == 0) & (cur < 0)
+    brk = np.concatenate([[True], np.diff(ts) > BREAK_GAP_S]) | charging
+    seg = np.cumsum(brk)
+    out = []
+    for s in np.unique(seg):
+        idx = np.flatnonzero((seg == s) & (v > 0) & ~charging)
+        if idx.size:
+            out.append((int(ts[idx[0]]), int(ts[idx[-1]])))
+    return out
