@@ -93,12 +93,7 @@ class DayWriter:
         t = f.ts_us / 1e6
         if n < 100:
             return f
-        if rng.random() < cfg.bad_crc_file_prob:
-            cand = np.flatnonzero(np.isin(f.can_id, fr.CRC_IDS))
-            for i in np.sort(rng.choice(cand, int(rng.integers(1, 5)), replace=False)):
-                byte, bit = int(rng.integers(0, 8)), int(rng.integers(0, 8))
-                f.data[i, byte] ^= np.uint8(1 << bit)  # one flipped bit anywhere: the CRC no longer holds
-                self._fault("bad_crc", t[i], t[i], name, f"0x{int(f.can_id[i]):03X} byte {byte} bit {bit}")
+        bad = np.zeros(0, dtype=np.int64)  # frames given a bad CRC: never duplicated, so counts stay exact
         if rng.random() < cfg.stuck_counter_file_prob:
             idx = np.flatnonzero(f.can_id == 0x1DB)
             k = int(rng.integers(2, 9))
@@ -111,8 +106,17 @@ class DayWriter:
                 name,
                 f"{k} frames of 0x1DB frozen",
             )
+        if rng.random() < cfg.bad_crc_file_prob:
+            cand = np.flatnonzero(np.isin(f.can_id, fr.CRC_IDS))
+            bad = np.sort(rng.choice(cand, int(rng.integers(1, 5)), replace=False))
+            for i in bad:
+                byte, bit = int(rng.integers(0, 8)), int(rng.integers(0, 8))
+                f.data[i, byte] ^= np.uint8(1 << bit)  # one flipped bit anywhere: the CRC no longer holds
+                self._fault("bad_crc", t[i], t[i], name, f"0x{int(f.can_id[i]):03X} byte {byte} bit {bit}")
         if rng.random() < cfg.duplicate_file_prob:
-            dup = np.sort(rng.choice(n, int(rng.integers(1, 11)), replace=False))
+            dup = np.sort(
+                rng.choice(np.setdiff1d(np.arange(n), bad), int(rng.integers(1, 11)), replace=False)
+            )
             order = np.sort(np.concatenate([np.arange(n), dup]), kind="stable")
             for i in dup:
                 self._fault("duplicate_frame", t[i], t[i], name, f"0x{int(f.can_id[i]):03X} repeated")
