@@ -30,12 +30,13 @@ def _landing_copy(src: Path, dst: Path, days: list[date]) -> Path:
 
 
 def _corrupt_crc(log: Path) -> None:
-    """Flip the CRC byte of every 0x1DB frame: far more than the 5 % of bad frames the suite tolerates."""
+    """Flip the CRC byte of every other 0x1DB frame: about 7 % of the day's frames, over the 5 % allowed."""
     with gzip.open(log, "rt") as fh:
         lines = fh.read().splitlines()
     out = []
+    seen = 0
     for line in lines:
-        if " 1DB#" in line and len(line) >= 2:
+        if " 1DB#" in line and (seen := seen + 1) % 2 == 0:
             last = int(line[-2:], 16) ^ 0xFF
             line = f"{line[:-2]}{last:02X}"
         out.append(line)

@@ -53,13 +53,21 @@ def judge_partitions(
     reports: Mapping[tuple[str, date], Mapping],
     run_id: str | None = None,
 ) -> TelemetryVerdict:
-    """Validate every non-empty partition in one pass; failing ones become quarantine entries."""
+    """Validate every non-empty partition in one pass; failing ones become quarantine entries.
+
+    A partition whose raw frames all fell away (read, but not one usable second left) is quarantined
+    too: GX sees no rows there, yet the day's data is bad, not absent.
+    """
     non_empty = {k: t for k, t in tables.items() if t.num_rows > 0}
+    emptied = [
+        QuarantineEntry(v, d, "no usable seconds", _emptied_report(reports.get((v, d), {})), run_id)
+        for (v, d), t in tables.items()
+        if t.num_rows == 0 and int(reports.get((v, d), {}).get("frames_read") or 0) > 0
+    ]
     if not non_empty:
-        empty = ValidationOutcome(SUITE, 0, [], {}, [])
-        return TelemetryVerdict(empty, [], [])
+        return TelemetryVerdict(ValidationOutcome(SUITE, 0, [], {}, []), emptied, [])
     outcome = validate_frame(validation_frame(non_empty, reports), SUITE, partition_column=PARTITION)
-    quarantined, passed = [], []
+    quarantined, passed = list(emptied), []
     for vehicle_id, day in non_empty:
         key = f"{vehicle_id}|{day.isoformat()}"
         if key in outcome.partition_failures:
@@ -69,3 +77,8 @@ def judge_partitions(
         else:
             passed.append((vehicle_id, day))
     return TelemetryVerdict(outcome, quarantined, passed)
+
+
+def _emptied_report(report: Mapping[str, Any]) -> str:
+    dropped = {k: v for k, v in (report.get("frames_dropped") or {}).items() if v}
+    return f"{report.get('frames_read', 0)} frames read, none left a usable second; dropped: {dropped}"
