@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 from datetime import date
@@ -67,6 +68,20 @@ def _overlaps(e: FileEntry, lo: int, hi: int) -> bool:
     return e.start_us is not None and e.end_us is not None and e.start_us < hi and e.end_us >= lo
 
 
+_NAME_DATE = re.compile(r"(\d{4})-?(\d{2})-?(\d{2})")
+
+
+def _refused(e: FileEntry, day: date) -> IngestIssue:
+    """An unreadable file is an error of the day its name dates, and only a warning elsewhere.
+
+    Its content gives no time span, so the name is the only clue to the day it was meant for: one empty
+    upload must quarantine that day, not every day of the vehicle.
+    """
+    named = {m.groups() for m in _NAME_DATE.finditer(e.name)}
+    mine = (f"{day:%Y}", f"{day:%m}", f"{day:%d}") in named
+    return IngestIssue(e.name, None, "error" if mine else "warning", f"refused: {e.note}")
+
+
 def build_telemetry_day(
     vehicle_dir: Path, config: VehicleConfig, day: date, index_path: Path | None = None
 ) -> IngestResult:
@@ -79,7 +94,7 @@ def build_telemetry_day(
         entries = build_index(vehicle_dir, config, index_path)
         for e in entries:
             if e.format is None:
-                acc.issues.append(IngestIssue(e.name, None, "error", f"refused: {e.note}"))
+                acc.issues.append(_refused(e, day))
         usable = [
             e
             for e in entries
