@@ -72,9 +72,12 @@ def telemetry_1hz(
     verdict = judge_partitions(tables, reports, run_id=context.run_id)
     for (vehicle_id, day), table in tables.items():
         write_partition(lake.root, vehicle_id, day, table, reports[(vehicle_id, day)])
+    # An ingest error quarantines a day only when it left the day without data: an unreadable file
+    # beside good ones is named in the log, but must not hold back the day the good files make.
     entries = verdict.quarantined + [
         quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), context.run_id)
         for (v, d), msgs in ingest_errors.items()
+        if tables[(v, d)].num_rows == 0
     ]
     quarantine.update(lake.root, validated=tables.keys(), entries=entries)
 

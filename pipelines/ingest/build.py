@@ -72,14 +72,15 @@ _NAME_DATE = re.compile(r"(\d{4})-?(\d{2})-?(\d{2})")
 
 
 def _refused(e: FileEntry, day: date) -> IngestIssue:
-    """An unreadable file is an error of the day its name dates, and only a warning elsewhere.
+    """An unreadable file is an error of the day its name dates (or of every day, when its name has no
+    date), and only a warning on the other days.
 
     Its content gives no time span, so the name is the only clue to the day it was meant for: one empty
-    upload must quarantine that day, not every day of the vehicle.
+    upload dated 2014-02-01 is that day's problem, not the problem of every day of the vehicle.
     """
     named = {m.groups() for m in _NAME_DATE.finditer(e.name)}
-    mine = (f"{day:%Y}", f"{day:%m}", f"{day:%d}") in named
-    return IngestIssue(e.name, None, "error" if mine else "warning", f"refused: {e.note}")
+    elsewhere = bool(named) and (f"{day:%Y}", f"{day:%m}", f"{day:%d}") not in named
+    return IngestIssue(e.name, None, "warning" if elsewhere else "error", f"refused: {e.note}")
 
 
 def build_telemetry_day(
