@@ -59,7 +59,7 @@ def update(
     never forgets another day's quarantine.
     """
     touched = {(v, d) for v, d in validated}
-    entries = list(entries)
+    entries = _merged(entries)
     touched |= {(e.vehicle_id, e.date) for e in entries}
     old = load(lake_root, asset).to_pylist()
     kept = [row for row in old if (row["vehicle_id"], row["date"]) not in touched]
@@ -80,3 +80,17 @@ def update(
     with atomic_path(quarantine_path(lake_root, asset)) as tmp:
         pq.write_table(table, tmp)
     return table
+
+
+def _merged(entries: Iterable[QuarantineEntry]) -> list[QuarantineEntry]:
+    """One entry per vehicle-day: a day can fail for several reasons at once."""
+    by_key: dict[tuple[str, date], QuarantineEntry] = {}
+    for e in entries:
+        key = (e.vehicle_id, e.date)
+        if key in by_key:
+            old = by_key[key]
+            e = QuarantineEntry(
+                e.vehicle_id, e.date, f"{old.reason}; {e.reason}", f"{old.report}\n{e.report}", e.run_id
+            )
+        by_key[key] = e
+    return list(by_key.values())
