@@ -81,3 +81,48 @@ def test_daily_schedule_skips_without_vehicles() -> None:
         )
         result = schedule.evaluate_tick(context)
     assert not result.run_requests and result.skip_message
+
+
+def _evaluate_sensor(instance: dg.DagsterInstance, landing: Path, home: Path, cursor: str | None):
+    from pipelines.definitions import defs
+    from pipelines.resources import build_resources
+
+    sensor = defs.get_sensor_def("landing_files")
+    context = dg.build_sensor_context(
+        instance=instance, cursor=cursor, resources=build_resources(landing, home)
+    )
+    return sensor.evaluate_tick(context)
+
+
+def test_landing_sensor_registers_the_vehicle_and_requests_each_new_day_once(
+    sim_week: tuple[Path, Path], tmp_path: Path
+) -> None:
+    import shutil
+
+    source, _ = sim_week
+    landing = tmp_path / "landing"
+    (landing / "leaf01").mkdir(parents=True)
+    early = sorted(p for p in (source / "leaf01").iterdir() if "2013-01-1" not in p.name)
+    for path in early:  # every day but the 10th-13th, and vehicle.toml
+        shutil.copy2(path, landing / "leaf01" / path.name)
+    home = tmp_path / "home"
+
+    with dg.instance_for_test() as instance:
+        first = _evaluate_sensor(instance, landing, home, None)
+        [add] = first.dynamic_partitions_requests
+        assert list(add.partition_keys) == ["leaf01"]
+        [run] = first.run_requests
+        assert run.tags[RANGE_START] == "2013-01-07|leaf01"
+        assert run.tags[RANGE_END] == "2013-01-09|leaf01"
+        instance.add_dynamic_partitions(VEHICLE, ["leaf01"])
+
+        second = _evaluate_sensor(instance, landing, home, first.cursor)
+        assert not second.run_requests and not second.dynamic_partitions_requests
+
+        for path in (source / "leaf01").iterdir():
+            if "2013-01-11" in path.name:
+                shutil.copy2(path, landing / "leaf01" / path.name)
+        third = _evaluate_sensor(instance, landing, home, second.cursor)
+        [new] = third.run_requests
+        assert (new.tags[RANGE_START], new.tags[RANGE_END]) == ("2013-01-11|leaf01", "2013-01-11|leaf01")
+        assert _evaluate_sensor(instance, landing, home, third.cursor).run_requests == []
