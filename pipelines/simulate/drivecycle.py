@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import lfilter
 
 from pipelines.simulate.drivers import Driver
 from pipelines.simulate.routes import DS_M, KIND_CODE, Route
@@ -132,6 +133,20 @@ def to_time(v: np.ndarray, dwell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v_s, s_t
 
 
+def _traffic_jitter(rng: np.random.Generator, v: np.ndarray) -> np.ndarray:
+    """Second-to-second speed wander of real traffic (AR(1), a few % of speed); stops stay stops.
+
+    Without it the closed-form profile cruises at exactly constant speed, and the 1 Hz acceleration
+    distribution is far more peaked at zero than real data (see realism.py).
+    """
+    phi = 0.85
+    w = rng.normal(0.0, 0.035 * np.sqrt(1 - phi**2), v.size + 50)
+    n = lfilter([1.0], [1.0, -phi], w)[50:]
+    out = v * (1.0 + n)
+    out[v == 0.0] = 0.0
+    return np.maximum(out, 0.0)
+
+
 def drive(
     route: Route,
     driver: Driver,
@@ -146,4 +161,5 @@ def drive(
     d = driver.decel_mps2 * rng.uniform(0.85, 1.1)
     v = profile(vt, a, d)
     v_t, s_t = to_time(v, dwell)
+    v_t = _traffic_jitter(rng, v_t)
     return DriveCycle(v_mps=v_t, s_m=s_t, congested=congested, n_car_on_stops=len(car_on_stops_s))

@@ -97,7 +97,11 @@ class DayWriter:
         if rng.random() < cfg.stuck_counter_file_prob:
             idx = np.flatnonzero(f.can_id == 0x1DB)
             k = int(rng.integers(2, 9))
-            a = int(rng.integers(0, max(idx.size - k, 1)))
+            sec = f.ts_us[idx] // 1_000_000
+            for _ in range(50):  # inside a stretch without a lapse, so it freezes k consecutive seconds
+                a = int(rng.integers(0, max(idx.size - k, 1)))
+                if a + k <= idx.size and sec[a + k - 1] - sec[a] == k - 1:
+                    break
             f.data[idx[a + 1 : a + k]] = f.data[idx[a]]  # frozen payload: same values, same counter
             self._fault(
                 "stuck_counter",

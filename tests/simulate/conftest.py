@@ -25,7 +25,7 @@ def clean_sim(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, obj
 
 @pytest.fixture(scope="session")
 def faulty_sim(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, object]:
-    """Ten winter days with every fault made frequent."""
+    """Two winter weeks with every fault made frequent."""
     root = tmp_path_factory.mktemp("faulty")
     cfg = FaultConfig(
         severe_trip_prob=0.2,
@@ -40,4 +40,4 @@ def faulty_sim(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, ob
         empty_file_prob=1.0,
         gps_loss_prob=0.5,
     )
-    return _run(root, start=date(2013, 12, 2), end=date(2013, 12, 11), seed=3, faults=cfg)
+    return _run(root, start=date(2013, 12, 2), end=date(2013, 12, 15), seed=3, faults=cfg)

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from pipelines.can.crc import crc8
+
 LINE = re.compile(rb"^\((\d{10})\.(\d{6})\) can0 ([0-9A-F]{3})#([0-9A-F]{16})$")
 BREAK_GAP_S = 600  # the documented trip rule (docs/simulator.md)
 
@@ -43,12 +45,20 @@ def nmea_ok(line: bytes) -> bool:
 def telemetry_1hz(folder: Path) -> pl.DataFrame:
     """Per-second speed, current (+ = discharge), voltage, charge limit from all logs of a vehicle.
 
-    Decoded by hand from leaf-can.md (not with the simulator's code), first frame of each second.
+    Decoded by hand from leaf-can.md (not with the simulator's code), first frame of each second;
+    frames with a bad CRC and 0x1DB frames with a stuck counter are dropped, as a pipeline would.
     """
     rows: dict[int, dict[str, float]] = {}
+    counter = None
     for f in sorted(folder.glob("*.log.gz")):
         frames, _ = read_candump(f)
         for ts, cid, d in frames:
+            if cid in (0x1DB, 0x1DC, 0x55B) and crc8(d[:7]) != d[7]:
+                continue  # corrupt frame
+            if cid == 0x1DB:
+                stuck, counter = (d[6] & 3) == counter, d[6] & 3
+                if stuck:
+                    continue  # frozen data: the counter must change from frame to frame
             r = rows.setdefault(int(ts), {})
             if cid == 0x1DB and "current_a" not in r:
                 raw = (d[0] << 3) | (d[1] >> 5)
