@@ -71,16 +71,16 @@ def _overlaps(e: FileEntry, lo: int, hi: int) -> bool:
 _NAME_DATE = re.compile(r"(\d{4})-?(\d{2})-?(\d{2})")
 
 
-def _refused(e: FileEntry, day: date) -> IngestIssue:
+def _refused(e: FileEntry, day: date) -> IngestIssue | None:
     """An unreadable file is an error of the day its name dates (or of every day, when its name has no
-    date), and only a warning on the other days.
+    date), and no concern of the other days.
 
     Its content gives no time span, so the name is the only clue to the day it was meant for: one empty
     upload dated 2014-02-01 is that day's problem, not the problem of every day of the vehicle.
     """
     named = {m.groups() for m in _NAME_DATE.finditer(e.name)}
     elsewhere = bool(named) and (f"{day:%Y}", f"{day:%m}", f"{day:%d}") not in named
-    return IngestIssue(e.name, None, "warning" if elsewhere else "error", f"refused: {e.note}")
+    return None if elsewhere else IngestIssue(e.name, None, "error", f"refused: {e.note}")
 
 
 def build_telemetry_day(
@@ -94,8 +94,8 @@ def build_telemetry_day(
     try:
         entries = build_index(vehicle_dir, config, index_path)
         for e in entries:
-            if e.format is None:
-                acc.issues.append(_refused(e, day))
+            if e.format is None and (issue := _refused(e, day)) is not None:
+                acc.issues.append(issue)
         usable = [
             e
             for e in entries
