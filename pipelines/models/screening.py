@@ -5,7 +5,9 @@ candidate is excluded only when its own data gives a reason (long time lapses, G
 jumps, speed spikes, dropped frames, energy that does not integrate) or when an analyst's recorded
 decision says so; an analyst's ``keep`` overrides the evidence. Then the model is refitted on the rest,
 until no new trip is excluded. Flagged is not excluded: a mountain drive or a heavily loaded car has a
-large residual but clean data and stays. Every candidate goes to the ``screening`` table with its evidence,
+large residual but clean data and stays. One defect excludes a trip even unflagged: a time lapse of a
+minute or more (``severe_lapse_s``), because energy and distance then go missing together and the residual
+cannot show it (beyond the paper; the simulator's rejected trips look like that). Every candidate goes to the ``screening`` table with its evidence,
 the decision and the reason.
 """
 
@@ -33,9 +35,16 @@ class ScreeningRules:
 
     resid_threshold: float = 2.0
     cooks_threshold: float = 1.0
-    max_longest_lapse_s: float = 10.0  # one lapse longer than this can hide real energy flow
+    max_longest_lapse_s: float = 30.0  # one lapse longer than this can hide real energy flow
+    # A lapse this long makes the trip's energy unreliable whatever its residual: energy and distance
+    # go missing together, so the residual rule cannot see it. Excluded without being a candidate
+    # (beyond the paper; None = off).
+    severe_lapse_s: float | None = 60.0
     max_lapse_count: int = 20
     max_gps_loss_s: float = 60.0
+    # GPS defects (loss, jumps, spikes) corrupt the regressors only where speed and distance come from
+    # GPS; with CAN speed they are evidence only for trips whose speed_source is "gps".
+    gps_evidence_only_for_gps_speed: bool = True
     max_position_jumps: int = 0
     max_speed_spikes: int = 0
     max_dropped_frames_per_s: float = 5.0  # of ~760 EV-CAN frames/s on a Leaf
@@ -53,7 +62,8 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
     """Data-quality evidence per trip, from the quality columns of ``trips``.
 
     Returns a frame indexed by ``trip_id`` with ``evidence`` (comma-separated reason codes, "" if none),
-    ``evidence_json`` (the values looked at) and ``unreliable`` (any reason found). Missing columns are
+    ``evidence_json`` (the values looked at), ``unreliable`` (any reason found) and ``severe`` (a defect
+    that excludes the trip even when the fit does not flag it: a lapse of ``severe_lapse_s`` or more). Missing columns are
     treated as no evidence: a source that cannot see a defect gives no reason to exclude for it.
     """
 
@@ -64,12 +74,15 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
 
     duration_s = (col("duration_h") * 3600.0).clip(lower=1.0)
     energy = col("energy_kwh", np.nan)
+    gps_speed = pd.Series(True, index=trips.index)
+    if rules.gps_evidence_only_for_gps_speed and "speed_source" in trips:
+        gps_speed = trips["speed_source"].astype("string").fillna("gps").ne("can").astype(bool)
     reasons: dict[str, pd.Series] = {
         "time_lapse": (col("longest_lapse_s") > rules.max_longest_lapse_s)
         | (col("lapse_count") > rules.max_lapse_count),
-        "gps_loss": col("gps_loss_s") > rules.max_gps_loss_s,
-        "position_jump": col("position_jumps") > rules.max_position_jumps,
-        "speed_spike": col("speed_spikes") > rules.max_speed_spikes,
+        "gps_loss": (col("gps_loss_s") > rules.max_gps_loss_s) & gps_speed,
+        "position_jump": (col("position_jumps") > rules.max_position_jumps) & gps_speed,
+        "speed_spike": (col("speed_spikes") > rules.max_speed_spikes) & gps_speed,
         "dropped_frames": col("dropped_frames") / duration_s > rules.max_dropped_frames_per_s,
         "energy_not_finite": ~np.isfinite(energy),
     }
@@ -106,11 +119,15 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
         json.dumps({k: (None if pd.isna(v) else v) for k, v in row.items()})
         for row in values.to_dict("records")
     ]
+    severe = pd.Series(False, index=trips.index)
+    if rules.severe_lapse_s is not None:
+        severe = (col("longest_lapse_s") >= rules.severe_lapse_s).fillna(False)
     out = pd.DataFrame(
         {
             "evidence": evidence.to_numpy(),
             "evidence_json": ev_json,
             "unreliable": flags.any(axis=1).to_numpy(),
+            "severe": severe.to_numpy(bool),
         },
         index=trips["trip_id"].to_numpy(),
     )
@@ -216,6 +233,26 @@ def screen_and_fit(
     analyst = analyst[analyst.index.isin(trips_here)]
     excluded = set(analyst.index[analyst["action"] == "exclude"])
     records: list[dict] = []
+    kept_by_analyst = set(analyst.index[analyst["action"] == "keep"])
+    severe = evidence.index[evidence["severe"].astype(bool)] if "severe" in evidence else []
+    for trip_id in sorted(set(severe) & set(trips_here) - excluded - kept_by_analyst):
+        ev = evidence.loc[trip_id]
+        excluded.add(trip_id)
+        records.append(
+            {
+                "trip_id": trip_id,
+                "iteration": 0,
+                "candidate": False,
+                "rule": "severe_evidence",
+                "std_resid": np.nan,
+                "cooks_d": np.nan,
+                "evidence": ev["evidence"],
+                "evidence_json": ev["evidence_json"],
+                "decision": "exclude",
+                "decided_by": "rule",
+                "reason": f"unreliable data, excluded without a residual test: {ev['evidence']}",
+            }
+        )
     candidates_ever: set[str] = set()
     fit = None
     for iteration in range(1, rules.max_iterations + 1):

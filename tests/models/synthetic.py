@@ -180,7 +180,7 @@ def make_synthetic(
         regen_kwh=regen,
         soc_start_pct=90.0,
         soc_end_pct=90.0 - soc_energy / 21.0 * 100 + rng.normal(0, 0.3, n),
-        speed_source="can",
+        speed_source="gps",  # as in the paper: speed and distance from GPS positions
         lapse_count=0,
         longest_lapse_s=0.0,
         gps_loss_s=0,
