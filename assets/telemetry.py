@@ -51,13 +51,15 @@ def telemetry_1hz(
     Bad input never fails the run: it is named (file, line) in the logs and in the quarantine.
     """
     from pipelines.ingest import build_telemetry_day, read_vehicle_config, write_partition
+    from pipelines.ingest.discover import build_index
 
     tables, reports, ingest_errors, warnings = {}, {}, {}, []
     for vehicle_id, days in days_by_vehicle(context.partition_keys).items():
         vehicle_dir = landing.vehicle_dir(vehicle_id)
         config = read_vehicle_config(vehicle_dir)
+        entries = build_index(vehicle_dir, config, _index_path(lake, vehicle_id))
         for day in days:
-            result = build_telemetry_day(vehicle_dir, config, day, index_path=_index_path(lake, vehicle_id))
+            result = build_telemetry_day(vehicle_dir, config, day, entries=entries)
             tables[(vehicle_id, day)] = result.table
             reports[(vehicle_id, day)] = result.report
             for issue in result.issues:

@@ -84,15 +84,24 @@ def _refused(e: FileEntry, day: date) -> IngestIssue | None:
 
 
 def build_telemetry_day(
-    vehicle_dir: Path, config: VehicleConfig, day: date, index_path: Path | None = None
+    vehicle_dir: Path,
+    config: VehicleConfig,
+    day: date,
+    index_path: Path | None = None,
+    entries: list[FileEntry] | None = None,
 ) -> IngestResult:
-    """The ``telemetry_1hz`` rows of local day ``day``; never raises on bad input."""
+    """The ``telemetry_1hz`` rows of local day ``day``; never raises on bad input.
+
+    ``entries``: the folder's file index, when the caller builds many days at once (a backfill
+    indexes the folder once, not once per day).
+    """
     vehicle_dir = Path(vehicle_dir)
     acc = _Acc()
     lo, hi = day_bounds_us(day, config.tz)
     source: str | None = None
     try:
-        entries = build_index(vehicle_dir, config, index_path)
+        if entries is None:
+            entries = build_index(vehicle_dir, config, index_path)
         for e in entries:
             if e.format is None and (issue := _refused(e, day)) is not None:
                 acc.issues.append(issue)
@@ -102,8 +111,9 @@ def build_telemetry_day(
             if e.format is not None
             and (config.format is None or e.format in (config.format, "nmea", "tum_overview"))
         ]
+        usable_names = {e.name for e in usable}
         for e in entries:
-            if e.format is not None and e not in usable:
+            if e.format is not None and e.name not in usable_names:
                 acc.issues.append(
                     IngestIssue(
                         e.name,

@@ -155,6 +155,7 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
         except (OSError, ValueError):
             cache = {}
     entries: list[FileEntry] = []
+    changed = False
     for p in list_files(vehicle_dir):
         name = p.relative_to(vehicle_dir).as_posix()
         st = p.stat()
@@ -162,6 +163,7 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
         if c and c.get("size") == st.st_size and c.get("mtime_ns") == st.st_mtime_ns:
             entries.append(FileEntry(**c))
             continue
+        changed = True
         fmt, note = sniff(p)
         e = FileEntry(name, st.st_size, st.st_mtime_ns, fmt, note=note)
         if fmt in DATA_FORMATS or fmt == "nmea":
@@ -170,7 +172,8 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
             except Exception as exc:  # a broken file is reported at build time, not here
                 e.note = f"time span unreadable: {exc}"
         entries.append(e)
-    if index_path is not None:
+    # Rewrite the index only when it changed: a backfill reads it hundreds of times.
+    if index_path is not None and (changed or len(cache) != len(entries)):
         _write_json(
             Path(index_path), {"version": INDEX_VERSION, "files": {e.name: asdict(e) for e in entries}}
         )
