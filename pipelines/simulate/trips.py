@@ -19,8 +19,8 @@ import numpy as np
 from pipelines.simulate.drivers import Driver
 
 MIN_PARK_S = 15 * 60  # the car is always parked (logger asleep) at least this long between trips
-P_DRIVE_WEEKDAY = 0.89
-P_DRIVE_WEEKEND = 0.69
+P_DRIVE_WEEKDAY = 0.875
+P_DRIVE_WEEKEND = 0.67
 P_DRIVE_HOLIDAY_FACTOR = 0.45
 ERRANDS = ("shop", "school", "city", "sport", "rural")
 ERRAND_P = (0.32, 0.16, 0.18, 0.17, 0.17)

@@ -48,7 +48,7 @@ class VehicleParams:
     soh_pct: float = 100.0
     r_pack_ohm: float = 0.095
     regen_max_kw: float = 42.0  # the paper's data peak near 40 kW
-    regen_blend: float = 0.92  # the 2011-12 blended brakes always leave part of a stop to friction
+    regen_blend: float = 0.88  # the 2011-12 blended brakes always leave part of a stop to friction
     discharge_max_kw: float = 90.0
     charger_kw: float = 3.3  # on-board charger (wall side)
     charge_target_pct: float = 100.0  # 80 = "long life" mode
