@@ -19,6 +19,7 @@ def fit_row(fit: FitResult, key: dict[str, Any]) -> dict[str, Any]:
     """One ``fits`` row: everything prediction needs, as JSON, plus diagnostics and the fit's status."""
     estimable = fit.status != "not_estimable"
     terms = fit.terms if estimable else []
+    n = len(terms)  # an unestimated fit publishes empty parameter sets, not NaN-filled ones
     return {
         **key,
         "status": fit.status,
@@ -33,18 +34,18 @@ def fit_row(fit: FitResult, key: dict[str, Any]) -> dict[str, Any]:
         "within_trip_rho": _num(fit.within_trip_rho),
         "trip_var_json": None if fit.trip_var is None else json.dumps(fit.trip_var),
         "cov_type": fit.cov_pred_type,
-        "params_json": json.dumps({t: float(b) for t, b in zip(terms, fit.params, strict=True)}),
+        "params_json": json.dumps({t: float(b) for t, b in zip(terms, fit.params[:n], strict=True)}),
         "cov_json": json.dumps(
             {"terms": terms, "matrix": np.asarray(fit.cov_pred).tolist() if estimable else []}
         ),
         "cov_classical_json": json.dumps(
             {"terms": terms, "matrix": np.asarray(fit.cov).tolist() if estimable else []}
         ),
-        "se_json": json.dumps(dict(zip(terms, map(float, fit.se), strict=True))),
-        "se_hc3_json": json.dumps(dict(zip(terms, map(float, fit.se_hc3), strict=True))),
+        "se_json": json.dumps(dict(zip(terms, map(float, fit.se[:n]), strict=True))),
+        "se_hc3_json": json.dumps(dict(zip(terms, map(float, fit.se_hc3[:n]), strict=True))),
         "se_cluster_json": None
         if fit.se_cluster is None
-        else json.dumps(dict(zip(terms, map(float, fit.se_cluster), strict=True))),
+        else json.dumps(dict(zip(terms, map(float, fit.se_cluster[:n]), strict=True))),
         "vif_json": json.dumps(fit.vif),
         "input_ranges_json": json.dumps(fit.input_ranges),
         "dropped_terms": ",".join(fit.dropped_terms),

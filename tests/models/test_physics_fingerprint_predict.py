@@ -154,3 +154,23 @@ def test_trip_model_interval_coverage_matches_nominal():
         assert lo <= inside <= min(1.0, level + 0.05), (level, inside)
     assert p["rel_error"].abs().median() < 0.1
     assert key_mask(p, "trip_id", p["trip_id"].iloc[0]).sum() == 1
+
+
+def test_not_estimable_fit_publishes_empty_parameters(synth):
+    tiny = synth.trips.head(6)
+    out = fit_all(
+        tiny,
+        None,
+        None,
+        run_id="r",
+        code_version="t",
+        kfolds=0,
+        models=("macro",),
+        vehicles=False,
+        years=[int(tiny["year"].iloc[0])],
+    )
+    f = out.fits
+    assert (f["status"] == "not_estimable").any()
+    row = f[f["status"] == "not_estimable"].iloc[0]
+    assert (row["params_json"] == "{}" and row["adj_r2"] is None) or pd.isna(row["adj_r2"])
+    assert out.coefficients.loc[out.coefficients["status"] == "not_estimable", "b"].isna().all()
