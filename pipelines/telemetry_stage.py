@@ -1,0 +1,97 @@
+"""The telemetry stage: build, validate, store and quarantine many vehicle-days in bounded batches.
+
+A backfill hands the asset hundreds of partitions at once. They are processed in batches (one GX
+pass per batch, then written), so memory stays bounded by a batch, not by the whole history.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+from pipelines.quality import quarantine
+from pipelines.quality.gx import ExpectationFailure
+from pipelines.quality.telemetry import judge_partitions
+
+BATCH_DAYS = 31
+
+
+@dataclass
+class TelemetryStageResult:
+    partitions: int = 0
+    with_data: int = 0
+    rows: int = 0
+    passed: list[tuple[str, date]] = field(default_factory=list)
+    quarantined: dict[str, str] = field(default_factory=dict)  # "vehicle|date" -> reason
+    failures: dict[str, list[ExpectationFailure]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def any_passed(self) -> bool:
+        """False only when there was data and none of it passed: the blocking check's verdict."""
+        return bool(self.passed) or self.with_data == 0
+
+
+def _batches(days: list[date], size: int) -> Iterable[list[date]]:
+    for i in range(0, len(days), size):
+        yield days[i : i + size]
+
+
+def ingest_vehicle_days(
+    landing_dir: Path,
+    lake_root: Path,
+    index_dir: Path,
+    days_by_vehicle: dict[str, list[date]],
+    run_id: str | None,
+    log: logging.Logger | Any,
+    batch_days: int = BATCH_DAYS,
+) -> TelemetryStageResult:
+    """Build every vehicle-day, validate each batch in one GX pass, write it, update the quarantine."""
+    from pipelines.ingest import build_telemetry_day, read_vehicle_config, write_partition
+    from pipelines.ingest.discover import build_index
+
+    result = TelemetryStageResult()
+    for vehicle_id, days in days_by_vehicle.items():
+        vehicle_dir = landing_dir / vehicle_id
+        config = read_vehicle_config(vehicle_dir)
+        entries = build_index(vehicle_dir, config, index_dir / f"{vehicle_id}.json")
+        for batch in _batches(days, batch_days):
+            tables, reports, errors = {}, {}, {}
+            for day in batch:
+                built = build_telemetry_day(vehicle_dir, config, day, entries=entries)
+                tables[(vehicle_id, day)] = built.table
+                reports[(vehicle_id, day)] = built.report
+                for issue in built.issues:
+                    text = f"{vehicle_id} {day}: {issue}"
+                    if issue.severity == "error":
+                        errors.setdefault((vehicle_id, day), []).append(str(issue))
+                        log.error(text)
+                    else:
+                        result.warnings.append(text)
+                        log.warning(text)
+            verdict = judge_partitions(tables, reports, run_id=run_id)
+            for (v, d), table in tables.items():
+                write_partition(lake_root, v, d, table, reports[(v, d)])
+            # An ingest error quarantines a day only when it left the day without data: an unreadable
+            # file beside good ones is named in the log, but must not hold back what the good files make.
+            entries_q = verdict.quarantined + [
+                quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
+                for (v, d), msgs in errors.items()
+                if tables[(v, d)].num_rows == 0
+            ]
+            quarantine.update(lake_root, validated=tables.keys(), entries=entries_q)
+            result.partitions += len(tables)
+            result.with_data += sum(t.num_rows > 0 for t in tables.values())
+            result.rows += sum(t.num_rows for t in tables.values())
+            result.passed += verdict.passed
+            result.failures.update(verdict.outcome.partition_failures)
+            for e in entries_q:
+                key = f"{e.vehicle_id}|{e.date}"
+                result.quarantined[key] = (
+                    f"{result.quarantined[key]}; {e.reason}" if key in result.quarantined else e.reason
+                )
+    return result
