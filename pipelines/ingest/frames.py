@@ -36,8 +36,8 @@ class Frames:
             np.zeros(0, np.int16),
         )
 
-    def take(self, idx: np.ndarray) -> Frames:
-        """Subset by index or boolean mask."""
+    def take(self, idx: np.ndarray | slice) -> Frames:
+        """Subset by index, boolean mask or slice (a slice gives views, no copies)."""
         return Frames(
             self.ts_us[idx],
             self.can_id[idx],
