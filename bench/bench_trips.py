@@ -133,6 +133,48 @@ def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
     }
 
 
+def accuracy(home: Path, truth: Path) -> dict:
+    """Detected trips of the published warehouse against the simulator's truth."""
+    con = duckdb.connect(str(Warehouse(home).published_path), read_only=True)
+    try:
+        con.execute(
+            "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}
+        )
+        con.execute(
+            "CREATE TEMP TABLE pairs AS SELECT t.trip_id AS true_id, w.trip_id AS found_id, t.label,"
+            " w.distance_km / t.distance_km - 1 AS km_err, w.energy_kwh / t.energy_kwh - 1 AS kwh_err"
+            " FROM truth AS t JOIN trips AS w"
+            " ON w.vehicle_id = t.vehicle_id AND w.start_ts <= t.end_ts AND w.end_ts >= t.start_ts"
+        )
+        row = con.execute(
+            """
+            SELECT
+                (SELECT count(*) FROM truth),
+                (SELECT count(*) FROM trips),
+                (SELECT count(*) FROM pairs
+                 WHERE true_id IN (SELECT true_id FROM pairs GROUP BY 1 HAVING count(*) = 1)
+                   AND found_id IN (SELECT found_id FROM pairs GROUP BY 1 HAVING count(*) = 1)),
+                (SELECT count(*) FROM pairs WHERE label = 'clean'),
+                (SELECT count(*) FILTER (WHERE abs(km_err) <= 0.01 AND abs(kwh_err) <= 0.01) FROM pairs
+                 WHERE label = 'clean'),
+                (SELECT max(abs(kwh_err)) FROM pairs WHERE label = 'clean'),
+                (SELECT max(abs(km_err)) FROM pairs WHERE label = 'clean')
+            """
+        ).fetchone()
+    finally:
+        con.close()
+    n_true, n_found, one_to_one, n_clean, clean_ok, max_kwh, max_km = row
+    return {
+        "true_trips": n_true,
+        "found_trips": n_found,
+        "one_to_one_pct": round(100 * one_to_one / n_true, 2),
+        "clean_trips": n_clean,
+        "clean_within_1pct_pct": round(100 * clean_ok / max(n_clean, 1), 2),
+        "clean_max_abs_energy_err_pct": round(100 * (max_kwh or 0), 3),
+        "clean_max_abs_distance_err_pct": round(100 * (max_km or 0), 3),
+    }
+
+
 def bench_daily(home: Path, lake: Path, vehicle_id: str) -> dict:
     shutil.rmtree(home / ".build", ignore_errors=True)
     wh = Warehouse(home)
@@ -161,6 +203,8 @@ def main() -> None:
     vid = _vehicles(one_lake)[0]
     summary["one_vehicle"] = bench_range(base / "one", one_lake, [vid])
     print("one vehicle, two years, one pass:", summary["one_vehicle"], flush=True)
+    summary["accuracy_vs_truth"] = accuracy(base / "one", base / "one" / "truth")
+    print("accuracy vs truth:", summary["accuracy_vs_truth"], flush=True)
     if args.daily:
         summary["one_vehicle_daily"] = bench_daily(base / "one", one_lake, vid)
         print("one vehicle, day by day:", summary["one_vehicle_daily"], flush=True)
