@@ -85,6 +85,9 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
         "speed_spike": (col("speed_spikes") > rules.max_speed_spikes) & gps_speed,
         "dropped_frames": col("dropped_frames") / duration_s > rules.max_dropped_frames_per_s,
         "energy_not_finite": ~np.isfinite(energy),
+        # Proposed trips column (not yet in docs/contracts.md): the trip starts or ends at a logger
+        # lapse while driving, so it is a fragment of a longer trip and its energy/distance are partial.
+        "split_by_lapse": col("split_by_lapse") > 0,
     }
     if {"traction_kwh", "regen_kwh"} <= set(trips.columns):
         balance = energy - (col("traction_kwh", np.nan) - col("regen_kwh", np.nan))
@@ -122,6 +125,7 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
     severe = pd.Series(False, index=trips.index)
     if rules.severe_lapse_s is not None:
         severe = (col("longest_lapse_s") >= rules.severe_lapse_s).fillna(False)
+    severe = severe | flags["split_by_lapse"]
     out = pd.DataFrame(
         {
             "evidence": evidence.to_numpy(),

@@ -152,3 +152,15 @@ def test_provenance_on_every_table(outputs):
         frame = getattr(outputs, name)
         assert {"run_id", "code_version", "data_start", "data_end"} <= set(frame.columns), name
         assert (frame["run_id"] == "test-run").all()
+
+
+def test_fragment_split_by_lapse_is_excluded_without_residual_flag(synth):
+    t = synth.trips.copy()
+    clean = t.index[t["label"] == "clean"][:3]
+    t["split_by_lapse"] = False
+    t.loc[clean, "split_by_lapse"] = True
+    out = fit_all(t, None, None, run_id="r", code_version="t", kfolds=0, models=("hybrid",), vehicles=False)
+    s = _fleet_all(out.screening, "hybrid")
+    ex = s[(s["decision"] == "exclude") & (s["rule"] == "severe_evidence")]
+    assert set(t.loc[clean, "trip_id"]) <= set(ex["trip_id"])
+    assert ex[ex["trip_id"].isin(t.loc[clean, "trip_id"])]["evidence"].str.contains("split_by_lapse").all()
