@@ -153,7 +153,7 @@ def _prefetch(items: Iterator[tuple[bytes, bool]], depth: int = 2) -> Iterator[t
 
 
 def iter_text_chunks(
-    path: Path, chunk_bytes: int = CHUNK_BYTES, threaded: bool = False
+    path: Path, chunk_bytes: int | None = None, threaded: bool = False
 ) -> Iterator[tuple[bytes, bool]]:
     """Decompressed text in pieces that end on a line break; yields (chunk, truncated_flag).
 
@@ -161,7 +161,7 @@ def iter_text_chunks(
     last line of a truncated stream is dropped (it is cut, not a frame). ``threaded`` decompresses
     in a helper thread.
     """
-    pieces = _decompressed(path, chunk_bytes)
+    pieces = _decompressed(path, chunk_bytes or CHUNK_BYTES)
     if threaded:
         pieces = _prefetch(pieces)
     rest = b""

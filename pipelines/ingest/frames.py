@@ -75,7 +75,9 @@ def sort_dedupe(fr: Frames) -> tuple[Frames, int]:
     if len(fr) == 0:
         return fr, 0
     word = np.ascontiguousarray(fr.data).view(">u8").ravel()
-    if not np.all(fr.ts_us[1:] >= fr.ts_us[:-1]):  # loggers write in time order: sort only if needed
+    # Loggers write in time order: sort only if needed. Equal timestamps need the sort too, or two
+    # copies of a frame with another frame of the same time between them would not be adjacent.
+    if not np.all(fr.ts_us[1:] > fr.ts_us[:-1]):
         order = np.lexsort((word, fr.can_id, fr.ts_us))
         fr = fr.take(order)
         word = word[order]
