@@ -4,15 +4,42 @@ import dagster as dg
 
 from assets.trips import WAREHOUSE_POOL, segments, trips
 from pipelines import __version__
-from pipelines.resources import Lake, WarehouseResource
+from pipelines.resources import Lake, LandingZone, WarehouseResource
 from pipelines.settings import expectations_dir
 
 MODELS_GROUP = "models"
+# The paper's vehicle as driven (docs/model.md), for the climb-efficiency check of vehicles without mass_kg.
+DEFAULT_MASS_KG = 1700.0
+
+MODEL_CHECKS = [
+    dg.AssetCheckSpec(
+        "coefficients_expectations",
+        asset="coefficients",
+        description="GX suite expectations/coefficients.json: complete term sets, finite values, adjusted R² in [0, 1].",
+    ),
+    dg.AssetCheckSpec(
+        "coefficients_term_sets",
+        asset="coefficients",
+        description="Every fit lists exactly its model's terms (recounted from the rows).",
+    ),
+    dg.AssetCheckSpec(
+        "coefficients_physics",
+        asset="coefficients",
+        description="Warning: signs (positive for distance, aero, aux, kinetic, climb; negative for descent), "
+        "|B_descent| < B_climb, and the drivetrain efficiency implied by B_climb in a plausible range.",
+    ),
+    dg.AssetCheckSpec(
+        "predictions_expectations",
+        asset="predictions",
+        description="GX suite expectations/predictions.json: finite predictions, intervals containing them.",
+    ),
+]
 
 
 @dg.multi_asset(
     group_name=MODELS_GROUP,
     pool=WAREHOUSE_POOL,
+    check_specs=MODEL_CHECKS,
     specs=[
         dg.AssetSpec(
             kinds={"statsmodels", "duckdb"},
@@ -49,10 +76,14 @@ MODELS_GROUP = "models"
         ),
     ],
 )
-def model_fits(context: dg.AssetExecutionContext, warehouse: WarehouseResource, lake: Lake):
+def model_fits(
+    context: dg.AssetExecutionContext, warehouse: WarehouseResource, lake: Lake, landing: LandingZone
+):
     """Screen, fit and publish every model over the warehouse's trips and segments."""
+    from pipelines.ingest import read_vehicle_config
     from pipelines.model_stage import run_models_stage
 
+    masses = {v: read_vehicle_config(landing.vehicle_dir(v)).mass_kg for v in landing.vehicle_ids()}
     summary = run_models_stage(
         warehouse=warehouse.get(),
         published_dir=warehouse.published_dir,
@@ -61,9 +92,46 @@ def model_fits(context: dg.AssetExecutionContext, warehouse: WarehouseResource, 
         run_id=context.run_id,
         code_version=__version__,
         log=context.log,
+        mass_kg={v: m for v, m in masses.items() if m} or DEFAULT_MASS_KG,
     )
     for key in ("screening", "fits", "coefficients", "predictions"):
         yield dg.MaterializeResult(asset_key=key, metadata=summary.metadata.get(key, {}))
+    for verdict in summary.checks:
+        yield dg.AssetCheckResult(
+            asset_key=verdict.asset,
+            check_name=verdict.name,
+            passed=verdict.passed,
+            severity=dg.AssetCheckSeverity.ERROR
+            if verdict.severity == "error"
+            else dg.AssetCheckSeverity.WARN,
+            metadata={
+                k: dg.MetadataValue.json(v) if isinstance(v, list | dict) else v
+                for k, v in verdict.metadata.items()
+            },
+        )
 
 
-MODEL_ASSETS = [model_fits]
+@dg.asset(
+    group_name=MODELS_GROUP,
+    deps=["coefficients", "predictions"],
+    kinds={"html", "matplotlib"},
+)
+def report(warehouse: WarehouseResource) -> dg.MaterializeResult:
+    """The researchers' report, one self-contained HTML file (`HOME/published/report.html`): the
+    coefficient tables beside the paper's Tables 1 and 2, prediction-interval width and relative error
+    against trip energy, error histograms, the auxiliary and constant terms' share per trip, the
+    regenerated share per trip, the four-quadrant acceleration vs battery-power plot and CMF
+    histograms for trips and segments. The same figures are attached here as metadata.
+    """
+    from pipelines.model_stage import build_model_report
+
+    path, figures = build_model_report(warehouse.get().published_path, warehouse.published_dir)
+    return dg.MaterializeResult(
+        metadata={
+            "path": dg.MetadataValue.path(str(path)),
+            **{name: dg.MetadataValue.md(md) for name, md in figures.items()},
+        }
+    )
+
+
+MODEL_ASSETS = [model_fits, report]

@@ -22,10 +22,22 @@ from pipelines.storage import atomic_path, atomic_write_text
 OUTPUT_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
 
 
+@dataclass(frozen=True)
+class CheckVerdict:
+    """One asset check's outcome, independent of Dagster (the asset turns it into a check result)."""
+
+    asset: str
+    name: str
+    passed: bool
+    severity: str  # "error" or "warn"
+    metadata: dict[str, Any]
+
+
 @dataclass
 class StageSummary:
     metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
     published: list[Path] = field(default_factory=list)
+    checks: list[CheckVerdict] = field(default_factory=list)
 
 
 def _table_exists(con: duckdb.DuckDBPyConnection, name: str) -> bool:
@@ -75,6 +87,7 @@ def run_models_stage(
     run_id: str,
     code_version: str,
     log: logging.Logger | Any,
+    mass_kg: float | dict[str, float] = 1700.0,
 ) -> StageSummary:
     from pipelines.models import fit_all
 
@@ -103,7 +116,55 @@ def run_models_stage(
     summary = StageSummary()
     summary.published = publish_files(outputs, published_dir)
     summary.metadata = _metadata(outputs)
+    summary.checks = model_checks(outputs, mass_kg)
     return summary
+
+
+def model_checks(outputs: Any, mass_kg: float | dict[str, float]) -> list[CheckVerdict]:
+    """GX suites on coefficients and predictions, the term sets, and the physics of the coefficients."""
+    from pipelines.models.checks import term_set_problems
+    from pipelines.models.physics import physics_checks
+    from pipelines.quality import validate_frame
+
+    verdicts = []
+    for asset in ("coefficients", "predictions"):
+        frame = getattr(outputs, asset)
+        outcome = validate_frame(frame, asset) if len(frame) else None
+        verdicts.append(
+            CheckVerdict(
+                asset,
+                f"{asset}_expectations",
+                outcome is None or outcome.success,
+                "error",
+                {"rows": len(frame), "report": outcome.report() if outcome else "no rows"},
+            )
+        )
+    problems = term_set_problems(outputs.coefficients) if len(outputs.coefficients) else None
+    verdicts.append(
+        CheckVerdict(
+            "coefficients",
+            "coefficients_term_sets",
+            problems is None or problems.empty,
+            "error",
+            {"problems": [] if problems is None else problems.astype(str).to_dict("records")},
+        )
+    )
+    physics = physics_checks(outputs.coefficients, mass_kg=mass_kg) if len(outputs.coefficients) else None
+    failed = physics[~physics["passed"]] if physics is not None and len(physics) else None
+    shown = ["model", "year", "vehicle_id", "check", "value", "detail"]
+    verdicts.append(
+        CheckVerdict(
+            "coefficients",
+            "coefficients_physics",
+            failed is None or failed.empty,
+            "warn",
+            {
+                "checked": 0 if physics is None else len(physics),
+                "failed": [] if failed is None else failed[shown].astype(str).to_dict("records"),
+            },
+        )
+    )
+    return verdicts
 
 
 def publish_files(outputs: Any, published_dir: Path) -> list[Path]:
@@ -143,3 +204,36 @@ def _metadata(outputs: Any) -> dict[str, dict[str, Any]]:
         "coefficients": {"rows": len(outputs.coefficients)},
         "predictions": {"rows": len(outputs.predictions)},
     }
+
+
+def build_model_report(
+    warehouse_path: Path, published_dir: Path, sample_rows: int = 200_000
+) -> tuple[Path, dict]:
+    """The HTML report under ``published/report.html`` and the figures as Markdown for the UI.
+
+    Reads the published warehouse read-only, like any analyst: the report shows what was published.
+    """
+    from pipelines.models import ModelOutputs
+    from pipelines.report import build_report, figures_markdown
+
+    with duckdb.connect(str(warehouse_path), read_only=True) as con:
+        frames = {name: _read(con, name) for name in OUTPUT_TABLES}
+        trips = _read(con, "trips")
+        segments = _read(con, "segments")
+        telemetry = _telemetry_sample(con, sample_rows)
+    outputs = ModelOutputs(**frames)
+    html = build_report(outputs, trips, segments, telemetry=telemetry)
+    target = atomic_write_text(published_dir / "report.html", html)
+    return target, figures_markdown(outputs, trips, segments, telemetry)
+
+
+def _telemetry_sample(con: duckdb.DuckDBPyConnection, rows: int) -> pd.DataFrame | None:
+    """1 Hz rows for the four-quadrant plot: a fixed-seed sample, so reruns draw the same figure."""
+    try:
+        return con.execute(
+            f"SELECT accel_mps2, battery_power_kw, speed_kmh FROM telemetry "
+            f"WHERE accel_mps2 IS NOT NULL AND battery_power_kw IS NOT NULL "
+            f"USING SAMPLE reservoir({int(rows)} ROWS) REPEATABLE (7)"
+        ).df()
+    except duckdb.Error:
+        return None
