@@ -1,20 +1,19 @@
 """Benchmark: read-decode-resample of a full-rate Leaf vehicle-day (candump -L, gzip).
 
-Compares frames per second of
-  ours       build_telemetry_day (gzip read + vectorised parse + decode + 1 Hz resample + derive)
-  reference  python-can's LogReader + cantools decode_message per frame (on the first N frames)
-  gunzip     decompressing the same file only
-and the peak memory (max RSS) of ours in a fresh child process.
+Prints side by side, from one run:
+  ours        build_telemetry_day (inflate + SWAR parse + decode + streamed 1 Hz resample + derive)
+  reference   python-can's LogReader + cantools decode_message per frame (on the first N frames)
+  inflate     decompressing the same file only: ISA-L (what ours uses) and zlib
+and the ratios, plus the peak memory (max RSS) of ours in a fresh child process.
 
-    .venv/bin/python bench/bench_ingest.py --hours 2 --reference-frames 300000
+    .venv/bin/python bench/bench_ingest.py --hours 2
+    .venv/bin/python bench/bench_ingest.py --hours 24 --data-dir /tmp/leafbench24   # keeps the file
 """
 
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
-import resource
 import subprocess
 import sys
 import tempfile
@@ -24,6 +23,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from isal import igzip, isal_zlib
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -41,7 +41,9 @@ def make_day(path: Path, hours: float, t0: float) -> int:
     """Write a gzip candump -L file of ``hours`` of driving at full bus rate; returns frames written."""
     seconds = int(hours * 3600)
     rng = np.random.default_rng(0)
-    with gzip.open(path, "wb", compresslevel=6) as out:
+    # ISA-L level 2 compresses about as well as gzip -3 at several times the speed: a 24 h day
+    # (65 M frames, 3 GB of text) is generated in a couple of minutes instead of ten
+    with igzip.open(path, "wb", compresslevel=2) as out:
         for block in range(0, seconds, 600):  # 10-minute blocks bound memory
             n_s = min(600, seconds - block)
             ids, ts = [], []
@@ -83,15 +85,15 @@ def make_day(path: Path, hours: float, t0: float) -> int:
             line[:, 30:46:2] = HEX[data & 0xF]
             line[:, 45] = 10
             out.write(line.tobytes())
-            total = block
-    return int(hours * 3600 * sum(r for _, r in SCHEDULE)) if total is not None else 0
+    return seconds * sum(r for _, r in SCHEDULE)
 
 
-def bench_gunzip(path: Path) -> float:
+def bench_inflate(path: Path, module) -> float:
+    """Seconds to decompress the file with ``module`` (zlib or isal_zlib), output discarded."""
     t = time.perf_counter()
-    dec = zlib.decompressobj(wbits=47)
+    dec = module.decompressobj(wbits=47)
     with open(path, "rb") as fh:
-        while chunk := fh.read(4 << 20):
+        while chunk := fh.read(1 << 20):
             dec.decompress(chunk)
     return time.perf_counter() - t
 
@@ -130,7 +132,8 @@ def child_peak_rss(vehicle_dir: Path, day: str) -> float:
         f"import sys, resource; sys.path.insert(0, {str(REPO)!r});"
         "from datetime import date; from pathlib import Path;"
         "from pipelines.ingest import build_telemetry_day, read_vehicle_config;"
-        f"vd = Path({str(vehicle_dir)!r}); r = build_telemetry_day(vd, read_vehicle_config(vd), date.fromisoformat({day!r}));"
+        f"vd = Path({str(vehicle_dir)!r});"
+        f"r = build_telemetry_day(vd, read_vehicle_config(vd), date.fromisoformat({day!r}), vd.parent / 'index.json');"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -139,41 +142,72 @@ def child_peak_rss(vehicle_dir: Path, day: str) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--hours", type=float, default=2.0, help="hours of full-rate driving in the day")
+    ap.add_argument("--hours", type=float, default=2.0, help="hours of full-rate driving in the day (max 24)")
     ap.add_argument(
         "--reference-frames", type=int, default=300_000, help="frames for the per-frame reference"
     )
+    ap.add_argument("--data-dir", type=Path, help="keep (and reuse) the generated day here")
     ap.add_argument("--no-memory", action="store_true")
     args = ap.parse_args()
-    t0 = datetime(2013, 6, 4, 6, 0, tzinfo=UTC).timestamp()
+    if not 0 < args.hours <= 24:
+        ap.error("--hours must be in (0, 24]")
+    # 00:00 local (Europe/Brussels, CEST) so that a 24 h day stays inside one local day
+    t0 = datetime(2013, 6, 3, 22, 0, tzinfo=UTC).timestamp()
+    day = datetime(2013, 6, 4).date()
     with tempfile.TemporaryDirectory() as tmp:
-        vd = Path(tmp) / "leafbench"
-        vd.mkdir()
+        root = args.data_dir or Path(tmp)
+        vd = root / "leafbench"
+        vd.mkdir(parents=True, exist_ok=True)
         path = vd / "leafbench_2013-06-04.log.gz"
-        g = time.perf_counter()
-        n = make_day(path, args.hours, t0)
-        print(
-            f"generated {n:,} frames ({path.stat().st_size / 2**20:.0f} MiB gzip) in {time.perf_counter() - g:.1f} s"
-        )
-        t_gz = bench_gunzip(path)
-        t_ours, rows, report = bench_ours(vd, datetime.fromtimestamp(t0, UTC).date())
+        stamp = vd.parent / "hours.txt"
+        n = int(args.hours * 3600) * sum(r for _, r in SCHEDULE)
+        if not (path.exists() and stamp.exists() and stamp.read_text() == str(args.hours)):
+            g = time.perf_counter()
+            make_day(path, args.hours, t0)
+            stamp.write_text(str(args.hours))
+            (vd.parent / "index.json").unlink(missing_ok=True)
+            print(f"generated in {time.perf_counter() - g:.0f} s", flush=True)
+        print(f"{n:,} frames, {path.stat().st_size / 2**20:.0f} MiB gzip", flush=True)
+        t_isal = bench_inflate(path, isal_zlib)
+        t_zlib = bench_inflate(path, zlib)
+        t_ours, rows, report = bench_ours(vd, day)
         t_ref, n_ref = bench_reference(path, args.reference_frames)
+        fps = {
+            "ours": n / t_ours,
+            "reference": n_ref / t_ref,
+            "inflate_isal": n / t_isal,
+            "inflate_zlib": n / t_zlib,
+        }
         res = {
+            "hours": args.hours,
             "frames": n,
             "rows_1hz": rows,
-            "ours_fps": n / t_ours,
-            "reference_fps": n_ref / t_ref,
-            "gunzip_fps": n / t_gz,
+            **{f"{k}_fps": v for k, v in fps.items()},
             "ours_s": t_ours,
-            "gunzip_s": t_gz,
-            "speedup_vs_reference": (n / t_ours) / (n_ref / t_ref),
-            "slowdown_vs_gunzip": t_ours / t_gz,
+            "inflate_isal_s": t_isal,
+            "inflate_zlib_s": t_zlib,
+            "speedup_vs_reference": fps["ours"] / fps["reference"],
+            "slowdown_vs_inflate_isal": t_ours / t_isal,
+            "slowdown_vs_inflate_zlib": t_ours / t_zlib,
             "frames_dropped": report["frames_dropped"],
         }
         if not args.no_memory:
-            res["peak_rss_mib"] = child_peak_rss(vd, datetime.fromtimestamp(t0, UTC).date().isoformat())
+            res["peak_rss_mib"] = child_peak_rss(vd, day.isoformat())
         print(json.dumps(res, indent=2))
-    _ = resource  # imported for the child's measurement
+        print(f"\n{'path':<22}{'M frames/s':>12}{'ours is':>14}")
+        for k, label in (
+            ("ours", "ours (whole path)"),
+            ("reference", "python-can + cantools"),
+            ("inflate_isal", "inflate only (ISA-L)"),
+            ("inflate_zlib", "inflate only (zlib)"),
+        ):
+            ratio = fps["ours"] / fps[k]
+            rel = (
+                "-" if k == "ours" else (f"{ratio:.1f}x faster" if ratio >= 1 else f"{1 / ratio:.2f}x slower")
+            )
+            print(f"{label:<22}{fps[k] / 1e6:>12.2f}{rel:>14}")
+        if "peak_rss_mib" in res:
+            print(f"peak RSS of ours ({args.hours:g} h day, fresh process): {res['peak_rss_mib']:.0f} MiB")
 
 
 if __name__ == "__main__":
