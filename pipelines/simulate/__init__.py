@@ -101,7 +101,9 @@ def simulate(
             )
             home, routes = build_routes(rng_world)
             drivers = make_drivers(rng_world, 10)
-            sim = VehicleSim(p, drivers, routes, weather, tz, cfg, rng_plan, rng_fault, rng_gps)
+            sim = VehicleSim(
+                p, drivers, routes, weather, tz, cfg, rng_plan, rng_fault, rng_gps, day_seed=(seed, vi)
+            )
             folder = out / p.vehicle_id
             folder.mkdir(parents=True, exist_ok=True)
             (folder / "vehicle.toml").write_text(_vehicle_toml(p.mass_kg))

@@ -22,6 +22,10 @@ M_PER_DEG_LAT = 111_320.0
 M_PER_DEG_LON = M_PER_DEG_LAT * np.cos(np.radians(CENTRE[0]))
 
 KINDS = ("urban", "rural", "ring", "motorway")
+# Destinations are drawn at most this net grade from home (rise over route length). Short errands
+# across the steepest parts of the city would otherwise regenerate more than the paper ever saw
+# (regen share per trip up to about 40 %); docs/simulator.md lists this as a simplification.
+MAX_NET_GRADE = 0.004
 KIND_CODE = {k: i for i, k in enumerate(KINDS)}
 LIMIT_KMH = {"urban": 50.0, "rural": 80.0, "ring": 110.0, "motorway": 120.0}
 
@@ -41,7 +45,7 @@ ROUTE_LEGS: dict[str, tuple[tuple[str, float], ...]] = {
 def _terrain_waves() -> tuple[np.ndarray, ...]:
     """Fixed terrain components: amplitude (m), wavelength (m), direction, phase."""
     rng = np.random.default_rng(2013_2014)
-    amp = np.array([16.0, 11.0, 7.0, 4.0, 2.0, 1.2])
+    amp = np.array([16.0, 10.0, 5.5, 3.0, 1.5, 0.8])
     wl = np.array([7000.0, 3600.0, 1900.0, 950.0, 480.0, 260.0])
     ang = rng.uniform(0, np.pi, amp.size)
     phase = rng.uniform(0, 2 * np.pi, amp.size)
@@ -202,8 +206,11 @@ def build_routes(rng: np.random.Generator) -> tuple[tuple[float, float], dict[st
     inward = (np.degrees(ang) + 180.0) % 360.0  # towards the centre
     routes: dict[str, Route] = {}
     for name in ROUTE_LEGS:
-        bearing = inward + rng.uniform(-70, 70) if name in ("city", "commute_a") else rng.uniform(0, 360)
-        out = build_route(rng, name, home, bearing)
+        for _ in range(30):
+            bearing = inward + rng.uniform(-70, 70) if name in ("city", "commute_a") else rng.uniform(0, 360)
+            out = build_route(rng, name, home, bearing)
+            if abs(out.elev_m[-1] - out.elev_m[0]) <= MAX_NET_GRADE * out.s_m[-1]:
+                break
         routes[f"{name}:out"] = out
         routes[f"{name}:back"] = out.reversed(f"{name}:back")
     return home, routes

@@ -60,6 +60,7 @@ class VehicleSim:
     rng_plan: np.random.Generator
     rng_fault: np.random.Generator
     rng_gps: np.random.Generator
+    day_seed: tuple[int, ...] = (0, 0)  # (seed, vehicle index): each day's plan has its own generator
     state: VehicleState = field(init=False)
     trips: list[dict] = field(default_factory=list)
     fault_rows: list[dict] = field(default_factory=list)
@@ -78,7 +79,9 @@ class VehicleSim:
     def simulate_day(self, d: date) -> list[Samples]:
         """All sessions (and charge logs) that start on local day ``d``."""
         chunks: list[Samples] = []
-        plan = plan_day(self.rng_plan, d, self.drivers)
+        # A day's plan comes from its own generator, so the calendar (which days are driven, where)
+        # does not shift when the physics of earlier days draws a different number of numbers.
+        plan = plan_day(np.random.default_rng([*self.day_seed, d.toordinal()]), d, self.drivers)
         prev_arrival: float | None = None
         for trip in plan:
             if trip.depart_h is not None:
@@ -229,7 +232,13 @@ class VehicleSim:
         ambient = self.weather.ambient_c(sec + 0.5)
         t0 = self._t_pack_at(start, float(ambient[0]))
         ramp = np.clip(np.arange(n) / 20.0, 0.0, 1.0)
-        p_in = -(0.9 * p.charger_kw * 1000.0 - 0.6 * p.base_aux_kw * 1000.0) * ramp
+        # The BMS tapers the charger to its charge-power limit when the pack is cold or nearly full.
+        # The limit falls as SOC rises, so the power is held at the limit of the highest SOC the
+        # logged minutes could reach: never above the limit reported in any second.
+        charger_w = 0.9 * p.charger_kw * 1000.0 - 0.6 * p.base_aux_kw * 1000.0
+        soc_max = st.soc_pct + 100.0 * charger_w * n / 3.6e6 / p.capacity_kwh
+        cap_w = float(battery.charge_cap_kw(p.regen_max_kw, np.array(soc_max), np.array(t0))) * 1000.0
+        p_in = -min(charger_w, cap_w) * ramp
         r = battery.resistance_ohm(p.r_pack_ohm, t0)
         soc = np.full(n, st.soc_pct)
         for _ in range(2):

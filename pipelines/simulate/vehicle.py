@@ -7,7 +7,8 @@ Road load is the paper's Eq. 1 in power form (leaf-physics.md):
 Traction (P_wheel >= 0): the motor supplies P_wheel / (η_driveline·η_motor).
 Braking (P_wheel < 0, classified by the sign of wheel power, not of acceleration): the motor takes
 the share η_blend·η_rb, η_rb = exp(-0.0411/|a_b|), of the braking power, fading to zero below
-7-12 km/h (η_blend about 0.9: the blended brakes leave part of every stop to friction); the battery
+7-12 km/h (η_blend about 0.95: the blended brakes leave part of every stop to friction) and
+limited by the regenerative torque of the motor (power at most T·ω); the battery
 receives that share times η_driveline·η_motor, capped by the pack's charge-power limit; the friction
 brakes take the rest. a_b is the braking demand expressed as a deceleration, |P_wheel|/(m·v), so that
 holding speed down a hill (a ≈ 0, quadrant IV) still regenerates like a gentle brake.
@@ -48,7 +49,10 @@ class VehicleParams:
     soh_pct: float = 100.0
     r_pack_ohm: float = 0.095
     regen_max_kw: float = 42.0  # the paper's data peak near 40 kW
-    regen_blend: float = 0.88  # the 2011-12 blended brakes always leave part of a stop to friction
+    regen_torque_nm: float = 70.0  # motor braking torque limit in regeneration (gentle, as a ZE0 in D)
+    wheel_radius_m: float = 0.316
+    final_drive: float = 7.94
+    regen_blend: float = 0.95  # the 2011-12 blended brakes always leave part of a stop to friction
     discharge_max_kw: float = 90.0
     charger_kw: float = 3.3  # on-board charger (wall side)
     charge_target_pct: float = 100.0  # 80 = "long life" mode
@@ -127,6 +131,9 @@ def power_flow(
     brake_w = np.where(trac, 0.0, -pw)
     decel = brake_w / (p.mass_kg * np.maximum(v_mps, 0.1))
     motor_brake_w = brake_w * p.regen_blend * regen_efficiency(decel) * regen_fade(v_mps)
+    # Regenerative braking torque is limited, so regen power is at most T·ω at the motor shaft.
+    omega = v_mps / p.wheel_radius_m * p.final_drive
+    motor_brake_w = np.minimum(motor_brake_w, p.regen_torque_nm * omega / p.eta_driveline)
     shaft_r = motor_brake_w * p.eta_driveline
     elec_r = shaft_r * motor_efficiency(p, shaft_r)
     # The pack's charge-power limit caps what reaches the battery; the excess goes to friction.

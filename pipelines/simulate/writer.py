@@ -148,10 +148,8 @@ class DayWriter:
             for i in np.sort(rng.choice(n, int(rng.integers(1, 4)), replace=False)):
                 a = int(i) * fr.LINE_BYTES
                 style = int(rng.integers(0, 3))
-                if style == 0:  # binary noise over part of the line, newline kept
-                    buf[a + 5 : a + 40] = bytes(rng.integers(0, 256, 35, dtype=np.uint8).tolist()).replace(
-                        b"\n", b"?"
-                    )
+                if style == 0:  # printable noise over part of the line, newline kept (the file stays ASCII)
+                    buf[a + 5 : a + 40] = bytes(rng.integers(33, 127, 35, dtype=np.uint8).tolist())
                 elif style == 1:  # the frame text cut in the middle, padded with blanks
                     cut = int(rng.integers(8, 40))
                     buf[a + cut : a + 45] = b" " * (45 - cut)
