@@ -58,15 +58,25 @@ def setup_sim_lake(base: Path, vehicles: int, start: date, end: date, seed: int)
     if done.exists():
         return lake
     t0 = time.perf_counter()
-    simulate(
-        base / "landing", base / "truth", vehicles=vehicles, start=start, end=end, seed=seed, progress=False
-    )
+    if not (base / "truth" / "trips.parquet").exists():
+        simulate(
+            base / "landing",
+            base / "truth",
+            vehicles=vehicles,
+            start=start,
+            end=end,
+            seed=seed,
+            progress=False,
+        )
     t_sim = time.perf_counter() - t0
     t0 = time.perf_counter()
     for vdir in sorted(p for p in (base / "landing").iterdir() if p.is_dir()):
         cfg = read_vehicle_config(vdir)
-        for d in discover_days(vdir, cfg):
-            r = build_telemetry_day(vdir, cfg, d)
+        # The file index cache: without it every day re-reads every file's time span.
+        index = base / "file_index" / f"{vdir.name}.json"
+        index.parent.mkdir(parents=True, exist_ok=True)
+        for d in discover_days(vdir, cfg, index_path=index):
+            r = build_telemetry_day(vdir, cfg, d, index_path=index)
             write_partition(lake, vdir.name, d, r.table, r.report)
     print(f"setup: simulate {t_sim:.1f} s, ingest {time.perf_counter() - t0:.1f} s ({base})", flush=True)
     done.write_text("ok\n")
