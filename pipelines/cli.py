@@ -25,6 +25,15 @@ examples:
       backfill one vehicle over a date range (and refit)
 """
 
+EXAMPLES_PREDICT = """\
+examples:
+  ev-energy predict --home data/home --model macro --year 2013 \\
+      --distance-km 25 --duration-min 40 --ambient-c 5 --hvac-share 0.8 --climb-m 120 --descent-m 110
+  ev-energy predict --coefficients data/home/published/fits.parquet --model hybrid --trace trip.csv --json
+  ev-energy predict --home data/home --model micro_2min --trace trip.parquet --level 90 --level 95
+trace columns: time (ISO or seconds), speed_kmh, altitude_m (raw) or alt_smooth_m; optional ambient_c, hvac_on
+"""
+
 
 def _date(text: str) -> date:
     try:
@@ -79,7 +88,55 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--vehicle", action="append", help="only this vehicle (repeatable)")
     run.add_argument("--start", type=_date, help="first day to (re)build (default: first day with data)")
     run.add_argument("--end", type=_date, help="last day to (re)build (default: last day with data)")
+    _add_predict_parser(sub)
     return parser
+
+
+def _year(text: str) -> int | None:
+    if text.strip().lower() in ("all", ""):
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a year (e.g. 2013) or 'all': {text!r}") from None
+
+
+def _add_predict_parser(sub: argparse._SubParsersAction) -> None:
+    from pipelines.models.terms import MODELS
+
+    pred = sub.add_parser(
+        "predict",
+        help="predict a planned trip's energy from the published coefficients",
+        description="Predict a trip's energy (kWh, prediction interval, Wh/km, share of each term) from one "
+        "published fit: the macro model from basic inputs, any model from a speed trace. Reads only the fit; "
+        "writes nothing.",
+        epilog=EXAMPLES_PREDICT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    src = pred.add_mutually_exclusive_group(required=True)
+    src.add_argument("--home", type=Path, help="HOME of a run: reads HOME/warehouse.duckdb (table fits)")
+    src.add_argument(
+        "--coefficients", type=Path, help="a published fits.parquet (HOME/published/fits.parquet)"
+    )
+    pred.add_argument("--model", required=True, choices=MODELS, help="which model's fit")
+    pred.add_argument("--year", type=_year, default=None, help="fit year (default: all years)")
+    pred.add_argument("--vehicle", default=None, help="vehicle's own fit (default: the fleet fit)")
+    pred.add_argument("--trace", type=Path, help="trace file (CSV or Parquet): hybrid and micro need one")
+    pred.add_argument("--distance-km", type=float, help="macro: trip distance, km")
+    pred.add_argument("--duration-min", type=float, help="macro: driving time, min")
+    pred.add_argument("--ambient-c", type=float, help="ambient temperature, °C (a trace's ambient_c wins)")
+    pred.add_argument(
+        "--hvac-share", type=float, help="share of the time the climate is on, 0..1 (trace: 0 or 1)"
+    )
+    pred.add_argument("--climb-m", type=float, help="macro: total climb, m")
+    pred.add_argument("--descent-m", type=float, help="macro: total descent, m (positive)")
+    pred.add_argument(
+        "--level",
+        type=float,
+        action="append",
+        help="another interval level, 0.9 or 90 (repeatable; 99 %% always)",
+    )
+    pred.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             return _simulate(args)
         if args.command == "run":
             return _run(args)
+        if args.command == "predict":
+            return _predict(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
@@ -135,6 +194,55 @@ def _run(args: argparse.Namespace) -> int:
         end=args.end,
     )
     return 0 if outcome.success else 1
+
+
+def _predict(args: argparse.Namespace) -> int:
+    import json
+
+    from pipelines.predict import load_fit, predict_macro, predict_trace
+
+    macro_args = {
+        "distance_km": "--distance-km",
+        "duration_min": "--duration-min",
+        "climb_m": "--climb-m",
+        "descent_m": "--descent-m",
+    }
+    given = [flag for name, flag in macro_args.items() if getattr(args, name) is not None]
+    if args.trace is not None and given:
+        raise ValueError(
+            f"{', '.join(given)}: not with --trace (the trace gives distance, time, climb and descent)"
+        )
+    if args.trace is None:
+        if args.model != "macro":
+            raise ValueError(f"--model {args.model} predicts from a speed profile: give --trace FILE")
+        needed = {**macro_args, "ambient_c": "--ambient-c", "hvac_share": "--hvac-share"}
+        missing = [flag for name, flag in needed.items() if getattr(args, name) is None]
+        if missing:
+            raise ValueError(f"the macro model needs {', '.join(missing)} (or a --trace FILE)")
+    # Load and check the fit before the inputs are read: a missing fit is the first thing to say.
+    fit = load_fit(args.model, args.year, args.vehicle, home=args.home, coefficients=args.coefficients)
+    if args.trace is None:
+        result = predict_macro(
+            fit,
+            distance_km=args.distance_km,
+            duration_min=args.duration_min,
+            ambient_c=args.ambient_c,
+            hvac_share=args.hvac_share,
+            climb_m=args.climb_m,
+            descent_m=args.descent_m,
+            levels=args.level,
+        )
+    else:
+        result = predict_trace(
+            fit, args.trace, ambient_c=args.ambient_c, hvac_share=args.hvac_share, levels=args.level
+        )
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2, default=str))
+        for w in result.warnings:  # the JSON holds them too; stderr is for the person watching
+            print(f"ev-energy predict: warning: {w}", file=sys.stderr)
+    else:
+        print(result.to_text())  # warnings are its last lines
+    return 0
 
 
 if __name__ == "__main__":
