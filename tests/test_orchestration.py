@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from datetime import date, datetime
+from datetime import date, datetime, timedelta
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
@@ -94,17 +94,27 @@ def _evaluate_sensor(instance: dg.DagsterInstance, landing: Path, home: Path, cu
     return sensor.evaluate_tick(context)
 
 
+def _data_days(folder: Path) -> list[date]:
+    """Days with a non-empty CAN log in a simulated vehicle folder (empty uploads have no time span)."""
+    return sorted(
+        date.fromisoformat(p.name.split("_")[1][:10]) for p in folder.glob("*.log.gz") if p.stat().st_size > 0
+    )
+
+
 def test_landing_sensor_registers_the_vehicle_and_requests_each_new_day_once(
     sim_week: tuple[Path, Path], tmp_path: Path
 ) -> None:
     import shutil
 
     source, _ = sim_week
+    days = _data_days(source / "leaf01")
+    assert len(days) >= 4, "the simulated week should drive on at least four days"
+    early, late = days[:-2], days[-1]
     landing = tmp_path / "landing"
     (landing / "leaf01").mkdir(parents=True)
-    early = sorted(p for p in (source / "leaf01").iterdir() if "2013-01-1" not in p.name)
-    for path in early:  # every day but the 10th-13th, and vehicle.toml
-        shutil.copy2(path, landing / "leaf01" / path.name)
+    for path in (source / "leaf01").iterdir():
+        if path.name == "vehicle.toml" or any(d.isoformat() in path.name for d in early):
+            shutil.copy2(path, landing / "leaf01" / path.name)
     home = tmp_path / "home"
 
     with dg.instance_for_test() as instance:
@@ -112,17 +122,18 @@ def test_landing_sensor_registers_the_vehicle_and_requests_each_new_day_once(
         [add] = first.dynamic_partitions_requests
         assert list(add.partition_keys) == ["leaf01"]
         [run] = first.run_requests
-        assert run.tags[RANGE_START] == "2013-01-07|leaf01"
-        assert run.tags[RANGE_END] == "2013-01-09|leaf01"
+        # A trip past midnight makes the last file touch the next day too: the run covers that day.
+        assert run.tags[RANGE_START] == f"{early[0]}|leaf01"
+        assert run.tags[RANGE_END] in (f"{early[-1]}|leaf01", f"{early[-1] + timedelta(days=1)}|leaf01")
         instance.add_dynamic_partitions(VEHICLE, ["leaf01"])
 
         second = _evaluate_sensor(instance, landing, home, first.cursor)
         assert not second.run_requests and not second.dynamic_partitions_requests
 
         for path in (source / "leaf01").iterdir():
-            if "2013-01-11" in path.name:
+            if late.isoformat() in path.name:
                 shutil.copy2(path, landing / "leaf01" / path.name)
         third = _evaluate_sensor(instance, landing, home, second.cursor)
         [new] = third.run_requests
-        assert (new.tags[RANGE_START], new.tags[RANGE_END]) == ("2013-01-11|leaf01", "2013-01-11|leaf01")
+        assert new.tags[RANGE_START] == f"{late}|leaf01"
         assert _evaluate_sensor(instance, landing, home, third.cursor).run_requests == []

@@ -6,6 +6,7 @@ import gzip
 import shutil
 from datetime import date
 from pathlib import Path
+from zoneinfo import ZoneInfo
 
 import dagster as dg
 import duckdb
@@ -68,10 +69,16 @@ def _trip_days(home: Path) -> set[date]:
         return {row[0] for row in con.execute("SELECT DISTINCT date FROM trips").fetchall()}
 
 
+def _driving_days(truth: Path) -> list[date]:
+    """Local days on which the simulated car starts a trip (from the truth, never from the pipeline)."""
+    trips = pq.read_table(truth / "trips.parquet", columns=["start_ts"]).column("start_ts").to_pylist()
+    return sorted({ts.astimezone(ZoneInfo("Europe/Brussels")).date() for ts in trips})
+
+
 @pytest.fixture
 def two_days(sim_week: tuple[Path, Path], tmp_path: Path) -> tuple[Path, date, date]:
-    landing, _ = sim_week
-    good, bad = date(2013, 1, 8), date(2013, 1, 9)
+    landing, truth = sim_week
+    good, bad = _driving_days(truth)[:2]
     copy = _landing_copy(landing, tmp_path / "landing", [good, bad])
     _corrupt_crc(copy / VEHICLE_ID / f"{VEHICLE_ID}_{bad.isoformat()}.log.gz")
     return copy, good, bad
