@@ -327,8 +327,9 @@ def _range_warnings(
         if not is_micro(model) and outside.get("aux"):
             out.append(
                 f"ambient {float(t['mean_ambient_c']):.3g} °C with HVAC share {float(t['hvac_share']):.2f} over "
-                f"{float(t['duration_h']) * 60:.0f} min gives aux outside the fitted range: for this trip the "
-                f"fit covers ambient {20 - hi / scale:.3g} to {20 + hi / scale:.3g} °C"
+                f"{float(t['duration_h']) * 60:.0f} min puts aux outside the fitted range; with this HVAC use and "
+                f"duration aux stays inside it only for ambient {20 - hi / scale:.3g} to {20 + hi / scale:.3g} °C "
+                f"(the fit publishes no range of ambient itself)"
             )
     # Forward-compatible: ranges of raw inputs (e.g. mean_ambient_c, duration_h), if a fit publishes them.
     for name, (lo, hi) in ranges.items():

@@ -237,7 +237,7 @@ def test_out_of_range_inputs_warn_with_the_fitted_range(run: dict) -> None:
         f"distance: 300 km is outside the range the fit macro, year 2013, fleet saw, [{lo:.4g}, {hi:.4g}] km"
         in text
     )
-    assert "ambient -25 °C" in text and "the fit covers ambient" in text
+    assert "ambient -25 °C" in text and "aux stays inside it only for ambient" in text
     ok = predict_macro(fit, distance_km=(lo + hi) / 2, duration_min=20, ambient_c=12, hvac_share=0.3, climb_m=40,
                        descent_m=40)  # fmt: skip
     assert not [w for w in ok.warnings if "distance:" in w]
