@@ -130,7 +130,10 @@ def test_catalog_lists_every_asset_and_check(dagster_ui: str, page) -> None:
     graph = defs.resolve_asset_graph()
     page.goto(f"{dagster_ui}/assets")
     for key in graph.get_all_asset_keys():
-        expect(page.get_by_role("link", name=key.to_user_string(), exact=True).first).to_be_visible()
+        name = re.escape(key.to_user_string())
+        # A catalog row's link is named by its icon's label and the key: "trips trips".
+        row = page.get_by_role("link", name=re.compile(rf"^({name} )?{name}$"))
+        expect(row.first).to_be_visible()
     for check in graph.asset_check_keys:
         asset = check.asset_key.to_user_string()
         page.goto(f"{dagster_ui}/assets/{asset}?view=checks")
