@@ -118,7 +118,19 @@ def _suite(name: str) -> Any:
 
     context, _ = _context_and_batch_definition()
     spec = load_suite(name)
+    known = _registered_expectations()
+    unknown = sorted({e.get("type", "?") for e in spec["expectations"]} - known)
+    if unknown:
+        # GX only logs an unknown type and drops the expectation: a typo would silently weaken a suite.
+        raise ValueError(f"{suite_path(name)}: unknown expectation type(s) {', '.join(unknown)}")
     return context.suites.add(gx.ExpectationSuite(name=spec["name"], expectations=spec["expectations"]))
+
+
+@cache
+def _registered_expectations() -> frozenset[str]:
+    from great_expectations.expectations.registry import list_registered_expectation_implementations
+
+    return frozenset(list_registered_expectation_implementations())
 
 
 def validate_frame(

@@ -1,0 +1,45 @@
+"""The GX runner: per-partition verdicts from one pass, and suites that cannot silently weaken."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pipelines.quality import gx
+from pipelines.quality.gx import validate_frame
+
+SUITES = sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "expectations").glob("*.json"))
+
+
+@pytest.mark.parametrize("suite", SUITES)
+def test_every_suite_uses_only_known_expectations(suite: str) -> None:
+    gx._suite(suite)  # raises on an unknown expectation type
+
+
+def test_unknown_expectation_type_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    bad = {
+        "name": "bad",
+        "expectations": [{"type": "expect_column_pair_values_A_to_be_greater_than_B", "kwargs": {}}],
+    }
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    monkeypatch.setenv("EV_ENERGY_EXPECTATIONS", str(tmp_path))
+    gx.load_suite.cache_clear()
+    with pytest.raises(ValueError, match="unknown expectation type"):
+        gx._suite("bad")
+    gx.load_suite.cache_clear()
+
+
+def test_one_pass_judges_each_partition_with_its_own_mostly() -> None:
+    # 2 % of day B's speeds are impossible: B fails its 99.9 % "mostly", though over A+B it is 1 %.
+    good = pd.DataFrame({"partition": "A", "speed_kmh": [50.0] * 1000})
+    bad = pd.DataFrame({"partition": "B", "speed_kmh": [50.0] * 980 + [400.0] * 20})
+    frame = pd.concat([good, bad], ignore_index=True)
+    frame["vehicle_id"] = "leaf01"
+    frame["ts"] = pd.date_range("2013-01-01", periods=len(frame), freq="s", tz="UTC")
+    outcome = validate_frame(frame, "telemetry_1hz", partition_column="partition")
+    failed = {f.column for f in outcome.partition_failures.get("B", [])}
+    assert "speed_kmh" in failed
+    assert "speed_kmh" not in {f.column for f in outcome.partition_failures.get("A", [])}
