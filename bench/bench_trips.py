@@ -94,6 +94,7 @@ def clone_fleet(src_lake: Path, vehicle_id: str, dst_lake: Path, n: int) -> None
         "CREATE TEMP TABLE one AS SELECT * EXCLUDE (vehicle) FROM read_parquet($files, hive_partitioning = true)",
         {"files": src},
     )
+    (dst_lake / "telemetry_1hz").mkdir(parents=True, exist_ok=True)
     out = str(dst_lake / "telemetry_1hz")
     con.execute(
         "CREATE TEMP TABLE fleet AS SELECT * REPLACE ('fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle_id),"
@@ -126,10 +127,11 @@ def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
     t0 = time.perf_counter()
     wh.publish()
     t_publish = time.perf_counter() - t0
-    rows = duckdb.sql(
-        "SELECT count(*) FROM read_parquet($g)",
-        params={"g": str(lake / "telemetry_1hz" / "*" / "*" / "*.parquet")},
+    probe = duckdb.connect()
+    rows = probe.execute(
+        "SELECT count(*) FROM read_parquet($g)", {"g": str(lake / "telemetry_1hz" / "*" / "*" / "*.parquet")}
     ).fetchone()[0]
+    probe.close()
     return {
         "vehicles": len(vehicles),
         "telemetry_rows": rows,
