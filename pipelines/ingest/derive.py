@@ -13,7 +13,11 @@ import polars as pl
 EARTH_RADIUS_M = 6_371_008.8
 LAPSE_FACTOR = 3.0  # a lapse is a step longer than 3 nominal cadences (> 3 s at 1 Hz, the paper's rule)
 MAX_INTEGRATE_GAP_S = 60.0  # beyond this (or 12 cadences) a gap is the car off: nothing integrated across
-ALT_HALF_WINDOW_KM = 0.1  # altitude smoothed over ±100 m of distance
+# Altitude is smoothed over ±300 m of distance. GPS vertical error is correlated for tens of seconds,
+# so a ±100 m window passes it through: on the simulated two years it inflated the summed climb to
+# 1.72× the truth (and shrank B_climb by as much); ±300 m gives 1.04× with the best correlation per
+# trip (0.87), ±500 m starts to flatten real grades (0.80×).
+ALT_HALF_WINDOW_KM = 0.3
 SPIKE_KMH = 200.0
 
 
