@@ -36,43 +36,41 @@ MODEL_CHECKS = [
 ]
 
 
+def _spec(key: str, deps: list, description: str) -> dg.AssetSpec:
+    return dg.AssetSpec(key=key, deps=deps, description=description, kinds={"statsmodels", "duckdb"})
+
+
 @dg.multi_asset(
     group_name=MODELS_GROUP,
     pool=WAREHOUSE_POOL,
     check_specs=MODEL_CHECKS,
     specs=[
-        dg.AssetSpec(
-            kinds={"statsmodels", "duckdb"},
-            key="screening",
-            deps=[trips, segments],
-            description="Every outlier candidate of every fit (|standardized residual| > 2 or Cook's "
-            "distance > 1), the evidence found in its own data, the decision and its reason. Candidates "
-            "are excluded only on evidence or an analyst's decision in expectations/screening_decisions.toml; "
-            "nothing is deleted.",
+        _spec(
+            "screening",
+            [trips, segments],
+            "Every outlier candidate of every fit (|standardized residual| > 2 or Cook's distance > 1), "
+            "the evidence found in its own data, the decision and its reason. Candidates are excluded only "
+            "on evidence or an analyst's decision in expectations/screening_decisions.toml; nothing is deleted.",
         ),
-        dg.AssetSpec(
-            kinds={"statsmodels", "duckdb"},
-            key="fits",
-            deps=["screening"],
-            description="One OLS fit per model (macro, hybrid, micro 2/5/10 min) × year (and all years) × "
-            "vehicle (and fleet), after screening: n, adjusted R², coefficient covariance, residual "
-            "variance and degrees of freedom, within-trip error correlation, input ranges, VIFs, robust SEs.",
+        _spec(
+            "fits",
+            ["screening"],
+            "One OLS fit per model (macro, hybrid, micro 2/5/10 min) × year (and all years) × vehicle (and "
+            "fleet), after screening: n, adjusted R², coefficient covariance, residual variance and degrees "
+            "of freedom, within-trip error correlation, input ranges, VIFs, robust SEs.",
         ),
-        dg.AssetSpec(
-            kinds={"statsmodels", "duckdb"},
-            key="coefficients",
-            deps=["fits"],
-            description="The published coefficient tables, laid out like the paper's Tables 1 and 2: per "
-            "model and year, n, adjusted R², and per term B, SE, standardized β, p-value and relative "
-            "average contribution (%). Also under HOME/published/ as CSV, Parquet and Markdown.",
+        _spec(
+            "coefficients",
+            ["fits"],
+            "The published coefficient tables, laid out like the paper's Tables 1 and 2: per model and year, "
+            "n, adjusted R², and per term B, SE, standardized β, p-value and relative average contribution "
+            "(%). Also under HOME/published/ as CSV, Parquet and Markdown.",
         ),
-        dg.AssetSpec(
-            kinds={"statsmodels", "duckdb"},
-            key="predictions",
-            deps=["fits"],
-            description="Per trip and model: predicted energy, 99 % prediction interval, relative error "
-            "(measured − predicted)/measured, and which fit the prediction comes from (in-sample, "
-            "year-ahead, k-fold).",
+        _spec(
+            "predictions",
+            ["fits"],
+            "Per trip and model: predicted energy, 99 % prediction interval, relative error (measured − "
+            "predicted)/measured, and which fit the prediction comes from (in-sample, year-ahead, k-fold).",
         ),
     ],
 )

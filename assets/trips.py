@@ -8,14 +8,19 @@ from pipelines.resources import Lake, LandingZone, WarehouseResource
 # One writer at a time on the warehouse: DuckDB allows a single writing process per file.
 WAREHOUSE_POOL = "warehouse"
 
+# What every per-day warehouse asset shares: vehicle×day partitions, many of them per run, one writer.
+PER_DAY_WAREHOUSE_ASSET = {
+    "group_name": "trips",
+    "partitions_def": vehicle_day_partitions,
+    "backfill_policy": dg.BackfillPolicy.single_run(),
+    "pool": WAREHOUSE_POOL,
+    "kinds": {"duckdb", "sql"},
+}
+
 
 @dg.asset(
-    group_name="trips",
-    partitions_def=vehicle_day_partitions,
+    **PER_DAY_WAREHOUSE_ASSET,
     deps=[dg.AssetDep("telemetry_1hz", partition_mapping=trips_telemetry_mapping)],
-    backfill_policy=dg.BackfillPolicy.single_run(),
-    pool=WAREHOUSE_POOL,
-    kinds={"duckdb", "sql"},
     check_specs=[
         dg.AssetCheckSpec(
             "trips_expectations",
@@ -67,12 +72,8 @@ def trips(
 
 
 @dg.asset(
-    group_name="trips",
-    partitions_def=vehicle_day_partitions,
+    **PER_DAY_WAREHOUSE_ASSET,
     deps=[trips],
-    backfill_policy=dg.BackfillPolicy.single_run(),
-    pool=WAREHOUSE_POOL,
-    kinds={"duckdb", "sql"},
     check_specs=[
         dg.AssetCheckSpec(
             "segments_expectations",
