@@ -5,7 +5,8 @@
 -- Parameters:
 --   $files        VARCHAR[]  telemetry_1hz partitions to read (quarantined ones already left out)
 --   $vehicle_id   VARCHAR
---   $moving_kmh   DOUBLE     a second is "moving" above this speed (and never while charging)
+--   $moving_kmh   DOUBLE     a second is "moving" above this CAN speed (and never while charging)
+--   $moving_gps_kmh DOUBLE   the same for GPS-derived speed, higher: position noise moves a parked car
 --   $gap_s        DOUBLE     a time step longer than this is a logger gap (ends a trip)
 --   $lapse_s      DOUBLE     a time step longer than this is a lapse (quality evidence), 3 s at 1 Hz
 --
@@ -56,7 +57,8 @@ stepped AS (
 flagged AS (
     SELECT
         *,
-        speed_kmh > $moving_kmh AND NOT charging AS moving,
+        speed_kmh > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
+            AND NOT charging AS moving,
         -- Events that end a trip wherever they fall between two moving seconds.
         (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip,
         coalesce(is_lapse, false) OR (lapse_s IS NULL AND dt_s > $lapse_s) AS lapse_step,

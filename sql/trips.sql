@@ -2,7 +2,8 @@
 -- one of the requested local days. Columns as the trips table (sql/schema/trips.sql).
 --
 -- The rule (also in docs/warehouse.md):
---   * A second is moving when speed_kmh > $moving_kmh and the car is not charging.
+--   * A second is moving when speed_kmh > $moving_kmh (CAN speed; > $moving_gps_kmh where the speed
+--     comes from GPS, whose noise moves a parked car) and the car is not charging.
 --   * Consecutive moving seconds belong to the same trip unless, between them, (a) more than
 --     $standstill_s seconds pass (a standstill of >= $standstill_s s with no movement: parked),
 --     (b) a time step longer than $gap_s lies (logger gap), (c) a row is charging, or
@@ -17,7 +18,8 @@
 --     telemetry so trips across midnight stay whole and a trip already running at midnight is not
 --     cut into a second one.
 --
--- Parameters: $vehicle_id, $timezone, $days DATE[], $moving_kmh is applied in telemetry_steps,
+-- Parameters: $vehicle_id, $timezone, $days DATE[] ($moving_kmh, $moving_gps_kmh and $gap_s are
+--   applied in telemetry_steps),
 --   $standstill_s, $min_distance_km, $min_moving_s, $frame_shortfall (share of the trip's median
 --   frames per second below which a second counts as having dropped frames).
 CREATE OR REPLACE TEMP TABLE trips_staging AS

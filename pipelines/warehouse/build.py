@@ -60,6 +60,7 @@ def load_telemetry_steps(
             "files": files,
             "vehicle_id": vehicle_id,
             "moving_kmh": p["moving_kmh"],
+            "moving_gps_kmh": p["moving_gps_kmh"],
             "gap_s": p["gap_s"],
             "lapse_s": p["lapse_s"],
         },

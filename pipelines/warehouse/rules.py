@@ -14,8 +14,15 @@ SEGMENT_MINUTES: tuple[int, ...] = (2, 5, 10)
 class TripRules:
     """Trip detection thresholds; see ``sql/trips.sql`` and ``docs/warehouse.md`` for the rule.
 
+    The defaults follow the simulator's documented rule (docs/simulator.md): moving means CAN speed
+    above zero (true speeds are 0 or at least 0.2 km/h, so 0.1 separates them), and a session breaks
+    where logged seconds are more than 600 s apart (injected logger lapses are at most 300 s; a parked
+    car's logger sleeps at least 15 min). The standstill rule covers loggers that stay awake while
+    parked, which the simulator never produces.
+
     Attributes:
-        moving_kmh: a second is moving above this speed, km/h.
+        moving_kmh: a second is moving above this CAN speed, km/h.
+        moving_gps_kmh: the same where the speed comes from GPS (position noise), km/h.
         standstill_s: a standstill of at least this many seconds without movement ends a trip, s.
         gap_s: a logger gap (time step) longer than this ends a trip, s.
         lapse_s: a time step longer than this counts as a lapse (quality evidence), s.
@@ -25,9 +32,10 @@ class TripRules:
             second counts its shortfall as dropped frames.
     """
 
-    moving_kmh: float = 2.0
+    moving_kmh: float = 0.1
+    moving_gps_kmh: float = 2.0
     standstill_s: float = 900.0
-    gap_s: float = 300.0
+    gap_s: float = 600.0
     lapse_s: float = 3.0
     min_distance_km: float = 0.1
     min_moving_s: float = 30.0

@@ -36,7 +36,7 @@ CREATE TABLE IF NOT EXISTS trips (
     dropped_frames   INTEGER
 );
 
-COMMENT ON TABLE trips IS 'One row per detected trip: a drive from the first moving second (speed > 2 km/h) after parking to the last moving second before a standstill >= 15 min, a logger gap > 5 min, a charge or a source_trip change. Steps are summed over the rows after start_ts up to end_ts. Rebuilt per vehicle-day (delete+insert); trip_id is stable across reruns.';
+COMMENT ON TABLE trips IS 'One row per detected trip: a drive from the first moving second (CAN speed > 0.1 km/h, GPS speed > 2 km/h) after parking to the last moving second before a standstill >= 15 min, a logger gap > 10 min, a charge or a source_trip change (thresholds: pipelines.warehouse.TripRules). Steps are summed over the rows after start_ts up to end_ts. Rebuilt per vehicle-day (delete+insert); trip_id is stable across reruns.';
 COMMENT ON COLUMN trips.trip_id IS 'Key: <vehicle_id>:<start_ts in UTC as YYYYMMDDTHHMMSSZ>; stable across reruns (notes in trip_notes survive)';
 COMMENT ON COLUMN trips.vehicle_id IS 'Vehicle identifier (lake partition vehicle=)';
 COMMENT ON COLUMN trips.date IS 'Local calendar day (vehicle time zone) the trip starts on; the build partition';

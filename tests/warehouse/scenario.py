@@ -86,12 +86,12 @@ class Scenario:
             tl.drive(120, 40, 9)
             tl.ramp(40, 0, 8, power=-10)
         tl.stand(30)
-        # D 12:00: a 400 s logger gap while driving splits G1 / G2.
+        # D 12:00: a 700 s logger gap while driving splits G1 / G2 (gaps over 600 s end a trip).
         tl.t = _utc(2024, 1, 15, 12, 0)
         with self.trip("G1"):
             tl.ramp(0, 50, 10, power=25)
             tl.drive(200, 50, 11)
-        tl.off(400)
+        tl.off(700)
         with self.trip("G2"):
             tl.drive(200, 50, 11)
             tl.ramp(50, 0, 10, power=-12)

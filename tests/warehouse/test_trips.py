@@ -30,7 +30,7 @@ def test_detects_exactly_the_constructed_trips(wh: Warehouse, lake: Path, scenar
         got = _trips(con)
     want = [e for e in scenario.expected if e.day == D]
     # Pre-conditioning, the 20 s crawl, the charge (with its 3 km/h glitches) are not trips; the 16 min
-    # standstill, the 400 s gap and midnight split as constructed; X (from D-1) is not a D trip.
+    # standstill, the 700 s gap and midnight split as constructed; X (from D-1) is not a D trip.
     assert [e.label for e in want] == ["A", "B1", "B2", "G1", "G2", "C"]
     assert n == len(want) == len(got)
     for e in want:
