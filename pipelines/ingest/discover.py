@@ -7,9 +7,7 @@ days that hold data does not re-read every raw file on every run. It is stored a
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 import zlib
 from dataclasses import asdict, dataclass
 from datetime import date, datetime, timedelta
@@ -20,6 +18,7 @@ from pipelines.ingest.candump import _LINE_RE, iter_text_chunks, sniff_candump
 from pipelines.ingest.config import VehicleConfig
 from pipelines.ingest.nmea import sniff_nmea
 from pipelines.ingest.tum import is_overview, is_tum_header
+from pipelines.storage import atomic_write_text
 
 CAN_FORMATS = ("candump", "asc", "blf", "trc", "mf4")
 DATA_FORMATS = (*CAN_FORMATS, "leafspy", "tum_i3")
@@ -181,11 +180,7 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".index.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(obj, fh)
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(obj))
 
 
 def day_bounds_us(day: date, tz: ZoneInfo) -> tuple[int, int]:

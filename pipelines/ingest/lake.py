@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from datetime import date
 from pathlib import Path
 
 import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from pipelines.storage import atomic_path, atomic_write_text
 
 INGEST_VERSION = "ingest-1"
 
@@ -116,20 +116,6 @@ def to_table(df: pl.DataFrame, source_files: list[str]) -> pa.Table:
     return pa.Table.from_arrays(cols, schema=schema)
 
 
-def _atomic_write_bytes(path: Path, write: callable) -> None:  # type: ignore[valid-type]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def partition_path(lake_root: Path, vehicle_id: str, day: date) -> Path:
     """``lake_root/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet``."""
     return (
@@ -165,8 +151,8 @@ def write_partition(lake_root: Path, vehicle_id: str, day: date, table: pa.Table
     else:
         if not table.schema.equals(TELEMETRY_SCHEMA, check_metadata=False):
             raise ValueError("table does not have the telemetry_1hz schema")
-        _atomic_write_bytes(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
-    rpath = report_path(lake_root, vehicle_id, day)
+        with atomic_path(path) as tmp:
+            pq.write_table(table, tmp, compression="zstd")
     text = json.dumps(report, indent=2, sort_keys=True, default=str)
-    _atomic_write_bytes(rpath, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+    atomic_write_text(report_path(lake_root, vehicle_id, day), text)
     return path
