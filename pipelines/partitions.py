@@ -23,10 +23,11 @@ daily_partitions = dg.DailyPartitionsDefinition(
 
 vehicle_day_partitions = dg.MultiPartitionsDefinition({DATE: daily_partitions, VEHICLE: vehicle_partitions})
 
-# The trips of day D read the telemetry of D and D+1, so a trip that runs past midnight stays whole.
+# The trips of day D read the telemetry of D−1, D and D+1: D+1 so a trip that runs past midnight stays
+# whole, D−1 so a trip already running at midnight is not taken for a new one starting at 00:00.
 trips_telemetry_mapping = dg.MultiPartitionMapping(
     {
-        DATE: dg.DimensionPartitionMapping(DATE, dg.TimeWindowPartitionMapping(start_offset=0, end_offset=1)),
+        DATE: dg.DimensionPartitionMapping(DATE, dg.TimeWindowPartitionMapping(start_offset=-1, end_offset=1)),
         VEHICLE: dg.DimensionPartitionMapping(VEHICLE, dg.IdentityPartitionMapping()),
     }
 )

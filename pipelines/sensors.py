@@ -11,11 +11,12 @@ import hashlib
 import json
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from datetime import date
+from datetime import date, timedelta
 from pathlib import Path
 
 import dagster as dg
 
+from pipelines import settings
 from pipelines.partitions import partition_range_tags, vehicle_partitions
 from pipelines.resources import Lake, LandingZone
 
@@ -68,9 +69,11 @@ def plan_landing(
 
 
 def run_requests_for(plan: LandingPlan) -> list[dg.RunRequest]:
-    """One run per vehicle over the range of days its new files touch (one run, many partitions)."""
+    """One run per vehicle over the days its new files touch, and the day before (one run, many partitions)."""
     requests = []
     for vehicle_id, touched in sorted(plan.days.items()):
+        # The day before the first new day is rebuilt too: its last trip may continue into that day.
+        first = max(touched[0] - timedelta(days=1), settings.partitions_start_date())
         digest = hashlib.sha256(json.dumps(plan.changed[vehicle_id], sort_keys=True).encode()).hexdigest()[
             :16
         ]
@@ -78,7 +81,7 @@ def run_requests_for(plan: LandingPlan) -> list[dg.RunRequest]:
             dg.RunRequest(
                 run_key=f"landing:{vehicle_id}:{digest}",
                 tags={
-                    **partition_range_tags(vehicle_id, touched[0], touched[-1]),
+                    **partition_range_tags(vehicle_id, first, touched[-1]),
                     "ev_energy/trigger": "landing_sensor",
                     "ev_energy/files": str(len(plan.changed[vehicle_id])),
                 },

@@ -37,7 +37,7 @@ def test_plan_requests_new_days_once_and_again_on_change(tmp_path: Path) -> None
     assert first.new_vehicles == ["leaf01"]
     assert first.days == {"leaf01": [date(2013, 1, 7), date(2013, 1, 8)]}
     [request] = run_requests_for(first)
-    assert request.tags[RANGE_START] == "2013-01-07|leaf01"
+    assert request.tags[RANGE_START] == "2013-01-06|leaf01"  # the day before: its trip may run on
     assert request.tags[RANGE_END] == "2013-01-08|leaf01"
 
     again = plan_landing(
@@ -51,6 +51,7 @@ def test_plan_requests_new_days_once_and_again_on_change(tmp_path: Path) -> None
         fingerprint_landing(tmp_path, ["leaf01"]), again.cursor, {"leaf01"}, _days_from_names
     )
     assert third.days == {"leaf01": [date(2013, 1, 7), date(2013, 1, 9)]}
+    assert run_requests_for(third)[0].tags[RANGE_START] == "2013-01-06|leaf01"
     [rerun] = run_requests_for(third)
     assert rerun.run_key != request.run_key
     # The same change seen by a repeated tick gets the same run key: Dagster launches it once.
@@ -123,7 +124,7 @@ def test_landing_sensor_registers_the_vehicle_and_requests_each_new_day_once(
         assert list(add.partition_keys) == ["leaf01"]
         [run] = first.run_requests
         # A trip past midnight makes the last file touch the next day too: the run covers that day.
-        assert run.tags[RANGE_START] == f"{early[0]}|leaf01"
+        assert run.tags[RANGE_START] == f"{early[0] - timedelta(days=1)}|leaf01"
         assert run.tags[RANGE_END] in (f"{early[-1]}|leaf01", f"{early[-1] + timedelta(days=1)}|leaf01")
         instance.add_dynamic_partitions(VEHICLE, ["leaf01"])
 
@@ -135,5 +136,5 @@ def test_landing_sensor_registers_the_vehicle_and_requests_each_new_day_once(
                 shutil.copy2(path, landing / "leaf01" / path.name)
         third = _evaluate_sensor(instance, landing, home, second.cursor)
         [new] = third.run_requests
-        assert new.tags[RANGE_START] == f"{late}|leaf01"
+        assert new.tags[RANGE_START] == f"{late - timedelta(days=1)}|leaf01"
         assert _evaluate_sensor(instance, landing, home, third.cursor).run_requests == []
