@@ -253,16 +253,15 @@ def trace_regressors(
             run_sql(
                 con,
                 "telemetry_steps",
-                {"files": [str(path)], "vehicle_id": VEHICLE_ID, "moving_kmh": p["moving_kmh"],
-                 "gap_s": p["gap_s"], "lapse_s": p["lapse_s"]},
-            )  # fmt: skip
+                # Every rule parameter: run_sql binds the ones the statement uses, so a new threshold
+                # in the pipeline's SQL reaches the trace path without an edit here.
+                {**p, "files": [str(path)], "vehicle_id": VEHICLE_ID},
+            )
         run_sql(
             con,
             "trips",
-            {"vehicle_id": VEHICLE_ID, "timezone": "UTC", "days": days, "standstill_s": p["standstill_s"],
-             "min_distance_km": p["min_distance_km"], "min_moving_s": p["min_moving_s"],
-             "frame_shortfall": p["frame_shortfall"]},
-        )  # fmt: skip
+            {**p, "vehicle_id": VEHICLE_ID, "timezone": "UTC", "days": days},
+        )
         trips = con.execute("SELECT * FROM trips_staging ORDER BY start_ts").df()
         if len(trips) == 0:
             raise ValueError(
