@@ -1,0 +1,74 @@
+"""What issue 6 must show on a finished run over simulated data, printed from the warehouse and the truth.
+
+    .venv/bin/python bench/models_check.py --home data/home --truth data/truth
+
+Prints: fit status per model and year (fleet), hybrid vs macro adjusted R², the physics checks, the
+screening's exclusions against the simulator's labels (a true trip counts as excluded when any
+pipeline trip overlapping it was excluded from the all-years fleet fit of the model), and the
+out-of-sample accuracy table.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import duckdb
+import pandas as pd
+
+
+def excluded_share(con: duckdb.DuckDBPyConnection, truth: pd.DataFrame, model: str) -> pd.DataFrame:
+    trips = con.execute("SELECT trip_id, start_ts, end_ts FROM trips").df()
+    excluded = set(
+        con.execute(
+            "SELECT DISTINCT trip_id FROM screening WHERE decision = 'exclude' AND model = ? "
+            "AND year IS NULL AND vehicle_id IS NULL",
+            [model],
+        ).df()["trip_id"]
+    )
+    trips["excluded"] = trips["trip_id"].isin(excluded)
+    pairs = truth.merge(trips, how="cross", suffixes=("_true", ""))
+    overlap = (pairs["start_ts"] < pairs["end_ts_true"]) & (pairs["end_ts"] > pairs["start_ts_true"])
+    per_true = pairs[overlap].groupby(["trip_id_true", "label"])["excluded"].any().reset_index()
+    out = per_true.groupby("label")["excluded"].agg(["count", "sum"])
+    out["share_excluded"] = out["sum"] / out["count"]
+    return out.rename(columns={"count": "true_trips", "sum": "excluded"})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--home", type=Path, required=True)
+    parser.add_argument("--truth", type=Path, required=True)
+    args = parser.parse_args()
+
+    from pipelines.models.physics import physics_checks
+
+    pd.set_option("display.width", 160)
+    truth = pd.read_parquet(args.truth / "trips.parquet")
+    with duckdb.connect(str(args.home / "warehouse.duckdb"), read_only=True) as con:
+        fits = con.execute(
+            "SELECT model, year, status, n, n_trips, round(adj_r2, 4) AS adj_r2 FROM fits "
+            "WHERE vehicle_id IS NULL ORDER BY model, year NULLS LAST"
+        ).df()
+        print("Fleet fits\n", fits.to_string(index=False), "\n")
+        wide = fits.pivot_table(index="year", columns="model", values="adj_r2", dropna=False)
+        print("hybrid adj R² above macro:", bool((fits.query("model == 'hybrid'")["adj_r2"].to_numpy()
+              > fits.query("model == 'macro'")["adj_r2"].to_numpy()).all()), "\n", wide, "\n")  # fmt: skip
+        coefficients = con.execute("SELECT * FROM coefficients WHERE vehicle_id IS NULL").df()
+        checks = physics_checks(coefficients, mass_kg=1700)
+        summary = checks.pivot_table(index=["model", "year"], columns="check", values="passed", dropna=False)
+        print("Physics checks (True = passed)\n", summary.to_string(), "\n")
+        for model in ("macro", "hybrid", "micro_2min"):
+            print(
+                f"Screening vs simulator labels, {model}, all-years fleet fit\n",
+                excluded_share(con, truth, model),
+                "\n",
+            )
+        print("Accuracy\n", con.execute("SELECT * EXCLUDE (run_id, code_version, models_version) FROM accuracy "
+              "ORDER BY method, model").df().to_string(index=False))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
