@@ -20,42 +20,10 @@ from zoneinfo import ZoneInfo
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-SCHEMA = pa.schema(
-    [
-        ("vehicle_id", pa.string()),
-        ("ts", pa.timestamp("us", tz="UTC")),
-        ("source", pa.string()),
-        ("source_trip", pa.int32()),
-        ("battery_voltage_v", pa.float64()),
-        ("battery_current_a", pa.float64()),
-        ("battery_power_kw", pa.float64()),
-        ("soc_pct", pa.float64()),
-        ("gids", pa.float64()),
-        ("ambient_c", pa.float64()),
-        ("hvac_on", pa.bool_()),
-        ("heater_power_w", pa.float64()),
-        ("charge_limit_kw", pa.float64()),
-        ("discharge_limit_kw", pa.float64()),
-        ("speed_can_kmh", pa.float64()),
-        ("speed_gps_kmh", pa.float64()),
-        ("speed_kmh", pa.float64()),
-        ("speed_source", pa.string()),
-        ("lat", pa.float64()),
-        ("lon", pa.float64()),
-        ("alt_m", pa.float64()),
-        ("alt_smooth_m", pa.float64()),
-        ("step_distance_km", pa.float64()),
-        ("accel_mps2", pa.float64()),
-        ("step_energy_kwh", pa.float64()),
-        ("n_frames", pa.int32()),
-        ("lapse_s", pa.float64()),
-        ("is_lapse", pa.bool_()),
-        ("gps_fix", pa.bool_()),
-        ("position_jump", pa.bool_()),
-        ("speed_spike", pa.bool_()),
-        ("charging", pa.bool_()),
-    ]
-)
+from pipelines.ingest import TELEMETRY_SCHEMA
+
+# The lake's own contract (docs/contracts.md §2): the synthetic partitions are what ingest writes.
+SCHEMA = TELEMETRY_SCHEMA.remove_metadata()
 
 
 @dataclass
