@@ -28,7 +28,7 @@ def main() -> None:
     parser.add_argument("--end", type=date.fromisoformat, default=date(2014, 12, 31))
     args = parser.parse_args()
 
-    from pipelines.runner import run_pipeline
+    from pipelines.runner import discover, run_pipeline
 
     work = Path(tempfile.mkdtemp(prefix="bench_backfill_"))
     landing = args.landing
@@ -48,8 +48,8 @@ def main() -> None:
         runs = instance.get_runs()
         partitions = outcome.vehicle_days
 
-        # One daily run: the last day, as the schedule would launch it (yesterday and the day before).
-        last = args.end
+        # One daily run as the schedule launches it (a day and the day before), on the last day with data.
+        last = max(max(days) for days in discover(landing, home, None).values())
         started = time.perf_counter()
         run_pipeline(landing, home, start=last - timedelta(days=1), end=last, instance=instance)
         daily_s = time.perf_counter() - started

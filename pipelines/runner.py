@@ -83,15 +83,17 @@ def run_pipeline(
     outcome = RunOutcome(success=True)
     job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
     for vehicle_id, vehicle_days in days.items():
-        if start:
-            vehicle_days = [d for d in vehicle_days if d >= start]
-        if end:
-            vehicle_days = [d for d in vehicle_days if d <= end]
-        if not vehicle_days:
-            console.print(f"[yellow]{vehicle_id}: no data in the range asked, skipped[/yellow]")
+        if not vehicle_days and not (start and end):
+            console.print(f"[yellow]{vehicle_id}: no data found, skipped[/yellow]")
             continue
+        # An explicit range is rebuilt whole: days without data are real, empty partitions, and
+        # rebuilding them clears what a deleted upload left behind.
         first, last = (start or vehicle_days[0]), (end or vehicle_days[-1])
-        console.print(f"{vehicle_id}: {len(vehicle_days)} days with data, {first} to {last}")
+        if last < first:
+            console.print(f"[yellow]{vehicle_id}: nothing between {first} and {last}, skipped[/yellow]")
+            continue
+        with_data = sum(first <= d <= last for d in vehicle_days)
+        console.print(f"{vehicle_id}: {first} to {last}, {with_data} days with data")
         result = job.execute_in_process(
             instance=instance,
             tags=partition_range_tags(vehicle_id, first, last),
