@@ -116,3 +116,60 @@ def test_one_bad_day_is_quarantined_and_the_other_flows(
     assert [(q["vehicle_id"], q["date"]) for q in quarantine] == [(VEHICLE_ID, bad)]
     assert "crc_pass_rate" in quarantine[0]["reason"]
     assert _trip_days(home) == {good}
+
+
+def _table_rows(home: Path, table: str, order: str) -> list[tuple]:
+    with duckdb.connect(str(home / "warehouse.duckdb"), read_only=True) as con:
+        return con.execute(f"SELECT * FROM {table} ORDER BY {order}").fetchall()
+
+
+def test_one_run_over_many_partitions_equals_one_run_per_partition(
+    sim_week: tuple[Path, Path], tmp_path: Path
+) -> None:
+    landing, truth = sim_week
+    days = _driving_days(truth)[:3]
+    crossing = [
+        ts
+        for ts, end in zip(
+            pq.read_table(truth / "trips.parquet").column("start_ts").to_pylist(),
+            pq.read_table(truth / "trips.parquet").column("end_ts").to_pylist(),
+            strict=True,
+        )
+        if ts.astimezone(ZoneInfo("Europe/Brussels")).date()
+        != end.astimezone(ZoneInfo("Europe/Brussels")).date()
+    ]
+    # Run per partition in date order, a trip past midnight would be cut before its second day exists;
+    # the daily schedule reruns the day before for that reason. Keep the comparison to what it claims.
+    assume_no_crossing = not [
+        ts for ts in crossing if ts.astimezone(ZoneInfo("Europe/Brussels")).date() in days
+    ]
+    copy = _landing_copy(landing, tmp_path / "landing", days)
+    keys = [str(vehicle_day_key(VEHICLE_ID, d)) for d in days]
+
+    together = tmp_path / "together"
+    assert _materialize(copy, together, keys).success
+    apart = tmp_path / "apart"
+    for key in keys:
+        assert _materialize(copy, apart, [key]).success
+
+    assert assume_no_crossing, "pick days without a trip past midnight for this comparison"
+    for table, order in (("trips", "trip_id"), ("segments", "trip_id, segment_minutes, segment_index")):
+        one, many = _table_rows(together, table, order), _table_rows(apart, table, order)
+        assert len(one) == len(many) > 0
+        for a, b in zip(one, many, strict=True):
+            # DuckDB's parallel sums may add in another order: equal to the last few bits.
+            assert _close(a, b), (a, b)
+    for day in days:
+        part = f"telemetry_1hz/vehicle={VEHICLE_ID}/date={day}/part-0.parquet"
+        assert pq.read_table(together / "lake" / part).equals(pq.read_table(apart / "lake" / part))
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _close(a: tuple, b: tuple) -> bool:
+    return all(
+        (x == pytest.approx(y, rel=1e-12, abs=1e-12)) if _number(x) and _number(y) else x == y
+        for x, y in zip(a, b, strict=True)
+    )
