@@ -27,7 +27,9 @@ vehicle_day_partitions = dg.MultiPartitionsDefinition({DATE: daily_partitions, V
 # whole, D−1 so a trip already running at midnight is not taken for a new one starting at 00:00.
 trips_telemetry_mapping = dg.MultiPartitionMapping(
     {
-        DATE: dg.DimensionPartitionMapping(DATE, dg.TimeWindowPartitionMapping(start_offset=-1, end_offset=1)),
+        DATE: dg.DimensionPartitionMapping(
+            DATE, dg.TimeWindowPartitionMapping(start_offset=-1, end_offset=1)
+        ),
         VEHICLE: dg.DimensionPartitionMapping(VEHICLE, dg.IdentityPartitionMapping()),
     }
 )
