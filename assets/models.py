@@ -93,7 +93,10 @@ def model_fits(
         mass_kg={v: m for v, m in masses.items() if m} or DEFAULT_MASS_KG,
     )
     for key in ("screening", "fits", "coefficients", "predictions"):
-        yield dg.MaterializeResult(asset_key=key, metadata=summary.metadata.get(key, {}))
+        metadata = dict(summary.metadata.get(key, {}))
+        if key == "coefficients":
+            metadata["tables"] = dg.MetadataValue.md(summary.tables_markdown)
+        yield dg.MaterializeResult(asset_key=key, metadata=metadata)
     for verdict in summary.checks:
         yield dg.AssetCheckResult(
             asset_key=verdict.asset,

@@ -38,6 +38,7 @@ class StageSummary:
     metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
     published: list[Path] = field(default_factory=list)
     checks: list[CheckVerdict] = field(default_factory=list)
+    tables_markdown: str = ""
 
 
 def _table_exists(con: duckdb.DuckDBPyConnection, name: str) -> bool:
@@ -117,6 +118,7 @@ def run_models_stage(
     summary.published = publish_files(outputs, published_dir)
     summary.metadata = _metadata(outputs)
     summary.checks = model_checks(outputs, mass_kg)
+    summary.tables_markdown = (published_dir / "coefficients.md").read_text()
     return summary
 
 
