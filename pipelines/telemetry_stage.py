@@ -36,6 +36,11 @@ class TelemetryStageResult:
         return bool(self.passed) or self.with_data == 0
 
 
+def _concerns_day(file: str, day: date, report: dict[str, Any]) -> bool:
+    """Whether an error is this day's: a file read for it, a file its name dates to it, or the folder."""
+    return file in (report.get("files_read") or []) or day.isoformat() in file or file.startswith("(")
+
+
 def _batches(days: list[date], size: int) -> Iterable[list[date]]:
     for i in range(0, len(days), size):
         yield days[i : i + size]
@@ -55,6 +60,7 @@ def ingest_vehicle_days(
     from pipelines.ingest.discover import build_index
 
     result = TelemetryStageResult()
+    logged: set[str] = set()
     for vehicle_id, days in days_by_vehicle.items():
         vehicle_dir = landing_dir / vehicle_id
         config = read_vehicle_config(vehicle_dir)
@@ -66,9 +72,15 @@ def ingest_vehicle_days(
                 tables[(vehicle_id, day)] = built.table
                 reports[(vehicle_id, day)] = built.report
                 for issue in built.issues:
+                    if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
+                        errors.setdefault((vehicle_id, day), []).append(str(issue))
+                    # A file that belongs to no day in particular (an unreadable README beside the logs)
+                    # is reported by every day's build: say it once per run, not once per day.
+                    if f"{vehicle_id}:{issue}" in logged:
+                        continue
+                    logged.add(f"{vehicle_id}:{issue}")
                     text = f"{vehicle_id} {day}: {issue}"
                     if issue.severity == "error":
-                        errors.setdefault((vehicle_id, day), []).append(str(issue))
                         log.error(text)
                     else:
                         result.warnings.append(text)
