@@ -7,11 +7,40 @@ bus logging); asammdf exposes the members of the composite channel by those name
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pipelines.ingest.errors import IngestIssue
 from pipelines.ingest.frames import Frames
+
+
+def _groups_with(mdf: Any, channel: str) -> set[int]:
+    """Data group numbers holding ``channel``."""
+    return {gp for gp, _ in mdf.channels_db.get(channel, ())}
+
+
+def _group_frames(mdf: Any, gp: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(relative time s, id, dlc, 8-byte payloads) of one CAN_DataFrame data group."""
+    ids = mdf.get("CAN_DataFrame.ID", group=gp)
+    data = mdf.get("CAN_DataFrame.DataBytes", group=gp)
+    has_len = gp in _groups_with(mdf, "CAN_DataFrame.DataLength")
+    dlc_sig = mdf.get("CAN_DataFrame.DataLength", group=gp) if has_len else None
+    t = np.asarray(ids.timestamps, dtype=np.float64)
+    can_id = (np.asarray(ids.samples, dtype=np.uint64) & np.uint64(0x1FFFFFFF)).astype(
+        np.uint32
+    )  # bit 31: extended
+    raw = np.asarray(data.samples)
+    payload = np.zeros((len(t), 8), dtype=np.uint8)
+    if raw.ndim == 2:
+        w = min(8, raw.shape[1])
+        payload[:, :w] = raw[:, :w].astype(np.uint8)
+    else:  # variable-length byte strings
+        for i, b in enumerate(raw):
+            bb = bytes(b)[:8]
+            payload[i, : len(bb)] = np.frombuffer(bb, np.uint8)
+    dlc = np.asarray(dlc_sig.samples, dtype=np.uint8) if dlc_sig is not None else np.full(len(t), 8, np.uint8)
+    return t, can_id, np.minimum(dlc, 8), payload
 
 
 def read_mf4(
@@ -30,9 +59,8 @@ def read_mf4(
             [IngestIssue(name, None, "error", f"not a readable MF4 file ({exc})")],
         )
     try:
-        names = set(mdf.channels_db)
-        need = ("CAN_DataFrame.ID", "CAN_DataFrame.DataBytes")
-        if not all(n in names for n in need):
+        groups = sorted(_groups_with(mdf, "CAN_DataFrame.ID") & _groups_with(mdf, "CAN_DataFrame.DataBytes"))
+        if not groups:
             return (
                 Frames.empty(),
                 {"frames_read": 0},
@@ -45,28 +73,22 @@ def read_mf4(
                     )
                 ],
             )
-        ids = mdf.get("CAN_DataFrame.ID")
-        data = mdf.get("CAN_DataFrame.DataBytes")
+        # One CAN_DataFrame group per bus (CAN1, CAN2, ...) is common: each group is read on its
+        # own, by group number, so IDs and payloads of different buses are never paired up.
         start = mdf.header.start_time.timestamp()
-        dlc_sig = mdf.get("CAN_DataFrame.DataLength") if "CAN_DataFrame.DataLength" in names else None
+        parts = [_group_frames(mdf, gp) for gp in groups]
     finally:
         mdf.close()
-    t = np.asarray(ids.timestamps, dtype=np.float64) + start
-    can_id = np.asarray(ids.samples, dtype=np.uint64) & np.uint64(0x1FFFFFFF)  # bit 31 flags extended ids
-    raw = np.asarray(data.samples)
-    payload = np.zeros((len(t), 8), dtype=np.uint8)
-    if raw.ndim == 2:
-        w = min(8, raw.shape[1])
-        payload[:, :w] = raw[:, :w].astype(np.uint8)
-    else:  # variable-length byte strings
-        for i, b in enumerate(raw):
-            bb = bytes(b)[:8]
-            payload[i, : len(bb)] = np.frombuffer(bb, np.uint8)
-    dlc = np.asarray(dlc_sig.samples, dtype=np.uint8) if dlc_sig is not None else np.full(len(t), 8, np.uint8)
+    t = np.concatenate([p[0] for p in parts]) + start
+    can_id = np.concatenate([p[1] for p in parts])
+    dlc = np.concatenate([p[2] for p in parts])
+    payload = np.concatenate([p[3] for p in parts])
+    order = np.argsort(t, kind="stable")  # buses interleave in time; the day build wants one clock order
+    t, can_id, dlc, payload = t[order], can_id[order], dlc[order], payload[order]
     fr = Frames(
         np.round(t * 1e6).astype(np.int64),
-        can_id.astype(np.uint32),
-        np.minimum(dlc, 8),
+        can_id,
+        dlc,
         payload,
         np.arange(1, len(t) + 1, dtype=np.int64),
         np.zeros(len(t), dtype=np.int16),

@@ -144,3 +144,14 @@ def write_text(path: Path, lines: list[str], gz: bool = False) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(gzip.compress(text) if gz else text)
     return path
+
+
+def frames_of(lines: list[str]) -> list[tuple[float, int, bytes]]:
+    """(timestamp s, CAN id, payload) of candump -L lines: the one source every format writer is fed
+    from, so each format is compared with the very frames of its candump twin."""
+    out = []
+    for line in lines:
+        ts, _, frame = line.split(" ")
+        cid, data = frame.split("#")
+        out.append((float(ts[1:-1]), int(cid, 16), bytes.fromhex(data)))
+    return out
