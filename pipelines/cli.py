@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, NotADirectoryError) as exc:
+    except (ValueError, OSError) as exc:  # bad arguments or paths: a message, not a traceback
         print(f"ev-energy {args.command}: {exc}", file=sys.stderr)
         return 2
     return 2

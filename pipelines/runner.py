@@ -70,6 +70,8 @@ def run_pipeline(
     landing, home = landing.resolve(), home.resolve()
     if not landing.is_dir():
         raise NotADirectoryError(f"landing zone {landing} does not exist")
+    if home.exists() and not home.is_dir():
+        raise NotADirectoryError(f"--home {home} is a file, not a folder")
     home.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     defs = build_definitions(landing, home)
