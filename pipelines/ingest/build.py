@@ -110,7 +110,9 @@ def build_telemetry_day(
         if entries is None:
             entries = build_index(vehicle_dir, config, index_path)
         for e in entries:
-            if e.format is None and (issue := _refused(e, day)) is not None:
+            # Unrecognised, or recognised but unreadable (no span, and a reason): refused, not skipped.
+            unusable = e.format is None or (e.start_us is None and e.note is not None)
+            if unusable and (issue := _refused(e, day)) is not None:
                 acc.issues.append(issue)
         usable = [
             e

@@ -16,6 +16,7 @@ from zoneinfo import ZoneInfo
 
 from pipelines.ingest.candump import _LINE_RE, iter_text_chunks, sniff_candump
 from pipelines.ingest.config import VehicleConfig
+from pipelines.ingest.errors import IngestError
 from pipelines.ingest.nmea import sniff_nmea
 from pipelines.ingest.tum import is_overview, is_tum_header
 from pipelines.storage import atomic_write_text
@@ -169,7 +170,7 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
             try:
                 e.start_us, e.end_us = file_span(p, fmt, vehicle_dir, config)
             except Exception as exc:  # a broken file is reported at build time, not here
-                e.note = f"time span unreadable: {exc}"
+                e.note = exc.message if isinstance(exc, IngestError) else f"time span unreadable: {exc}"
         entries.append(e)
     # Rewrite the index only when it changed: a backfill reads it hundreds of times.
     if index_path is not None and (changed or len(cache) != len(entries)):

@@ -8,7 +8,7 @@ import numpy as np
 import polars as pl
 
 from pipelines.ingest.config import VehicleConfig
-from pipelines.ingest.errors import IngestIssue
+from pipelines.ingest.errors import IngestError, IngestIssue
 from pipelines.ingest.frames import Frames
 
 
@@ -39,7 +39,11 @@ def span_of(path: Path, fmt: str, vehicle_dir: Path, config: VehicleConfig) -> t
         df, _, _ = read_nmea(path, name)
         return _minmax(df["ts_us"]) if df.height else (None, None)
     if fmt in ("asc", "blf", "trc", "mf4"):
-        fr, _, _ = read_bus_log(path, name, fmt, None)
+        fr, _, issues = read_bus_log(path, name, fmt, None)
+        errors = [i.message for i in issues if i.severity == "error"]
+        if not len(fr) and errors:
+            # Raised so the index keeps why the file has no span, and the day build can say so.
+            raise IngestError(name, "; ".join(errors))
         return (int(fr.ts_us.min()), int(fr.ts_us.max())) if len(fr) else (None, None)
     if fmt == "leafspy":
         from pipelines.ingest.leafspy import read_leafspy

@@ -111,4 +111,9 @@ def test_mf4_without_bus_logging_is_refused(tmp_path: Path) -> None:
     ]
     cfg = read_vehicle_config(vd)
     assert discover_days(vd, cfg) == []
-    assert build_telemetry_day(vd, cfg, DAY).table.num_rows == 0
+    r = build_telemetry_day(vd, cfg, DAY)
+    assert r.table.num_rows == 0
+    # the day build names the file and says why, instead of skipping it silently
+    assert [(i.file, i.severity, i.message) for i in r.issues] == [
+        ("signals.mf4", "error", f"refused: {issues[0].message}")
+    ]

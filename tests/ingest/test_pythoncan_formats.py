@@ -55,3 +55,5 @@ def test_trc_without_start_time_is_refused(tmp_path: Path) -> None:
     assert discover_days(vd, cfg) == []
     r = build_telemetry_day(vd, cfg, DAY)
     assert pl.from_arrow(r.table).height == 0
+    assert [(i.file, i.severity) for i in r.issues] == [("drive.trc", "error")]
+    assert "timestamps are relative and the header has no start date" in r.issues[0].message

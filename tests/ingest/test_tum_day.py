@@ -56,3 +56,5 @@ def test_tum_without_overview_is_refused(tmp_path: Path, tum_dir: Path) -> None:
 
     r = build_telemetry_day(vd, cfg, date(2019, 6, 25))
     assert r.table.num_rows == 0
+    assert [(i.file, i.severity) for i in r.issues] == [("TripA01.csv.gz", "error")]
+    assert "expected the publisher's overview sheet" in r.issues[0].message
