@@ -14,10 +14,17 @@ import hashlib
 
 import pandas as pd
 
-from pipelines.models.terms import EVIDENCE_COLUMNS, MODEL_TERMS, is_micro, term_column
+from pipelines.models.terms import (
+    EVIDENCE_COLUMNS,
+    MODEL_TERMS,
+    TRIP_RAW_COLUMNS,
+    is_micro,
+    term_column,
+)
 
 # Bump when a change in pipelines/models changes any published number for unchanged inputs.
-MODELS_VERSION = "1"
+# 2: fits.input_ranges_json also holds the raw trip (and segment) inputs' ranges.
+MODELS_VERSION = "2"
 
 
 def _canonical(frame: pd.DataFrame, columns: list[str], sort: list[str]) -> bytes:
@@ -49,8 +56,12 @@ def fit_fingerprint(
     h.update(rules_json.encode())
     value_cols = ["trip_id", "energy_kwh"]
     value_cols += [term_column(model, t) for t in MODEL_TERMS[model][1:]]
+    # The raw inputs' ranges are published too, so a change in e.g. ambient with the climate off (no
+    # term moves) must still refit. Micro rows carry their trip's as ``trip.<column>`` (terms.units).
+    value_cols += [c for c in TRIP_RAW_COLUMNS if c not in value_cols]
     sort = ["trip_id"]
     if is_micro(model):
+        value_cols += [f"trip.{c}" for c in TRIP_RAW_COLUMNS]
         value_cols += ["segment_minutes", "segment_index"]
         sort = ["trip_id", "segment_index"]
     h.update(_canonical(rows, value_cols, sort))

@@ -15,7 +15,7 @@ import pandas as pd
 import statsmodels.api as sm
 from statsmodels.stats.outliers_influence import variance_inflation_factor
 
-from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro
+from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro, range_inputs
 
 # "say fewer than five per parameter": below this many trips per estimated coefficient a fit is not sound.
 MIN_TRIPS_PER_PARAMETER = 5
@@ -103,6 +103,24 @@ def _vifs(x: pd.DataFrame) -> dict[str, float]:
             continue
         with np.errstate(divide="ignore", invalid="ignore"):
             out[term] = float(variance_inflation_factor(values, i))
+    return out
+
+
+def input_ranges(model: str, rows: pd.DataFrame, terms: list[str]) -> dict[str, list[float]]:
+    """``[min, max]`` of every published input over the fitted ``rows``: the estimated ``terms`` (by
+    term name, per fitted unit) and the raw inputs (``trip.<input>``, and ``segment.<input>`` for micro
+    models; see :func:`pipelines.models.terms.range_inputs`). A raw input with no finite value (a
+    source without climate data) is left out rather than published as NaN.
+    """
+    values = range_inputs(model, rows)
+    out: dict[str, list[float]] = {}
+    for key in values.columns:
+        if "." not in key and key not in terms:
+            continue  # a dropped term has no coefficient, so its range says nothing about the fit
+        v = values[key].to_numpy(float)
+        v = v[np.isfinite(v)]
+        if len(v):
+            out[key] = [float(v.min()), float(v.max())]
     return out
 
 
@@ -225,7 +243,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         beta=beta,
         contribution_pct=np.asarray(contribution),
         vif=_vifs(x),
-        input_ranges={t: [float(x[t].min()), float(x[t].max())] for t in terms if t != "constant"},
+        input_ranges=input_ranges(model, rows.loc[ok], terms),
         sigma2=float(res.mse_resid),
         df_resid=float(res.df_resid),
         df_pred=df_pred,

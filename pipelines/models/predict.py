@@ -106,7 +106,8 @@ def predict_from_fit(
 
     Returns one row per trip with ``trip_id``, ``n_segments``, the :func:`predict_energy` columns,
     ``measured_kwh`` when ``trips`` has ``energy_kwh``, ``rel_error`` = (measured − predicted)/measured,
-    and ``extrapolated`` (some input outside the range seen in the fit).
+    and ``extrapolated`` (some input, a model term or a raw trip/segment input, outside the range the fit
+    publishes in ``input_ranges_json``).
     """
     f = parse_fit(fit)
     design = trip_design(f["model"], trips, segments)
@@ -134,17 +135,24 @@ def predict_from_fit(
 
 
 def _extrapolated(f: dict[str, Any], trips, segments, design: pd.DataFrame) -> np.ndarray:
-    """Per trip: any fitted unit (trip or segment) has an input outside the fit's observed range."""
-    from pipelines.models.terms import design_matrix, is_micro, units
+    """Per trip: any fitted unit (trip or segment) has an input outside the fit's observed range.
+
+    Every published range counts: the model terms and the raw inputs (``trip.*``, ``segment.*``), since a
+    trip at -25 °C with the climate off, or far shorter than any fitted one, is outside what the fit saw
+    even when every term is inside. A key whose values the rows do not carry (a column absent or NULL)
+    cannot be checked and flags nothing; a fit published before raw ranges existed has term keys only.
+    """
+    from pipelines.models.terms import is_micro, range_inputs, units
 
     ranges = f["input_ranges"]
     if not ranges:
         return np.zeros(len(design), bool)
     rows = units(f["model"], trips, segments) if is_micro(f["model"]) else trips
-    x = design_matrix(f["model"], rows)
-    outside = np.zeros(len(x), bool)
-    for term, (lo, hi) in ranges.items():
-        v = x[term].to_numpy(float)
-        outside |= (v < lo) | (v > hi)
+    values = range_inputs(f["model"], rows)
+    outside = np.zeros(len(values), bool)
+    for key, (lo, hi) in ranges.items():
+        if key in values.columns:
+            v = values[key].to_numpy(float)
+            outside |= (v < lo) | (v > hi)  # NaN compares False: unknown is not outside
     flag = pd.Series(outside, index=rows["trip_id"].to_numpy()).groupby(level=0).any()
     return flag.reindex(design.index).fillna(False).to_numpy(bool)

@@ -85,6 +85,14 @@ EVIDENCE_COLUMNS: tuple[str, ...] = (
 )
 
 
+# Raw trip inputs whose fitted range is published beside the terms' (``fits.input_ranges_json``). The
+# models see temperature only through aux and duration only through aero/aux, so a -25 °C trip with the
+# climate off, or a 2-minute one, is outside what the fit saw without any term showing it.
+RAW_INPUTS: tuple[str, ...] = ("distance_km", "duration_h", "mean_speed_kmh", "mean_ambient_c", "hvac_share")
+# Trip columns attached to a micro model's segment rows (mean speed is derived from distance/duration).
+TRIP_RAW_COLUMNS: tuple[str, ...] = ("distance_km", "duration_h", "mean_ambient_c", "hvac_share")
+
+
 def term_column(model: str, term: str) -> str:
     """Return the `trips`/`segments` column a model's term is read from."""
     if term == "aero" and model == "macro":
@@ -125,7 +133,9 @@ def units(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.
     """Rows a model is fitted on: trips for macro/hybrid, that model's segments for micro models.
 
     Segments get the trip's ``year`` and ``vehicle_id`` (a trip crossing midnight on New Year's Eve
-    belongs to the year it starts in), and only segments of trips present in ``trips`` are kept.
+    belongs to the year it starts in), and only segments of trips present in ``trips`` are kept. They
+    also carry the trip's raw inputs as ``trip.<column>`` (:data:`TRIP_RAW_COLUMNS` present in
+    ``trips``), so per-trip input ranges can be published and checked from the fitted rows alone.
     """
     minutes = segment_minutes(model)
     if minutes is None:
@@ -133,8 +143,10 @@ def units(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.
     if segments is None or len(segments) == 0:
         return pd.DataFrame(columns=[*segments.columns] if segments is not None else ["trip_id"])
     seg = segments[segments["segment_minutes"] == minutes]
-    keep = trips[["trip_id", "year"]]
-    seg = seg.drop(columns=[c for c in ("year",) if c in seg.columns]).merge(keep, on="trip_id")
+    raw = [c for c in TRIP_RAW_COLUMNS if c in trips.columns]
+    keep = trips[["trip_id", "year", *raw]].rename(columns={c: f"trip.{c}" for c in raw})
+    drop = [c for c in ("year", *keep.columns[2:]) if c in seg.columns]
+    seg = seg.drop(columns=drop).merge(keep, on="trip_id")
     return seg.sort_values(["trip_id", "segment_index"], kind="stable").reset_index(drop=True)
 
 
@@ -144,6 +156,42 @@ def design_matrix(model: str, frame: pd.DataFrame) -> pd.DataFrame:
     for term in MODEL_TERMS[model][1:]:
         cols[term] = pd.to_numeric(frame[term_column(model, term)], errors="coerce").to_numpy(float)
     return pd.DataFrame(cols, index=frame.index)
+
+
+def _raw_values(frame: pd.DataFrame, prefix: str = "") -> dict[str, np.ndarray]:
+    """:data:`RAW_INPUTS` of ``frame`` (columns ``prefix + name``) as float arrays; absent ones left out.
+
+    Mean speed is distance / duration, the formula of ``sql/trips.sql`` (segments have no such column).
+    """
+
+    def col(name: str) -> np.ndarray | None:
+        c = prefix + name
+        return pd.to_numeric(frame[c], errors="coerce").to_numpy(float) if c in frame.columns else None
+
+    out = {name: v for name in RAW_INPUTS if name != "mean_speed_kmh" and (v := col(name)) is not None}
+    if "distance_km" in out and "duration_h" in out:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed = out["distance_km"] / out["duration_h"]
+        out["mean_speed_kmh"] = np.where(np.isfinite(speed), speed, np.nan)
+    return {name: out[name] for name in RAW_INPUTS if name in out}
+
+
+def range_inputs(model: str, rows: pd.DataFrame) -> pd.DataFrame:
+    """Every value whose fitted range ``fits.input_ranges_json`` publishes, one row per fitted unit.
+
+    ``rows`` are the model's units (:func:`units`: trips, or segments carrying ``trip.*`` columns).
+    Columns: the model's terms (no constant; per segment for micro models), ``trip.<input>`` for the
+    :data:`RAW_INPUTS` of the trip, and for micro models ``segment.<input>`` of the segment. NaN where
+    a column is missing or NULL (never outside a range).
+    """
+    x = design_matrix(model, rows).drop(columns="constant")
+    cols: dict[str, np.ndarray] = {t: x[t].to_numpy(float) for t in x.columns}
+    if is_micro(model):
+        cols |= {f"segment.{k}": v for k, v in _raw_values(rows).items()}
+        cols |= {f"trip.{k}": v for k, v in _raw_values(rows, "trip.").items()}
+    else:
+        cols |= {f"trip.{k}": v for k, v in _raw_values(rows).items()}
+    return pd.DataFrame(cols, index=rows.index)
 
 
 def trip_design(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.DataFrame:

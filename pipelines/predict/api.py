@@ -19,7 +19,16 @@ import numpy as np
 import pandas as pd
 
 from pipelines.models.predict import parse_fit, predict_energy, predict_from_fit
-from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro, segment_minutes, trip_design, units
+from pipelines.models.terms import (
+    MODEL_TERMS,
+    design_matrix,
+    is_micro,
+    range_inputs,
+    segment_minutes,
+    term_column,
+    trip_design,
+    units,
+)
 from pipelines.predict.fits import describe_key
 from pipelines.predict.trace import trace_regressors
 
@@ -45,6 +54,25 @@ _TERM_TEXT: dict[str, tuple[str, str]] = {
     "kinetic_neg": ("Σ negative Δv² (decelerations)", "(km/h)²"),
     "climb": ("climb", "m"),
     "descent": ("descent", "m"),
+}
+
+# Raw inputs (``input_ranges_json`` keys ``trip.<name>``/``segment.<name>``): label, unit, display scale.
+_RAW_TEXT: dict[str, tuple[str, str, float]] = {
+    "distance_km": ("distance", "km", 1.0),
+    "duration_h": ("duration", "min", 60.0),  # shown in minutes, as --duration-min takes it
+    "mean_speed_kmh": ("mean speed", "km/h", 1.0),
+    "mean_ambient_c": ("ambient", "°C", 1.0),
+    "hvac_share": ("HVAC share", "", 1.0),
+}
+
+# The macro inputs' command-line flags, so a warning names what the user typed.
+MACRO_FLAGS: dict[str, str] = {
+    "distance_km": "--distance-km",
+    "duration_h": "--duration-min",
+    "mean_ambient_c": "--ambient-c",
+    "hvac_share": "--hvac-share",
+    "climb_m": "--climb-m",
+    "descent_m": "--descent-m",
 }
 
 
@@ -121,14 +149,7 @@ def macro_trips(
         "climb_m": climb_m,
         "descent_m": descent_m,
     }
-    flags = {
-        "distance_km": "--distance-km",
-        "duration_h": "--duration-min",
-        "mean_ambient_c": "--ambient-c",
-        "hvac_share": "--hvac-share",
-        "climb_m": "--climb-m",
-        "descent_m": "--descent-m",
-    }
+    flags = MACRO_FLAGS
     frame = pd.DataFrame({k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in cols.items()})
     for col, flag in flags.items():
         v = frame[col].to_numpy()
@@ -286,11 +307,63 @@ def _fit_info(fit: Mapping[str, Any]) -> dict[str, Any]:
     return info
 
 
+def _raw_warnings(
+    model: str,
+    ranges: Mapping[str, list[float]],
+    key: str,
+    rows: pd.DataFrame,
+    flags: Mapping[str, str] | None,
+    outside: dict[str, list[int]],
+) -> list[str]:
+    """Warnings for the raw inputs (``trip.*``, ``segment.*`` keys) outside their fitted range.
+
+    A raw input that is itself the fitted unit's term column (distance of a trip-level model, a
+    segment's distance for micro) is already warned about as that term, so it is not repeated. Segment
+    keys also mark the segments in ``outside`` (under the input's name) for the segment table.
+    """
+    values = range_inputs(model, rows)
+    level = "segment" if is_micro(model) else "trip"
+    same_as_term = {term_column(model, t) for t in MODEL_TERMS[model][1:] if t in ranges}
+    out: list[str] = []
+    for rkey, (lo, hi) in ranges.items():
+        scope, _, name = rkey.partition(".")
+        if not name or rkey not in values.columns:
+            continue  # a term key (handled above), or an input these rows do not carry
+        if scope == level and name in same_as_term:
+            continue
+        v = values[rkey].to_numpy(float)
+        idx = np.flatnonzero((v < lo) | (v > hi))
+        if scope == "trip":
+            idx = idx[:1]  # micro rows repeat the trip's value on every segment
+        if not len(idx):
+            continue
+        label, unit, scale = _RAW_TEXT.get(name, (name, "", 1.0))
+        flag = (flags or {}).get(name)
+        label += f" ({flag})" if flag and scope == "trip" else f" ({rkey})"
+        worst = float(v[idx[np.argmax(np.abs(v[idx] - (lo + hi) / 2))]])
+        where = ""
+        if scope == "segment":
+            outside[name] = list(idx)
+            seg = int(rows["segment_index"].iloc[idx[0]])
+            where = f" in {len(idx)} of {len(v)} {segment_minutes(model)}-min segment(s) (e.g. segment {seg})"
+        u = f" {unit}" if unit else ""
+        out.append(
+            f"{label}: {worst * scale:.4g}{u}{where} is outside the range the fit {key} saw, "
+            f"[{lo * scale:.4g}, {hi * scale:.4g}]{u}; the prediction extrapolates"
+        )
+    return out
+
+
 def _range_warnings(
-    fit: Mapping[str, Any], f: dict[str, Any], trip: pd.DataFrame, segments: pd.DataFrame | None
+    fit: Mapping[str, Any],
+    f: dict[str, Any],
+    trip: pd.DataFrame,
+    segments: pd.DataFrame | None,
+    flags: Mapping[str, str] | None = None,
 ) -> tuple[list[str], pd.Series | None]:
-    """Warnings for every input outside the fit's published ``input_ranges`` (and, per micro segment,
-    which terms were outside)."""
+    """Warnings for every input outside the fit's published ``input_ranges``: the model terms, then the
+    raw trip (and, for micro models, segment) inputs. ``flags`` names the command-line flag of a raw
+    input (macro). Also returns, per micro segment, which terms or inputs were outside."""
     model = f["model"]
     ranges: dict[str, list[float]] = f["input_ranges"]
     key = describe_key(model, fit.get("year"), fit.get("vehicle_id"))
@@ -325,19 +398,14 @@ def _range_warnings(
         lo, hi = ranges["aux"]
         scale = float(t["hvac_share"]) * float(t["duration_h"])
         if not is_micro(model) and outside.get("aux"):
+            own = "" if "trip.mean_ambient_c" in ranges else " (the fit publishes no range of ambient itself)"
             out.append(
                 f"ambient {float(t['mean_ambient_c']):.3g} °C with HVAC share {float(t['hvac_share']):.2f} over "
                 f"{float(t['duration_h']) * 60:.0f} min puts aux outside the fitted range; with this HVAC use and "
-                f"duration aux stays inside it only for ambient {20 - hi / scale:.3g} to {20 + hi / scale:.3g} °C "
-                f"(the fit publishes no range of ambient itself)"
+                f"duration aux stays inside it only for ambient {20 - hi / scale:.3g} to {20 + hi / scale:.3g} °C"
+                f"{own}"
             )
-    # Forward-compatible: ranges of raw inputs (e.g. mean_ambient_c, duration_h), if a fit publishes them.
-    for name, (lo, hi) in ranges.items():
-        if name in x.columns or name not in trip.columns:
-            continue
-        v = float(t[name])
-        if v < lo or v > hi:
-            out.append(f"{name} = {v:.4g} is outside the range the fit {key} saw, [{lo:.4g}, {hi:.4g}]")
+    out += _raw_warnings(model, ranges, key, rows, flags, outside)
     if is_micro(model):
         seg_flags = pd.Series([""] * len(rows), dtype=object)
         for term, idx in outside.items():
@@ -354,8 +422,12 @@ def predict_trip_rows(
     levels: Sequence[float] | None = None,
     inputs: dict[str, Any] | None = None,
     warnings: Sequence[str] = (),
+    flags: Mapping[str, str] | None = None,
 ) -> Prediction:
-    """One trip (a one-row ``trips`` frame, and its ``segments`` for micro) → :class:`Prediction`."""
+    """One trip (a one-row ``trips`` frame, and its ``segments`` for micro) → :class:`Prediction`.
+
+    ``flags``: the command-line flag of each raw input, named in range warnings (macro inputs).
+    """
     if len(trip) != 1:
         raise ValueError(f"predict_trip_rows takes one trip, got {len(trip)}")
     lv = levels_of(levels)
@@ -378,7 +450,7 @@ def predict_trip_rows(
     dropped = [t for t in MODEL_TERMS[model] if t not in f["terms"]]
     if dropped:
         notes.append(f"terms not estimated in this fit (no variation in its data): {', '.join(dropped)}")
-    range_notes, seg_flags = _range_warnings(fit, f, trip, segments)
+    range_notes, seg_flags = _range_warnings(fit, f, trip, segments, flags)
     notes += range_notes
     seg_out = None
     if is_micro(model):
@@ -486,7 +558,14 @@ def predict_macro(
         "climb_m": float(climb_m),
         "descent_m": float(descent_m),
     }
-    return predict_trip_rows(fit, trip, None, levels=levels, inputs=inputs)
+    return predict_trip_rows(
+        fit,
+        trip,
+        None,
+        levels=levels,
+        inputs=inputs,
+        flags={**MACRO_FLAGS, "mean_speed_kmh": "--distance-km / --duration-min"},
+    )
 
 
 def predict_trace(

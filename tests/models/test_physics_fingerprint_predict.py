@@ -174,3 +174,54 @@ def test_not_estimable_fit_publishes_empty_parameters(synth):
     row = f[f["status"] == "not_estimable"].iloc[0]
     assert (row["params_json"] == "{}" and row["adj_r2"] is None) or pd.isna(row["adj_r2"])
     assert out.coefficients.loc[out.coefficients["status"] == "not_estimable", "b"].isna().all()
+
+
+RAW_KEYS = ("distance_km", "duration_h", "mean_speed_kmh", "mean_ambient_c", "hvac_share")
+
+
+def test_fits_publish_raw_input_ranges_and_predictions_flag_them(synth):
+    """Raw trip (and, for micro, segment) inputs get published ranges; a cold trip with the climate off
+    (aux = 0, every term inside its range) is flagged as extrapolated from them."""
+    import json
+
+    trips = with_year(synth.trips)
+    trips = trips[trips["trip_id"].isin(trips["trip_id"].iloc[:300])]
+    cold = trips.iloc[[0]].assign(trip_id="cold", mean_ambient_c=trips["mean_ambient_c"].min() - 20)
+    cold = cold.assign(hvac_share=0.0, aux=0.0)
+    for model in ("macro", "micro_2min"):
+        fit = fit_ols(model, units(model, trips, synth.segments))
+        ranges = json.loads(fit_row(fit, {"model": model})["input_ranges_json"])
+        expected = {f"trip.{k}" for k in RAW_KEYS} | {t for t in fit.terms if t != "constant"}
+        if model == "micro_2min":  # the synthetic segments carry no ambient/HVAC: those are left out
+            have = [k for k in RAW_KEYS if k in synth.segments or k == "mean_speed_kmh"]
+            expected |= {f"segment.{k}" for k in have}
+        assert set(ranges) == expected
+        amb = trips["mean_ambient_c"]
+        assert ranges["trip.mean_ambient_c"] == [amb.min(), amb.max()]
+        speed = trips["distance_km"] / trips["duration_h"]
+        assert ranges["trip.mean_speed_kmh"] == [speed.min(), speed.max()]
+        row = fit_row(fit, {"model": model})
+        in_sample = predict_from_fit(row, trips, synth.segments)
+        assert not in_sample["extrapolated"].any()  # the fitted trips are inside by construction
+        seg = synth.segments
+        cold_seg = seg[seg["trip_id"] == trips["trip_id"].iloc[0]].assign(trip_id="cold", aux=0.0)
+        p = predict_from_fit(row, cold, pd.concat([seg, cold_seg]))
+        assert p["extrapolated"].all(), model
+        # A fit published before the raw ranges (term keys only) still predicts and flags terms only.
+        old = {**row, "input_ranges_json": json.dumps({t: ranges[t] for t in ranges if "." not in t})}
+        assert not predict_from_fit(old, cold, pd.concat([seg, cold_seg]))["extrapolated"].any()
+
+
+def test_fingerprint_sees_raw_inputs_that_move_no_term(synth):
+    """Ambient changes with the climate off move no term but change the published ranges: refit."""
+    from pipelines.models.fingerprint import fit_fingerprint
+    from pipelines.models.screening import ScreeningRules, rules_json
+
+    trips = with_year(synth.trips)
+    warm = trips.assign(hvac_share=0.0, aux=0.0)
+    colder = warm.assign(mean_ambient_c=warm["mean_ambient_c"] - 5)
+    rj, none = rules_json(ScreeningRules()), pd.DataFrame()
+    for model in ("macro", "micro_5min"):
+        a = fit_fingerprint(model, None, None, units(model, warm, synth.segments), warm, none, rj)
+        b = fit_fingerprint(model, None, None, units(model, colder, synth.segments), colder, none, rj)
+        assert a != b, model

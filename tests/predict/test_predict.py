@@ -243,6 +243,107 @@ def test_out_of_range_inputs_warn_with_the_fitted_range(run: dict) -> None:
     assert not [w for w in ok.warnings if "distance:" in w]
 
 
+def _fitted_trip(run: dict, model: str = "macro", year: int | None = 2013) -> pd.Series:
+    """A trip the fit kept (in-sample, not excluded): inside every published range by construction."""
+    p = run["predictions"].query("method == 'in_sample' and model == @model and not excluded")
+    p = p[key_mask(p, "year", year) & key_mask(p, "vehicle_id", None)]
+    trips = run["trips"].set_index("trip_id")
+    return trips.loc[p["trip_id"].iloc[len(p) // 2]]
+
+
+def _macro_args(t: pd.Series, **override: float) -> dict[str, float]:
+    args = {
+        "distance_km": float(t["distance_km"]),
+        "duration_min": float(t["duration_h"]) * 60,
+        "ambient_c": float(t["mean_ambient_c"]),
+        "hvac_share": float(t["hvac_share"]),
+        "climb_m": float(t["climb_m"]),
+        "descent_m": float(t["descent_m"]),
+    }
+    return args | override
+
+
+def test_fits_publish_raw_input_ranges(run: dict) -> None:
+    fits, _ = read_fits(home=run["home"])
+    raw = ("distance_km", "duration_h", "mean_speed_kmh", "mean_ambient_c", "hvac_share")
+    for fit in fits[fits["status"] != "not_estimable"].itertuples():
+        keys = set(json.loads(fit.input_ranges_json))
+        assert {f"trip.{k}" for k in raw} <= keys, fit.model
+        assert ({f"segment.{k}" for k in raw} <= keys) == is_micro(fit.model), fit.model
+
+
+def test_cold_trip_with_climate_off_warns_about_ambient(run: dict) -> None:
+    """aux = 0 at -25 °C with the climate off: no term is outside, the raw ambient range is."""
+    fit = load_fit("macro", 2013, home=run["home"])
+    lo, hi = json.loads(fit["input_ranges_json"])["trip.mean_ambient_c"]
+    assert lo > -25
+    t = _fitted_trip(run)
+    p = predict_macro(fit, **_macro_args(t, ambient_c=-25, hvac_share=0))
+    ranged = [w for w in p.warnings if "outside the range" in w]
+    assert ranged == [
+        f"ambient (--ambient-c): -25 °C is outside the range the fit macro, year 2013, fleet saw, "
+        f"[{lo:.4g}, {hi:.4g}] °C; the prediction extrapolates"
+    ]
+    assert p.extrapolated
+    # The predictions-table function flags it the same way.
+    trip = macro_trips(t["distance_km"], t["duration_h"], -25, 0, t["climb_m"], t["descent_m"])
+    assert predict_trips(fit, trip)["extrapolated"].all()
+
+
+def test_long_trip_warns_about_distance_once_and_raw_inputs(run: dict) -> None:
+    fit = load_fit("macro", 2013, home=run["home"])
+    ranges = json.loads(fit["input_ranges_json"])
+    p = predict_macro(fit, **_macro_args(_fitted_trip(run), distance_km=300, duration_min=300))
+    text = "\n".join(p.warnings)
+    assert len([w for w in p.warnings if w.startswith("distance")]) == 1  # the term, not again as raw input
+    assert "aero = ⟨v⟩²·distance" in text
+    lo, hi = ranges["trip.duration_h"]
+    assert hi * 60 < 300  # a two-month simulated fleet drives no 5-hour trip
+    assert (
+        f"duration (--duration-min): 300 min is outside the range the fit macro, year 2013, fleet saw, [{lo * 60:.4g}, {hi * 60:.4g}] min"
+        in text
+    )
+
+
+def test_in_range_trip_gives_no_warning(run: dict) -> None:
+    for model, year in (("macro", 2013), ("hybrid", None), ("micro_5min", None)):
+        fit = load_fit(model, year, home=run["home"])
+        t = _fitted_trip(run, model, year)
+        if model == "macro":
+            p = predict_macro(fit, **_macro_args(t))
+        else:
+            p = predict_trace(fit, _trace_of(run, t).drop(columns=["alt_m"]))
+        assert not [w for w in p.warnings if "outside" in w or "extrapolat" in w], (model, p.warnings)
+        assert not p.extrapolated
+
+
+def test_cold_trace_warns_per_trip_and_per_segment(run: dict) -> None:
+    fit = load_fit("micro_5min", home=run["home"])
+    trace = _trace_of(run, _fitted_trip(run, "micro_5min", None)).drop(columns=["alt_m"])
+    p = predict_trace(fit, trace.assign(ambient_c=-25.0, hvac_on=False))
+    text = "\n".join(p.warnings)
+    assert (
+        "ambient (trip.mean_ambient_c): -25 °C is outside the range the fit micro_5min, all years, fleet saw"
+        in text
+    )
+    assert "ambient (segment.mean_ambient_c): -25 °C in " in text
+    assert p.segments["outside_range"].str.contains("mean_ambient_c").all()
+    assert p.extrapolated
+
+
+def test_json_output_carries_the_range_warnings(run: dict, capsys: pytest.CaptureFixture[str]) -> None:
+    t = _fitted_trip(run)
+    args = _macro_args(t, ambient_c=-25, hvac_share=0)
+    flags = [f"--{k.replace('_', '-')}" if k != "duration_min" else "--duration-min" for k in args]
+    argv = ["predict", "--home", str(run["home"]), "--model", "macro", "--year", "2013", "--json"]
+    for flag, v in zip(flags, args.values(), strict=True):
+        argv += [flag, repr(v)]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["extrapolated"] is True
+    assert any(w.startswith("ambient (--ambient-c): -25 °C is outside the range") for w in out["warnings"])
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
@@ -315,3 +416,14 @@ def test_unusable_fit_says_why(run: dict, tmp_path: Path, capsys: pytest.Capture
     assert "3 rows for 8 parameters" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError, match=r"no warehouse\.duckdb"):
         load_fit("macro", home=tmp_path)
+
+
+def test_long_fast_trip_names_mean_speed_by_its_flags(run: dict) -> None:
+    fit = load_fit("macro", 2013, home=run["home"])
+    lo, hi = json.loads(fit["input_ranges_json"])["trip.mean_speed_kmh"]
+    p = predict_macro(fit, **_macro_args(_fitted_trip(run), distance_km=300, duration_min=120))
+    assert hi < 150
+    assert (
+        f"mean speed (--distance-km / --duration-min): 150 km/h is outside the range the fit macro, "
+        f"year 2013, fleet saw, [{lo:.4g}, {hi:.4g}] km/h" in "\n".join(p.warnings)
+    )
