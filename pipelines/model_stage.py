@@ -216,7 +216,7 @@ def build_model_report(
     Reads the published warehouse read-only, like any analyst: the report shows what was published.
     """
     from pipelines.models import ModelOutputs
-    from pipelines.report import build_report, figures_markdown
+    from pipelines.report import build_report, figures_markdown, report_pngs
 
     with duckdb.connect(str(warehouse_path), read_only=True) as con:
         frames = {name: _read(con, name) for name in OUTPUT_TABLES}
@@ -224,9 +224,10 @@ def build_model_report(
         segments = _read(con, "segments")
         telemetry = _telemetry_sample(con, sample_rows)
     outputs = ModelOutputs(**frames)
-    html = build_report(outputs, trips, segments, telemetry=telemetry)
+    pngs = report_pngs(outputs, trips, segments, telemetry)
+    html = build_report(outputs, trips, segments, telemetry=telemetry, pngs=pngs)
     target = atomic_write_text(published_dir / "report.html", html)
-    return target, figures_markdown(outputs, trips, segments, telemetry)
+    return target, figures_markdown(outputs, trips, segments, telemetry, pngs=pngs)
 
 
 def _telemetry_sample(con: duckdb.DuckDBPyConnection, rows: int) -> pd.DataFrame | None:

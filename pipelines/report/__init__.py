@@ -1,5 +1,11 @@
 """The model report: paper-layout tables and figures, as self-contained HTML and Dagster metadata."""
 
-from pipelines.report.html import build_report, figures_markdown, report_figures, tables_markdown
+from pipelines.report.html import (
+    build_report,
+    figures_markdown,
+    report_figures,
+    report_pngs,
+    tables_markdown,
+)
 
-__all__ = ["build_report", "figures_markdown", "report_figures", "tables_markdown"]
+__all__ = ["build_report", "figures_markdown", "report_figures", "report_pngs", "tables_markdown"]

@@ -40,10 +40,8 @@ def _paper_html(rows: list[list[str]], caption: str) -> str:
     return "".join(out) + "</table>"
 
 
-def _img(fig, alt: str) -> str:
-    return (
-        f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{F.to_png_base64(fig)}"/></figure>'
-    )
+def _img(png_base64: str, alt: str) -> str:
+    return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{png_base64}"/></figure>'
 
 
 def _frame_html(frame: pd.DataFrame, caption: str, floatfmt: str = "{:.3g}") -> str:
@@ -76,12 +74,20 @@ def report_figures(
     return figs
 
 
-def figures_markdown(outputs, trips, segments=None, telemetry=None) -> dict[str, str]:
-    """Figure name → Markdown with the PNG inlined (for Dagster ``MetadataValue.md``)."""
+def report_pngs(outputs, trips, segments=None, telemetry=None) -> dict[str, str]:
+    """Every report figure rendered once, as base64 PNG: the HTML report and the UI share them."""
     return {
-        name: f"![{name}](data:image/png;base64,{F.to_png_base64(fig)})"
+        name: F.to_png_base64(fig)
         for name, fig in report_figures(outputs, trips, segments, telemetry).items()
     }
+
+
+def figures_markdown(
+    outputs, trips, segments=None, telemetry=None, *, pngs: dict[str, str] | None = None
+) -> dict[str, str]:
+    """Figure name → Markdown with the PNG inlined (for Dagster ``MetadataValue.md``)."""
+    pngs = report_pngs(outputs, trips, segments, telemetry) if pngs is None else pngs
+    return {name: f"![{name}](data:image/png;base64,{png})" for name, png in pngs.items()}
 
 
 def build_report(
@@ -92,6 +98,7 @@ def build_report(
     telemetry: pd.DataFrame | None = None,
     mass_kg: float | Mapping[str, float] = 1700.0,
     title: str = "EV energy consumption models",
+    pngs: dict[str, str] | None = None,
 ) -> str:
     """The report as one self-contained HTML document.
 
@@ -100,6 +107,7 @@ def build_report(
         trips, segments: the tables the fits used (for per-trip shares, regen share and CMF).
         telemetry: optional 1 Hz rows with ``accel_mps2`` and ``battery_power_kw`` (four quadrants).
         mass_kg: vehicle mass for the climb-efficiency check.
+        pngs: the figures from :func:`report_pngs`, when the caller also needs them elsewhere.
     """
     from pipelines.models.terms import with_year
 
@@ -168,8 +176,9 @@ def build_report(
         )
 
     parts.append("<h2>Figures</h2>")
-    for name, fig in report_figures(outputs, trips, segments, telemetry).items():
-        parts.append(f"<h3>{html.escape(name.replace('_', ' '))}</h3>" + _img(fig, name))
+    pngs = report_pngs(outputs, trips, segments, telemetry) if pngs is None else pngs
+    for name, png in pngs.items():
+        parts.append(f"<h3>{html.escape(name.replace('_', ' '))}</h3>" + _img(png, name))
     if telemetry is not None and len(telemetry):
         parts.append(
             _frame_html(F.quadrant_table(telemetry).reset_index(), "Four quadrants: seconds and energy")
