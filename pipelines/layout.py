@@ -1,0 +1,145 @@
+"""Where every file lives: the landing zone's folders and every path under HOME, each spelled once.
+
+```
+LANDING/<vehicle_id>/...                 raw uploads (read-only to us), vehicle.toml
+HOME/lake/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet
+HOME/lake/ingest_reports/vehicle=<id>/date=<D>/report.json
+HOME/lake/quarantine/<asset>.parquet
+HOME/.state/file_index/<vehicle_id>.json   the landing zone's file index (format, time span per file)
+HOME/.build/warehouse.duckdb (+ .lock)   the pipeline's private build database
+HOME/warehouse.duckdb                    the published copy analysts open read-only
+HOME/published/                          coefficient tables, fits, predictions, report.html
+HOME/logs/                               run logs
+```
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path, PurePosixPath
+
+VEHICLE_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+VEHICLE_CONFIG = "vehicle.toml"
+# Files a user may keep beside the logs (their own DBC, notes, exports) that are not uploads.
+NOT_UPLOADS = (".dbc", ".json", ".md", ".toml")
+
+
+def is_upload(relative: str | PurePosixPath) -> bool:
+    """Whether a file of a vehicle folder (path relative to it) is a logger upload the pipeline reads.
+
+    Hidden files and folders (editors' and sync tools' droppings), ``vehicle.toml`` and side files
+    of the user's own are not. The sensor, the freshness check and the ingest index all use this one
+    rule, so a file that triggers a run is a file the run reads.
+    """
+    parts = PurePosixPath(relative).parts
+    if not parts or any(part.startswith(".") for part in parts):
+        return False
+    name = parts[-1]
+    return name != VEHICLE_CONFIG and PurePosixPath(name).suffix.lower() not in NOT_UPLOADS
+
+
+def upload_files(vehicle_dir: Path) -> list[Path]:
+    """Every upload of a vehicle folder, recursively, sorted by path."""
+    vehicle_dir = Path(vehicle_dir)
+    return [
+        p
+        for p in sorted(vehicle_dir.rglob("*"))
+        if p.is_file() and is_upload(p.relative_to(vehicle_dir).as_posix())
+    ]
+
+
+@dataclass(frozen=True)
+class LandingLayout:
+    """The landing zone: one folder per vehicle, ``<root>/<vehicle_id>/``."""
+
+    root: Path
+
+    def vehicle_dir(self, vehicle_id: str) -> Path:
+        return Path(self.root) / vehicle_id
+
+    def vehicle_ids(self) -> list[str]:
+        """Vehicle folders with a valid id, sorted; other entries are not vehicles."""
+        root = Path(self.root)
+        if not root.is_dir():
+            return []
+        return sorted(p.name for p in root.iterdir() if p.is_dir() and VEHICLE_ID_RE.match(p.name))
+
+
+@dataclass(frozen=True)
+class LakeLayout:
+    """The Parquet lake, ``HOME/lake``: Hive-partitioned telemetry, ingest reports, quarantine."""
+
+    root: Path
+
+    @property
+    def telemetry_root(self) -> Path:
+        return Path(self.root) / "telemetry_1hz"
+
+    def vehicle_telemetry(self, vehicle_id: str) -> Path:
+        return self.telemetry_root / f"vehicle={vehicle_id}"
+
+    def partition(self, vehicle_id: str, day: date) -> Path:
+        return self.vehicle_telemetry(vehicle_id) / f"date={day.isoformat()}" / "part-0.parquet"
+
+    def report(self, vehicle_id: str, day: date) -> Path:
+        return (
+            Path(self.root)
+            / "ingest_reports"
+            / f"vehicle={vehicle_id}"
+            / f"date={day.isoformat()}"
+            / "report.json"
+        )
+
+    def quarantine(self, asset: str = "telemetry_1hz") -> Path:
+        return Path(self.root) / "quarantine" / f"{asset}.parquet"
+
+
+@dataclass(frozen=True)
+class HomeLayout:
+    """Everything the pipeline writes, under one ``HOME``."""
+
+    root: Path
+
+    @property
+    def lake(self) -> LakeLayout:
+        return LakeLayout(Path(self.root) / "lake")
+
+    @property
+    def state_dir(self) -> Path:
+        """Private bookkeeping: the landing zone's file index."""
+        return Path(self.root) / ".state"
+
+    @property
+    def file_index_dir(self) -> Path:
+        return self.state_dir / "file_index"
+
+    def file_index(self, vehicle_id: str) -> Path:
+        return self.file_index_dir / f"{vehicle_id}.json"
+
+    @property
+    def build_dir(self) -> Path:
+        return Path(self.root) / ".build"
+
+    @property
+    def build_db(self) -> Path:
+        """The pipeline's private database: the only DuckDB file it writes."""
+        return self.build_dir / "warehouse.duckdb"
+
+    @property
+    def build_lock(self) -> Path:
+        return self.build_dir / "warehouse.lock"
+
+    @property
+    def warehouse(self) -> Path:
+        """The published warehouse analysts open read-only."""
+        return Path(self.root) / "warehouse.duckdb"
+
+    @property
+    def published_dir(self) -> Path:
+        return Path(self.root) / "published"
+
+    @property
+    def logs_dir(self) -> Path:
+        return Path(self.root) / "logs"
