@@ -9,6 +9,7 @@
 -- counted in the next block, which therefore starts at the previous row.
 --
 -- Parameters: $vehicle_id, $days DATE[], $segment_minutes INTEGER[].
+-- Needs the formula macros of sql/regressors.sql (pipelines.warehouse.runner.install_macros).
 CREATE OR REPLACE TEMP TABLE segments_staging AS
 WITH day_trips AS (
     SELECT trip_id, vehicle_id, date, start_ts, end_ts
@@ -77,15 +78,15 @@ SELECT
     duration_h,
     distance_km,
     aero,
-    abs(20 - mean_ambient_c) * hvac_share * duration_h AS aux,
+    aux_term(mean_ambient_c, hvac_share, duration_h) AS aux,
     kinetic,
     kinetic_pos,
     kinetic_neg,
     climb_m,
     descent_m,
-    kinetic / nullif(distance_km, 0) / 12960 AS cmf,
-    kinetic_pos / nullif(distance_km, 0) / 12960 AS cmf_pos,
-    kinetic_neg / nullif(distance_km, 0) / 12960 AS cmf_neg,
+    cmf_term(kinetic, distance_km) AS cmf,
+    cmf_term(kinetic_pos, distance_km) AS cmf_pos,
+    cmf_term(kinetic_neg, distance_km) AS cmf_neg,
     mean_ambient_c,
     hvac_share,
     energy_kwh,

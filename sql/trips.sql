@@ -22,6 +22,7 @@
 --   applied in telemetry_steps),
 --   $standstill_s, $min_distance_km, $min_moving_s, $frame_shortfall (share of the trip's median
 --   frames per second below which a second counts as having dropped frames).
+-- Needs the formula macros of sql/regressors.sql (pipelines.warehouse.runner.install_macros).
 CREATE OR REPLACE TEMP TABLE trips_staging AS
 WITH moving AS (
     SELECT
@@ -111,16 +112,16 @@ SELECT
     CAST(n_samples AS INTEGER) AS n_samples,
     duration_h,
     distance_km,
-    distance_km / duration_h AS mean_speed_kmh,
-    (distance_km / duration_h) ^ 2 * distance_km AS aero_macro,
+    mean_speed_kmh(distance_km, duration_h) AS mean_speed_kmh,
+    aero_macro_term(distance_km, duration_h) AS aero_macro,
     aero,
-    abs(20 - mean_ambient_c) * hvac_share * duration_h AS aux,
+    aux_term(mean_ambient_c, hvac_share, duration_h) AS aux,
     kinetic,
     kinetic_pos,
     kinetic_neg,
     climb_m,
     descent_m,
-    kinetic / nullif(distance_km, 0) / 12960 AS cmf,
+    cmf_term(kinetic, distance_km) AS cmf,
     mean_ambient_c,
     hvac_share,
     energy_kwh,

@@ -12,9 +12,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import Any
 
+import duckdb
 import numpy as np
 import pandas as pd
 
@@ -31,6 +33,7 @@ from pipelines.models.terms import (
 )
 from pipelines.predict.fits import describe_key
 from pipelines.predict.trace import trace_regressors
+from pipelines.warehouse.runner import install_macros, run_sql
 
 __all__ = [
     "Prediction",
@@ -48,7 +51,7 @@ MAX_MEAN_SPEED_KMH = 250.0  # above this the inputs are a typo, not a trip
 _TERM_TEXT: dict[str, tuple[str, str]] = {
     "distance": ("distance", "km"),
     "aero": ("Σv²Δs (speed² × distance)", "(km/h)²·km"),
-    "aux": ("|20 − ambient| × HVAC share × duration", "°C·h"),
+    "aux": ("|{comfort} − ambient| × HVAC share × duration", "°C·h"),
     "kinetic": ("Σ|Δv²| (speed changes)", "(km/h)²"),
     "kinetic_pos": ("Σ positive Δv² (accelerations)", "(km/h)²"),
     "kinetic_neg": ("Σ negative Δv² (decelerations)", "(km/h)²"),
@@ -138,8 +141,8 @@ def macro_trips(
 ) -> pd.DataFrame:
     """``trips`` rows (macro columns) from the basic inputs, scalars or arrays, checked.
 
-    The derived columns are the formulas of ``sql/trips.sql`` in the same order of operations:
-    ``aero_macro = (distance / duration)² · distance``, ``aux = |20 − T| · hvac_share · duration``.
+    The derived columns (``mean_speed_kmh``, ``aero_macro``, ``aux``) come from :func:`planned_regressors`:
+    the formulas ``sql/trips.sql`` uses, evaluated by DuckDB.
     """
     cols = {
         "distance_km": distance_km,
@@ -173,12 +176,38 @@ def macro_trips(
             f"--distance-km {frame['distance_km'][i]:g} in --duration-min {frame['duration_h'][i] * 60:g} is a "
             f"mean speed of {speed[i]:.0f} km/h: check the units (km, minutes)"
         )
-    d, t = frame["distance_km"], frame["duration_h"]
-    frame["mean_speed_kmh"] = d / t
-    frame["aero_macro"] = (d / t) ** 2 * d
-    frame["aux"] = (20 - frame["mean_ambient_c"]).abs() * frame["hvac_share"] * t
+    frame = planned_regressors(frame)
     frame.insert(0, "trip_id", [f"planned:{i}" for i in range(len(frame))] if trip_id is None else trip_id)
     return frame
+
+
+def _formulas() -> duckdb.DuckDBPyConnection:
+    return install_macros(duckdb.connect(":memory:"))
+
+
+def planned_regressors(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` plus ``mean_speed_kmh``, ``aero_macro`` and ``aux``, by the warehouse's own formulas.
+
+    Evaluated by DuckDB with the macros of ``sql/regressors.sql`` (``sql/planned_trips.sql``), the ones
+    ``sql/trips.sql`` calls: one definition, and the same floating-point operations as the trips table.
+    """
+    con = _formulas()
+    try:
+        con.register("planned", frame.assign(row_index=np.arange(len(frame))))
+        out = run_sql(con, "planned_trips").df()
+    finally:
+        con.close()
+    return out.drop(columns="row_index")
+
+
+@cache
+def comfort_c() -> float:
+    """The comfort temperature of the aux term, °C, as ``sql/regressors.sql`` defines it."""
+    con = _formulas()
+    try:
+        return float(run_sql(con, "comfort_temperature").fetchone()[0])
+    finally:
+        con.close()
 
 
 @dataclass
@@ -381,6 +410,7 @@ def _range_warnings(
         if not len(idx):
             continue
         what, unit = _TERM_TEXT.get(term, (term, ""))
+        what = what.format(comfort=f"{comfort_c():g}")
         if model == "macro" and term == "aero":
             what = "⟨v⟩²·distance (mean speed² × distance)"
         worst = float(v[idx[np.argmax(np.abs(v[idx] - (lo + hi) / 2))]])
@@ -397,12 +427,13 @@ def _range_warnings(
     if "aux" in ranges and "mean_ambient_c" in trip and float(t.get("hvac_share") or 0) > 0:
         lo, hi = ranges["aux"]
         scale = float(t["hvac_share"]) * float(t["duration_h"])
+        comfort = comfort_c()
         if not is_micro(model) and outside.get("aux"):
             own = "" if "trip.mean_ambient_c" in ranges else " (the fit publishes no range of ambient itself)"
             out.append(
                 f"ambient {float(t['mean_ambient_c']):.3g} °C with HVAC share {float(t['hvac_share']):.2f} over "
                 f"{float(t['duration_h']) * 60:.0f} min puts aux outside the fitted range; with this HVAC use and "
-                f"duration aux stays inside it only for ambient {20 - hi / scale:.3g} to {20 + hi / scale:.3g} °C"
+                f"duration aux stays inside it only for ambient {comfort - hi / scale:.3g} to {comfort + hi / scale:.3g} °C"
                 f"{own}"
             )
     out += _raw_warnings(model, ranges, key, rows, flags, outside)

@@ -37,7 +37,7 @@ import pyarrow.parquet as pq
 from pipelines.ingest.derive import derive
 from pipelines.ingest.resample import ANY, MEAN, last, resample
 from pipelines.warehouse.rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
-from pipelines.warehouse.runner import run_sql
+from pipelines.warehouse.runner import install_macros, run_sql
 
 __all__ = ["TraceRegressors", "read_trace", "trace_regressors", "trace_telemetry"]
 
@@ -245,7 +245,7 @@ def trace_regressors(
     ts = pd.DatetimeIndex(trace["ts"])
     # The trip rule keeps trips starting on the given local days; in UTC, every day the trace touches.
     days = [d.date() for d in pd.date_range(ts.min().floor("D"), ts.max().floor("D"), freq="D")]
-    con = duckdb.connect(":memory:")
+    con = install_macros(duckdb.connect(":memory:"))
     try:
         with tempfile.TemporaryDirectory(prefix="ev-energy-trace-") as tmp:
             path = Path(tmp) / "part-0.parquet"

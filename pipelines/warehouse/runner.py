@@ -11,7 +11,7 @@ import duckdb
 
 from .sql import load_sql, split_statements
 
-__all__ = ["run_sql", "transaction"]
+__all__ = ["install_macros", "run_sql", "transaction"]
 
 _PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 
@@ -34,6 +34,15 @@ def run_sql(
             raise KeyError(f"sql/{name}: missing parameters {sorted(missing)}")
         result = con.execute(statement, {k: params[k] for k in used}) if used else con.execute(statement)
     return result
+
+
+def install_macros(con: duckdb.DuckDBPyConnection) -> duckdb.DuckDBPyConnection:
+    """Define the regressor formulas of ``sql/regressors.sql`` as TEMP macros on ``con`` (idempotent).
+
+    ``sql/trips.sql`` and ``sql/segments.sql`` call them, so every connection that runs those files
+    needs this first; TEMP macros live and die with the connection and are never stored in a file.
+    """
+    return run_sql(con, "regressors")
 
 
 @contextmanager

@@ -28,7 +28,7 @@ from pathlib import Path
 import duckdb
 
 from .lake import quarantine_path, telemetry_root
-from .runner import run_sql
+from .runner import install_macros, run_sql
 from .sql import load_sql, split_statements, sql_dir
 
 __all__ = ["Warehouse", "WarehouseBusyError", "ensure_schema", "refresh_telemetry_view"]
@@ -145,6 +145,7 @@ class Warehouse:
             con = duckdb.connect(str(self.build_path))
             try:
                 ensure_schema(con)
+                install_macros(con)
                 yield con
             finally:
                 con.close()
