@@ -114,7 +114,7 @@ def main() -> int:
             ours = predict_trips(f, _inputs(model, test), segments)
             ours["measured_kwh"] = test.set_index("trip_id")["energy_kwh"].reindex(ours["trip_id"]).to_numpy()
             ours["rel_error"] = (ours["measured_kwh"] - ours["predicted"]) / ours["measured_kwh"]
-            ours["df"] = float(f["df"])
+            ours["df"] = f.df
             a = accuracy(ours.assign(model=model), ["model"]).iloc[0]
             ref = acc[acc["model"] == model].iloc[0]
             cells = "  ".join(f"{a[c]:5.3f}/{ref[c]:5.3f}" for c in cols)

@@ -4,7 +4,8 @@ Pure domain functions; the Dagster assets and the warehouse writes live elsewher
 """
 
 from pipelines.models.api import ModelOutputs, fit_all
-from pipelines.models.predict import predict_energy, predict_from_fit
+from pipelines.models.predict import predict_energy
+from pipelines.models.published import PublishedFit, predict_from_fit
 from pipelines.models.screening import ScreeningRules, load_decisions
 from pipelines.models.terms import MODEL_TERMS, MODELS, TERMS
 
@@ -13,6 +14,7 @@ __all__ = [
     "MODEL_TERMS",
     "TERMS",
     "ModelOutputs",
+    "PublishedFit",
     "ScreeningRules",
     "fit_all",
     "load_decisions",

@@ -11,8 +11,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.models.fingerprint import MODELS_VERSION, fit_fingerprint
-from pipelines.models.predict import predict_from_fit
-from pipelines.models.publish import coefficient_rows, fit_row
+from pipelines.models.published import FIT_KEY, PublishedFit, coefficient_rows
 from pipelines.models.screening import (
     ScreeningRules,
     decisions_frame,
@@ -24,7 +23,7 @@ from pipelines.models.screening import (
 from pipelines.models.terms import MODEL_TERMS, MODELS, key_mask, to_pandas, units, with_year
 from pipelines.models.validation import accuracy, kfold_predictions
 
-KEY = ["model", "year", "vehicle_id"]
+KEY = list(FIT_KEY)
 
 
 @dataclass
@@ -129,12 +128,13 @@ def fit_all(
                 reused.append(ktuple)
             else:
                 fit, excluded, s_rows = screen_and_fit(model, rows, evidence, dec, rules)
-                f_row = {**fit_row(fit, key), "n_excluded": len(excluded), **meta}
+                f_row = {**PublishedFit.from_fit(fit, key).to_row(), "n_excluded": len(excluded), **meta}
                 c_rows = pd.DataFrame(coefficient_rows(fit, key)).assign(**meta)
                 s_rows = s_rows.assign(**key, **meta)
                 p_rows = pd.DataFrame()
                 if fit.status != "not_estimable" and len(t):
-                    p_rows = predict_from_fit(f_row, t, seg_pd, level=level)
+                    # From the written row, as `ev-energy predict` will: the table is what it reproduces.
+                    p_rows = PublishedFit.from_row(f_row).predict(t, seg_pd, level=level)
                     p_rows = p_rows.assign(
                         **key, method="in_sample", fold=None, level=level, df=f_row["df"], **meta
                     )
@@ -178,7 +178,7 @@ def _out_of_sample(models, ys, published, included, seg_pd, kfolds, level, prov)
             test = included.get((model, y1, None))
             if train is None or test is None or test.empty or train["status"] == "not_estimable":
                 continue
-            p = predict_from_fit(train, test, seg_pd, level=level)
+            p = PublishedFit.from_row(train).predict(test, seg_pd, level=level)
             out.append(
                 p.assign(
                     model=model,

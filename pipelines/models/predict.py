@@ -1,8 +1,7 @@
-"""Trip energy predictions and prediction intervals, from what the ``fits`` table publishes.
+"""Trip energy predictions and prediction intervals: the math, :func:`predict_energy`.
 
-One function, :func:`predict_energy`, holds the math; :func:`predict_from_fit` feeds it a published fit
-row. The ``predictions`` table is built through :func:`predict_from_fit` on the serialised fit, so a later
-``ev-energy predict`` on the same fit row reproduces it exactly.
+:meth:`pipelines.models.published.PublishedFit.predict` feeds it a published fit, for the
+``predictions`` table and ``ev-energy predict`` alike.
 
 A trip's micro prediction is the sum of its segments' predictions, i.e. the summed design row times the
 coefficients. Its residual variance is not k·σ²: segment errors within a trip are correlated (warm-up,
@@ -12,15 +11,11 @@ Var(Σ e) = σ²·(k + k(k−1)·ρ), and the coefficient covariance used is the
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 import pandas as pd
 from scipy import stats
-
-from pipelines.models.terms import trip_design
 
 
 def predict_energy(
@@ -68,91 +63,3 @@ def predict_energy(
             "upper": mean + t * se_pred,
         }
     )
-
-
-def parse_fit(fit: Mapping[str, Any]) -> dict[str, Any]:
-    """Decode a ``fits`` row (JSON columns) into terms, params, covariance and the interval inputs."""
-    params = json.loads(fit["params_json"])
-    cov = json.loads(fit["cov_json"])
-    terms = list(params)
-    if cov["terms"] != terms:
-        raise ValueError(f"covariance terms {cov['terms']} do not match coefficients {terms}")
-    return {
-        "model": fit["model"],
-        "terms": terms,
-        "params": np.array([params[t] for t in terms], float),
-        "cov": np.array(cov["matrix"], float),
-        "sigma2": float(fit["sigma2"]),
-        "df": float(fit["df"]),
-        "rho": float(fit["within_trip_rho"]),
-        "trip_var": _json_or(fit.get("trip_var_json"), None),
-        "input_ranges": _json_or(fit.get("input_ranges_json"), {}),
-    }
-
-
-def _json_or(value: Any, default: Any) -> Any:
-    """JSON column value, or ``default`` when NULL (None, NaN or pandas NA after a round trip)."""
-    return json.loads(value) if isinstance(value, str | bytes) and value else default
-
-
-def predict_from_fit(
-    fit: Mapping[str, Any],
-    trips: pd.DataFrame,
-    segments: pd.DataFrame | None = None,
-    *,
-    level: float = 0.99,
-) -> pd.DataFrame:
-    """Predict every trip in ``trips`` (and its segments, for micro models) with one published fit.
-
-    Returns one row per trip with ``trip_id``, ``n_segments``, the :func:`predict_energy` columns,
-    ``measured_kwh`` when ``trips`` has ``energy_kwh``, ``rel_error`` = (measured − predicted)/measured,
-    and ``extrapolated`` (some input, a model term or a raw trip/segment input, outside the range the fit
-    publishes in ``input_ranges_json``).
-    """
-    f = parse_fit(fit)
-    design = trip_design(f["model"], trips, segments)
-    x = design[f["terms"]].to_numpy(float)
-    out = predict_energy(
-        x,
-        f["params"],
-        f["cov"],
-        f["sigma2"],
-        f["df"],
-        n_segments=design["n_segments"].to_numpy(float),
-        rho=f["rho"],
-        trip_var=f["trip_var"],
-        level=level,
-    )
-    out.insert(0, "trip_id", design.index.to_numpy())
-    out.insert(1, "n_segments", design["n_segments"].to_numpy())
-    out["extrapolated"] = _extrapolated(f, trips, segments, design)
-    if "energy_kwh" in trips.columns:
-        measured = trips.set_index("trip_id")["energy_kwh"].reindex(out["trip_id"]).to_numpy(float)
-        out["measured_kwh"] = measured
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out["rel_error"] = (measured - out["predicted"].to_numpy()) / measured
-    return out
-
-
-def _extrapolated(f: dict[str, Any], trips, segments, design: pd.DataFrame) -> np.ndarray:
-    """Per trip: any fitted unit (trip or segment) has an input outside the fit's observed range.
-
-    Every published range counts: the model terms and the raw inputs (``trip.*``, ``segment.*``), since a
-    trip at -25 °C with the climate off, or far shorter than any fitted one, is outside what the fit saw
-    even when every term is inside. A key whose values the rows do not carry (a column absent or NULL)
-    cannot be checked and flags nothing; a fit published before raw ranges existed has term keys only.
-    """
-    from pipelines.models.terms import is_micro, range_inputs, units
-
-    ranges = f["input_ranges"]
-    if not ranges:
-        return np.zeros(len(design), bool)
-    rows = units(f["model"], trips, segments) if is_micro(f["model"]) else trips
-    values = range_inputs(f["model"], rows)
-    outside = np.zeros(len(values), bool)
-    for key, (lo, hi) in ranges.items():
-        if key in values.columns:
-            v = values[key].to_numpy(float)
-            outside |= (v < lo) | (v > hi)  # NaN compares False: unknown is not outside
-    flag = pd.Series(outside, index=rows["trip_id"].to_numpy()).groupby(level=0).any()
-    return flag.reindex(design.index).fillna(False).to_numpy(bool)

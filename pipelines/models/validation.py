@@ -1,7 +1,7 @@
 """Out-of-sample accuracy, which the paper did not do: year-ahead and k-fold cross-validation.
 
-Both predict trips through :func:`pipelines.models.predict.predict_from_fit` on a serialised fit row,
-exactly as the published predictions are made, and are scored with :func:`accuracy`.
+Both predict trips with :meth:`pipelines.models.published.PublishedFit.predict`, exactly as the
+published predictions are made, and are scored with :func:`accuracy`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,7 @@ import pandas as pd
 from scipy import stats
 
 from pipelines.models.fit import fit_ols
-from pipelines.models.predict import predict_from_fit
-from pipelines.models.publish import fit_row
+from pipelines.models.published import PublishedFit, finite_or_none
 from pipelines.models.terms import units
 
 LEVELS = (0.90, 0.95, 0.99)
@@ -43,10 +42,10 @@ def kfold_predictions(
         fit = fit_ols(model, units(model, train, segments))
         if fit.status == "not_estimable":
             continue
-        row = fit_row(fit, {"model": model})
-        pred = predict_from_fit(row, test, segments, level=level)
+        published = PublishedFit.from_fit(fit, {"model": model})
+        pred = published.predict(test, segments, level=level)
         pred["fold"] = f
-        pred["df"] = row["df"]
+        pred["df"] = finite_or_none(published.df)  # as a fits row holds it
         out.append(pred)
     return pd.concat(out, ignore_index=True) if out else pd.DataFrame()
 

@@ -20,7 +20,7 @@ import duckdb
 import numpy as np
 import pandas as pd
 
-from pipelines.models.predict import parse_fit, predict_energy, predict_from_fit
+from pipelines.models.published import PublishedFit
 from pipelines.models.terms import (
     MODEL_TERMS,
     design_matrix,
@@ -107,7 +107,7 @@ def _with_year(trips: pd.DataFrame) -> pd.DataFrame:
 
 
 def predict_trips(
-    fit: Mapping[str, Any],
+    fit: PublishedFit | Mapping[str, Any],
     trips: pd.DataFrame,
     segments: pd.DataFrame | None = None,
     *,
@@ -120,11 +120,12 @@ def predict_trips(
     (99 %), ``extrapolated``, ``lower_<pct>``/``upper_<pct>`` per level, and ``measured_kwh``/``rel_error``
     when ``trips`` has ``energy_kwh``. Exactly what the model stage computes for those rows.
     """
+    fit = PublishedFit.of(fit)
     lv = levels_of(levels)
     trips = _with_year(trips)
-    base = predict_from_fit(fit, trips, segments, level=0.99)
+    base = fit.predict(trips, segments, level=0.99)
     for level in lv:
-        other = base if level == 0.99 else predict_from_fit(fit, trips, segments, level=level)
+        other = base if level == 0.99 else fit.predict(trips, segments, level=level)
         base[f"lower_{_pct(level)}"] = other["lower"].to_numpy()
         base[f"upper_{_pct(level)}"] = other["upper"].to_numpy()
     return base
@@ -322,12 +323,13 @@ def json_records(frame: pd.DataFrame) -> list[dict[str, Any]]:
     return out
 
 
-def _fit_info(fit: Mapping[str, Any]) -> dict[str, Any]:
+def _fit_info(fit: PublishedFit) -> dict[str, Any]:
     keep = ("model", "year", "vehicle_id", "status", "why", "n", "n_trips", "adj_r2", "df", "data_start",
             "data_end", "run_id", "source")  # fmt: skip
+    row = fit.to_row()
     info = {}
     for k in keep:
-        v = fit.get(k)
+        v = row.get(k)
         if isinstance(v, np.generic):
             v = v.item()
         if isinstance(v, float) and math.isnan(v):
@@ -384,8 +386,7 @@ def _raw_warnings(
 
 
 def _range_warnings(
-    fit: Mapping[str, Any],
-    f: dict[str, Any],
+    fit: PublishedFit,
     trip: pd.DataFrame,
     segments: pd.DataFrame | None,
     flags: Mapping[str, str] | None = None,
@@ -393,9 +394,9 @@ def _range_warnings(
     """Warnings for every input outside the fit's published ``input_ranges``: the model terms, then the
     raw trip (and, for micro models, segment) inputs. ``flags`` names the command-line flag of a raw
     input (macro). Also returns, per micro segment, which terms or inputs were outside."""
-    model = f["model"]
-    ranges: dict[str, list[float]] = f["input_ranges"]
-    key = describe_key(model, fit.get("year"), fit.get("vehicle_id"))
+    model = fit.model
+    ranges = fit.input_ranges
+    key = describe_key(model, fit.year, fit.vehicle_id)
     out: list[str] = []
     seg_flags = None
     rows = units(model, trip, segments) if is_micro(model) else trip
@@ -446,7 +447,7 @@ def _range_warnings(
 
 
 def predict_trip_rows(
-    fit: Mapping[str, Any],
+    fit: PublishedFit | Mapping[str, Any],
     trip: pd.DataFrame,
     segments: pd.DataFrame | None = None,
     *,
@@ -461,10 +462,10 @@ def predict_trip_rows(
     """
     if len(trip) != 1:
         raise ValueError(f"predict_trip_rows takes one trip, got {len(trip)}")
+    fit = PublishedFit.of(fit)
     lv = levels_of(levels)
     trip = _with_year(trip)
-    f = parse_fit(fit)
-    model = f["model"]
+    model = fit.model
     if is_micro(model):
         if segments is None or segments.empty:
             raise ValueError(f"{model} needs the trip's segments")
@@ -472,20 +473,20 @@ def predict_trip_rows(
         segments = segments[segments["segment_minutes"] == minutes].copy()
     row = predict_trips(fit, trip, segments, levels=lv).iloc[0]
     design = trip_design(model, trip, segments).iloc[0]
-    contrib = {term: float(design[term] * b) for term, b in zip(f["terms"], f["params"], strict=True)}
+    contrib = {term: float(design[term] * b) for term, b in zip(fit.terms, fit.params, strict=True)}
     energy = float(row["predicted"])
     shares = {k: (v / energy if energy else float("nan")) for k, v in contrib.items()}
     notes = list(warnings)
-    if fit.get("status") not in ("ok", None):
-        notes.append(f"the fit is marked {fit['status']}: {fit.get('why') or ''}")
-    dropped = [t for t in MODEL_TERMS[model] if t not in f["terms"]]
+    if fit.status != "ok":
+        notes.append(f"the fit is marked {fit.status}: {fit.why or ''}")
+    dropped = [t for t in MODEL_TERMS[model] if t not in fit.terms]
     if dropped:
         notes.append(f"terms not estimated in this fit (no variation in its data): {', '.join(dropped)}")
-    range_notes, seg_flags = _range_warnings(fit, f, trip, segments, flags)
+    range_notes, seg_flags = _range_warnings(fit, trip, segments, flags)
     notes += range_notes
     seg_out = None
     if is_micro(model):
-        seg_out = _segment_table(f, trip, segments, lv, seg_flags)
+        seg_out = _segment_table(fit, trip, segments, lv, seg_flags)
     return Prediction(
         fit=_fit_info(fit),
         inputs=inputs if inputs is not None else _trip_inputs(trip.iloc[0], model),
@@ -502,16 +503,16 @@ def predict_trip_rows(
 
 
 def _segment_table(
-    f: dict[str, Any],
+    fit: PublishedFit,
     trip: pd.DataFrame,
     segments: pd.DataFrame,
     levels: list[float],
     flags: pd.Series | None,
 ) -> pd.DataFrame:
     """Per segment: energy, its own (marginal) interval from the segment residual variance σ², shares."""
-    model = f["model"]
+    model = fit.model
     seg = units(model, trip, segments)
-    x = design_matrix(model, seg)[f["terms"]].to_numpy(float)
+    x = fit.design(seg)
     start = pd.to_datetime(trip["start_ts"].iloc[0]) if "start_ts" in trip else None
     out = pd.DataFrame({"segment_index": seg["segment_index"].to_numpy(int)})
     if start is not None and "start_ts" in seg:
@@ -524,7 +525,7 @@ def _segment_table(
     base = None
     for level in levels:
         # One segment on its own: its residual variance is σ² (no within-trip sum), same covariance.
-        p = predict_energy(x, f["params"], f["cov"], f["sigma2"], f["df"], level=level)
+        p = fit.predict_units(seg, level=level)
         if base is None:
             base = p
             out["energy_kwh"] = p["predicted"].to_numpy()
@@ -535,8 +536,8 @@ def _segment_table(
         out["wh_per_km"] = np.where(
             out["distance_km"] > 0, out["energy_kwh"] * 1000 / out["distance_km"], np.nan
         )
-        for j, term in enumerate(f["terms"]):
-            out[f"share_{term}"] = x[:, j] * f["params"][j] / out["energy_kwh"].to_numpy()
+        for j, term in enumerate(fit.terms):
+            out[f"share_{term}"] = x[:, j] * fit.params[j] / out["energy_kwh"].to_numpy()
     out["outside_range"] = flags.to_numpy() if flags is not None else ""
     return out
 
@@ -562,7 +563,7 @@ def _trip_inputs(t: pd.Series, model: str) -> dict[str, Any]:
 
 
 def predict_macro(
-    fit: Mapping[str, Any],
+    fit: PublishedFit | Mapping[str, Any],
     *,
     distance_km: float,
     duration_min: float,
@@ -573,9 +574,10 @@ def predict_macro(
     levels: Sequence[float] | None = None,
 ) -> Prediction:
     """Macro-model prediction from the basic inputs of a planned trip (the paper's macro use case)."""
-    if fit["model"] != "macro":
+    fit = PublishedFit.of(fit)
+    if fit.model != "macro":
         raise ValueError(
-            f"--model {fit['model']} needs a trace (--trace FILE); only macro predicts from distance, time, "
+            f"--model {fit.model} needs a trace (--trace FILE); only macro predicts from distance, time, "
             "temperature, climate use, climb and descent"
         )
     if not (isinstance(duration_min, int | float) and math.isfinite(duration_min)):
@@ -600,7 +602,7 @@ def predict_macro(
 
 
 def predict_trace(
-    fit: Mapping[str, Any],
+    fit: PublishedFit | Mapping[str, Any],
     trace: Path | str | pd.DataFrame,
     *,
     ambient_c: float | None = None,
@@ -623,7 +625,8 @@ def predict_trace(
         hvac_on = bool(hvac_share)
     if ambient_c is not None and not (math.isfinite(ambient_c) and abs(ambient_c) <= 60):
         raise ValueError(f"--ambient-c {ambient_c:g}: must be a number in [-60, 60] °C")
-    minutes = segment_minutes(fit["model"])
+    fit = PublishedFit.of(fit)
+    minutes = segment_minutes(fit.model)
     reg = trace_regressors(trace, ambient_c=ambient_c, hvac_on=hvac_on, segment_minutes=[minutes or 2])
     trip = reg.trip
     for col in ("mean_ambient_c", "hvac_share"):
@@ -640,6 +643,6 @@ def predict_trace(
             "trace": str(trace) if not isinstance(trace, pd.DataFrame) else "frame",
             "rows_1hz": reg.n_rows,
         }
-        | _trip_inputs(trip.iloc[0], fit["model"]),
+        | _trip_inputs(trip.iloc[0], fit.model),
         warnings=reg.warnings,
     )

@@ -8,11 +8,11 @@ from it is the prediction the model stage made (see :mod:`pipelines.models.predi
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import duckdb
 import pandas as pd
 
+from pipelines.models.published import PublishedFit
 from pipelines.models.terms import MODELS, key_mask
 
 __all__ = ["FitNotUsableError", "describe_key", "load_fit", "read_fits"]
@@ -79,11 +79,11 @@ def load_fit(
     home: Path | str | None = None,
     coefficients: Path | str | None = None,
     fits: pd.DataFrame | None = None,
-) -> dict[str, Any]:
-    """The published fit row of ``(model, year, vehicle)`` as a dict (the JSON columns undecoded).
+) -> PublishedFit:
+    """The published fit of ``(model, year, vehicle)``, decoded from its ``fits`` row.
 
     Source: ``fits`` (an already loaded frame), else ``home`` or ``coefficients`` (see :func:`read_fits`).
-    The row gets ``source``. Raises :class:`FitNotUsableError` when the key is absent (listing what is
+    Where it came from is in ``extra["source"]``. Raises :class:`FitNotUsableError` when the key is absent (listing what is
     there) or the fit is ``not_estimable`` (with the fit's ``why``).
     """
     if model not in MODELS:
@@ -112,4 +112,4 @@ def load_fit(
     row["year"] = year  # NULL-ness as asked (pandas turns NULL into NaN/NA)
     row["vehicle_id"] = vehicle
     row["source"] = source
-    return row
+    return PublishedFit.from_row(row)

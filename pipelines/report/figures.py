@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from pipelines.models.published import PublishedFit
 from pipelines.models.terms import key_mask, trip_design
 
 
@@ -92,15 +93,14 @@ def error_histograms(
 
 def term_shares(fits: pd.DataFrame, trips: pd.DataFrame, model: str = "macro") -> Figure:
     """Per-trip share of the auxiliary and the constant terms in the predicted energy (Figs. 3-4)."""
-    import json
-
     fit = fits[
         key_mask(fits, "model", model) & key_mask(fits, "year", None) & key_mask(fits, "vehicle_id", None)
     ]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
     if fit.empty or fit["status"].iloc[0] == "not_estimable":
         return fig
-    params = json.loads(fit["params_json"].iloc[0])
+    published = PublishedFit.from_row(fit.iloc[0])
+    params = dict(zip(published.terms, published.params, strict=True))
     x = trip_design(model, trips, None)
     total = sum(x[t] * b for t, b in params.items())
     for ax, term, title in ((axes[0], "aux", "auxiliaries"), (axes[1], "constant", "constant")):

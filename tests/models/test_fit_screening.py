@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from pipelines.models import MODEL_TERMS, fit_all
-from pipelines.models.predict import predict_from_fit
+from pipelines.models.published import PublishedFit
 from pipelines.models.terms import key_mask
 
 from .synthetic import make_synthetic
@@ -130,7 +130,7 @@ def test_prediction_from_published_fit_reproduces_table(outputs, synth):
         fit = _fleet_all(outputs.fits, model).iloc[0].to_dict()
         p = _fleet_all(outputs.predictions, model)
         p = p[p["method"] == "in_sample"].set_index("trip_id")
-        again = predict_from_fit(fit, synth.trips, synth.segments).set_index("trip_id")
+        again = PublishedFit.from_row(fit).predict(synth.trips, synth.segments).set_index("trip_id")
         for col in ("predicted", "lower", "upper", "rel_error"):
             np.testing.assert_array_equal(again.loc[p.index, col].to_numpy(), p[col].to_numpy())
 

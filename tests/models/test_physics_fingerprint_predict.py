@@ -9,8 +9,7 @@ import pytest
 from pipelines.models import fit_all, predict_energy
 from pipelines.models.fit import fit_ols
 from pipelines.models.physics import physics_checks
-from pipelines.models.predict import predict_from_fit
-from pipelines.models.publish import fit_row
+from pipelines.models.published import PublishedFit
 from pipelines.models.terms import key_mask, units, with_year
 
 from .synthetic import make_synthetic
@@ -121,8 +120,7 @@ def test_micro_trip_intervals_need_within_trip_correlation():
     train, test = trips[trips["year"] == 2013], trips[trips["year"] == 2014]
     fit = fit_ols("micro_2min", units("micro_2min", train, s.segments))
     assert fit.within_trip_rho > 0.3
-    row = fit_row(fit, {"model": "micro_2min"})
-    p = predict_from_fit(row, test, s.segments, level=0.99)
+    p = PublishedFit.from_fit(fit, {"model": "micro_2min"}).predict(test, s.segments, level=0.99)
     inside = ((p["measured_kwh"] >= p["lower"]) & (p["measured_kwh"] <= p["upper"])).mean()
     assert inside >= 0.97, inside
     from pipelines.models.terms import trip_design
@@ -147,9 +145,10 @@ def test_trip_model_interval_coverage_matches_nominal():
     s = make_synthetic(1200, seed=8, corrupt_share=0, genuine_share=0)
     trips = with_year(s.trips)
     fit = fit_ols("hybrid", trips[trips["year"] == 2013])
-    p = predict_from_fit(fit_row(fit, {"model": "hybrid"}), trips[trips["year"] == 2014])
+    published = PublishedFit.from_fit(fit, {"model": "hybrid"})
+    p = published.predict(trips[trips["year"] == 2014])
     for level, lo in ((0.9, 0.85), (0.99, 0.97)):
-        q = predict_from_fit(fit_row(fit, {"model": "hybrid"}), trips[trips["year"] == 2014], level=level)
+        q = published.predict(trips[trips["year"] == 2014], level=level)
         inside = ((q["measured_kwh"] >= q["lower"]) & (q["measured_kwh"] <= q["upper"])).mean()
         assert lo <= inside <= min(1.0, level + 0.05), (level, inside)
     assert p["rel_error"].abs().median() < 0.1
@@ -190,7 +189,8 @@ def test_fits_publish_raw_input_ranges_and_predictions_flag_them(synth):
     cold = cold.assign(hvac_share=0.0, aux=0.0)
     for model in ("macro", "micro_2min"):
         fit = fit_ols(model, units(model, trips, synth.segments))
-        ranges = json.loads(fit_row(fit, {"model": model})["input_ranges_json"])
+        published = PublishedFit.from_fit(fit, {"model": model})
+        ranges = published.input_ranges
         expected = {f"trip.{k}" for k in RAW_KEYS} | {t for t in fit.terms if t != "constant"}
         if model == "micro_2min":  # the synthetic segments carry no ambient/HVAC: those are left out
             have = [k for k in RAW_KEYS if k in synth.segments or k == "mean_speed_kmh"]
@@ -200,16 +200,16 @@ def test_fits_publish_raw_input_ranges_and_predictions_flag_them(synth):
         assert ranges["trip.mean_ambient_c"] == [amb.min(), amb.max()]
         speed = trips["distance_km"] / trips["duration_h"]
         assert ranges["trip.mean_speed_kmh"] == [speed.min(), speed.max()]
-        row = fit_row(fit, {"model": model})
-        in_sample = predict_from_fit(row, trips, synth.segments)
+        row = published.to_row()
+        in_sample = PublishedFit.from_row(row).predict(trips, synth.segments)
         assert not in_sample["extrapolated"].any()  # the fitted trips are inside by construction
         seg = synth.segments
         cold_seg = seg[seg["trip_id"] == trips["trip_id"].iloc[0]].assign(trip_id="cold", aux=0.0)
-        p = predict_from_fit(row, cold, pd.concat([seg, cold_seg]))
+        p = PublishedFit.from_row(row).predict(cold, pd.concat([seg, cold_seg]))
         assert p["extrapolated"].all(), model
         # A fit published before the raw ranges (term keys only) still predicts and flags terms only.
         old = {**row, "input_ranges_json": json.dumps({t: ranges[t] for t in ranges if "." not in t})}
-        assert not predict_from_fit(old, cold, pd.concat([seg, cold_seg]))["extrapolated"].any()
+        assert not PublishedFit.from_row(old).predict(cold, pd.concat([seg, cold_seg]))["extrapolated"].any()
 
 
 def test_fingerprint_sees_raw_inputs_that_move_no_term(synth):

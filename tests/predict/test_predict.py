@@ -129,7 +129,7 @@ def test_year_ahead_error_and_coverage_match_the_accuracy_table(run: dict) -> No
         ours = predict_trips(f, _inputs(model, test), run["segments"])
         ours["measured_kwh"] = test.set_index("trip_id")["energy_kwh"].reindex(ours["trip_id"]).to_numpy()
         ours["rel_error"] = (ours["measured_kwh"] - ours["predicted"]) / ours["measured_kwh"]
-        ours["df"] = float(f["df"])
+        ours["df"] = f.df
         got = accuracy(ours.assign(model=model), ["model"]).iloc[0]
         ref = run["accuracy"].query("model == @model and method == 'year_ahead'").iloc[0]
         for c in ("n", "mape_pct", "bias_pct", "coverage_90", "coverage_95", "coverage_99"):
@@ -227,7 +227,7 @@ def test_cli_text_json_levels_and_both_sources(run: dict, capsys: pytest.Capture
 
 def test_out_of_range_inputs_warn_with_the_fitted_range(run: dict) -> None:
     fit = load_fit("macro", 2013, home=run["home"])
-    lo, hi = json.loads(fit["input_ranges_json"])["distance"]
+    lo, hi = fit.input_ranges["distance"]
     p = predict_macro(
         fit, distance_km=300, duration_min=240, ambient_c=-25, hvac_share=1, climb_m=50, descent_m=50
     )
@@ -275,7 +275,7 @@ def test_fits_publish_raw_input_ranges(run: dict) -> None:
 def test_cold_trip_with_climate_off_warns_about_ambient(run: dict) -> None:
     """aux = 0 at -25 °C with the climate off: no term is outside, the raw ambient range is."""
     fit = load_fit("macro", 2013, home=run["home"])
-    lo, hi = json.loads(fit["input_ranges_json"])["trip.mean_ambient_c"]
+    lo, hi = fit.input_ranges["trip.mean_ambient_c"]
     assert lo > -25
     t = _fitted_trip(run)
     p = predict_macro(fit, **_macro_args(t, ambient_c=-25, hvac_share=0))
@@ -292,7 +292,7 @@ def test_cold_trip_with_climate_off_warns_about_ambient(run: dict) -> None:
 
 def test_long_trip_warns_about_distance_once_and_raw_inputs(run: dict) -> None:
     fit = load_fit("macro", 2013, home=run["home"])
-    ranges = json.loads(fit["input_ranges_json"])
+    ranges = fit.input_ranges
     p = predict_macro(fit, **_macro_args(_fitted_trip(run), distance_km=300, duration_min=300))
     text = "\n".join(p.warnings)
     assert len([w for w in p.warnings if w.startswith("distance")]) == 1  # the term, not again as raw input
@@ -420,7 +420,7 @@ def test_unusable_fit_says_why(run: dict, tmp_path: Path, capsys: pytest.Capture
 
 def test_long_fast_trip_names_mean_speed_by_its_flags(run: dict) -> None:
     fit = load_fit("macro", 2013, home=run["home"])
-    lo, hi = json.loads(fit["input_ranges_json"])["trip.mean_speed_kmh"]
+    lo, hi = fit.input_ranges["trip.mean_speed_kmh"]
     p = predict_macro(fit, **_macro_args(_fitted_trip(run), distance_km=300, duration_min=120))
     assert hi < 150
     assert (
