@@ -21,7 +21,7 @@ import pandas as pd
 
 from pipelines.models.fit import FitResult
 from pipelines.models.predict import predict_energy
-from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro, range_inputs, trip_design, units
+from pipelines.models.terms import MODEL_TERMS, design_matrix, range_inputs, trip_design, units
 
 __all__ = ["FIT_KEY", "PublishedFit", "coefficient_rows", "finite_or_none", "predict_from_fit"]
 
@@ -264,7 +264,7 @@ class PublishedFit:
         """
         if not self.input_ranges:
             return np.zeros(len(design), bool)
-        rows = units(self.model, trips, segments) if is_micro(self.model) else trips
+        rows = units(self.model, trips, segments)  # the trips themselves for trip-level models
         values = range_inputs(self.model, rows)
         outside = np.zeros(len(values), bool)
         for key, (lo, hi) in self.input_ranges.items():

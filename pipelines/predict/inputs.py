@@ -1,0 +1,244 @@
+"""The trip (and segment) rows a prediction reads, assembled from macro arguments or from a trace.
+
+Nothing here computes a regressor by its own formula: the macro inputs' derived columns are evaluated
+by DuckDB with the macros of ``sql/regressors.sql`` (the ones ``sql/trips.sql`` calls), and a trace goes
+through the warehouse SQL itself (:mod:`pipelines.predict.trace`). What is added is the checking of
+what the user typed, with the flag to blame, and the record of what the regressors came from.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import duckdb
+import numpy as np
+import pandas as pd
+
+from pipelines.models.terms import is_micro, segment_minutes
+from pipelines.predict.trace import trace_regressors
+from pipelines.warehouse.runner import install_macros, run_sql
+
+__all__ = [
+    "MACRO_FLAGS",
+    "MAX_MEAN_SPEED_KMH",
+    "TripInputs",
+    "comfort_c",
+    "macro_inputs",
+    "macro_trips",
+    "planned_regressors",
+    "trace_inputs",
+    "trip_inputs",
+    "with_trip_year",
+]
+
+MAX_MEAN_SPEED_KMH = 250.0  # above this the inputs are a typo, not a trip
+
+# The macro inputs' command-line flags, so a warning names what the user typed.
+MACRO_FLAGS: dict[str, str] = {
+    "distance_km": "--distance-km",
+    "duration_h": "--duration-min",
+    "mean_ambient_c": "--ambient-c",
+    "hvac_share": "--hvac-share",
+    "climb_m": "--climb-m",
+    "descent_m": "--descent-m",
+}
+
+
+@dataclass
+class TripInputs:
+    """One trip to predict: its ``trips`` row, its segments (micro models), and where it came from.
+
+    ``inputs`` is what the report shows as the inputs; ``flags`` names the command-line flag of a raw
+    input in range warnings (macro); ``warnings`` are notes about the inputs themselves.
+    """
+
+    trip: pd.DataFrame
+    segments: pd.DataFrame | None
+    inputs: dict[str, Any]
+    flags: dict[str, str] | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def with_trip_year(trips: pd.DataFrame) -> pd.DataFrame:
+    """A copy of ``trips`` with ``year`` (from ``date``; 0 without one).
+
+    ``units()`` attaches the trip's year to its segments; a planned trip has no year that matters.
+    """
+    out = trips.copy()
+    if "year" not in out.columns:
+        out["year"] = pd.to_datetime(out["date"]).dt.year.astype("int64") if "date" in out.columns else 0
+    return out
+
+
+def _formulas() -> duckdb.DuckDBPyConnection:
+    return install_macros(duckdb.connect(":memory:"))
+
+
+def planned_regressors(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` plus ``mean_speed_kmh``, ``aero_macro`` and ``aux``, by the warehouse's own formulas.
+
+    Evaluated by DuckDB with the macros of ``sql/regressors.sql`` (``sql/planned_trips.sql``), the ones
+    ``sql/trips.sql`` calls: one definition, and the same floating-point operations as the trips table.
+    """
+    con = _formulas()
+    try:
+        con.register("planned", frame.assign(row_index=np.arange(len(frame))))
+        out = run_sql(con, "planned_trips").df()
+    finally:
+        con.close()
+    return out.drop(columns="row_index")
+
+
+@cache
+def comfort_c() -> float:
+    """The comfort temperature of the aux term, °C, as ``sql/regressors.sql`` defines it."""
+    con = _formulas()
+    try:
+        return float(run_sql(con, "comfort_temperature").fetchone()[0])
+    finally:
+        con.close()
+
+
+def macro_trips(
+    distance_km: Any,
+    duration_h: Any,
+    ambient_c: Any,
+    hvac_share: Any,
+    climb_m: Any,
+    descent_m: Any,
+    trip_id: Any = None,
+) -> pd.DataFrame:
+    """``trips`` rows (macro columns) from the basic inputs, scalars or arrays, checked.
+
+    The derived columns (``mean_speed_kmh``, ``aero_macro``, ``aux``) come from :func:`planned_regressors`:
+    the formulas ``sql/trips.sql`` uses, evaluated by DuckDB.
+    """
+    cols = {
+        "distance_km": distance_km,
+        "duration_h": duration_h,
+        "mean_ambient_c": ambient_c,
+        "hvac_share": hvac_share,
+        "climb_m": climb_m,
+        "descent_m": descent_m,
+    }
+    frame = pd.DataFrame({k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in cols.items()})
+    for col, flag in MACRO_FLAGS.items():
+        v = frame[col].to_numpy()
+        checks = {
+            "a finite number": ~np.isfinite(v),
+            "> 0": (v <= 0) if col in ("distance_km", "duration_h") else np.zeros(len(v), bool),
+            ">= 0": (v < 0) if col in ("climb_m", "descent_m") else np.zeros(len(v), bool),
+            "in [0, 1]": ((v < 0) | (v > 1)) if col == "hvac_share" else np.zeros(len(v), bool),
+            "in [-60, 60] °C": (np.abs(v) > 60) if col == "mean_ambient_c" else np.zeros(len(v), bool),
+        }
+        for rule, bad in checks.items():
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                shown = v[i] * 60 if col == "duration_h" else v[i]
+                where = f" (row {i})" if len(v) > 1 else ""
+                raise ValueError(f"{flag} {shown:g}{where}: must be {rule}")
+    # Only to refuse a unit mistake; the published mean speed is the formula's (planned_regressors).
+    speed = frame["distance_km"] / frame["duration_h"]
+    if (speed > MAX_MEAN_SPEED_KMH).any():
+        i = int(np.flatnonzero(speed > MAX_MEAN_SPEED_KMH)[0])
+        raise ValueError(
+            f"--distance-km {frame['distance_km'][i]:g} in --duration-min {frame['duration_h'][i] * 60:g} is a "
+            f"mean speed of {speed[i]:.0f} km/h: check the units (km, minutes)"
+        )
+    frame = planned_regressors(frame)
+    frame.insert(0, "trip_id", [f"planned:{i}" for i in range(len(frame))] if trip_id is None else trip_id)
+    return frame
+
+
+def macro_inputs(
+    model: str,
+    *,
+    distance_km: float,
+    duration_min: float,
+    ambient_c: float,
+    hvac_share: float,
+    climb_m: float,
+    descent_m: float,
+) -> TripInputs:
+    """The planned trip of the macro arguments (``ev-energy predict`` without a trace), checked."""
+    if model != "macro":
+        raise ValueError(
+            f"--model {model} needs a trace (--trace FILE); only macro predicts from distance, time, "
+            "temperature, climate use, climb and descent"
+        )
+    if not (isinstance(duration_min, int | float) and math.isfinite(duration_min)):
+        raise ValueError(f"--duration-min {duration_min!r}: must be a finite number")
+    trip = macro_trips(distance_km, duration_min / 60.0, ambient_c, hvac_share, climb_m, descent_m)
+    inputs = {
+        "distance_km": float(distance_km),
+        "duration_min": float(duration_min),
+        "ambient_c": float(ambient_c),
+        "hvac_share": float(hvac_share),
+        "climb_m": float(climb_m),
+        "descent_m": float(descent_m),
+    }
+    flags = {**MACRO_FLAGS, "mean_speed_kmh": "--distance-km / --duration-min"}
+    return TripInputs(trip=trip, segments=None, inputs=inputs, flags=flags)
+
+
+def trace_inputs(
+    model: str,
+    trace: Path | str | pd.DataFrame,
+    *,
+    ambient_c: float | None = None,
+    hvac_share: float | None = None,
+) -> TripInputs:
+    """The trip (and, for a micro ``model``, its segments) of a trace, by the warehouse SQL.
+
+    ``ambient_c`` and ``hvac_share`` (0 or 1: HVAC off or on for the whole trace) stand in for trace
+    columns that are absent.
+    """
+    hvac_on = None
+    if hvac_share is not None:
+        if hvac_share not in (0, 1):
+            raise ValueError(
+                f"--hvac-share {hvac_share:g}: with a trace the HVAC state is per second; give an hvac_on column, "
+                "or --hvac-share 0 (off) or 1 (on) for the whole trace"
+            )
+        hvac_on = bool(hvac_share)
+    if ambient_c is not None and not (math.isfinite(ambient_c) and abs(ambient_c) <= 60):
+        raise ValueError(f"--ambient-c {ambient_c:g}: must be a number in [-60, 60] °C")
+    minutes = segment_minutes(model)
+    # trace_regressors always runs sql/segments.sql; a trip model's segments are built but not used.
+    reg = trace_regressors(trace, ambient_c=ambient_c, hvac_on=hvac_on, segment_minutes=[minutes or 2])
+    trip = reg.trip
+    for col in ("mean_ambient_c", "hvac_share"):
+        if trip[col].isna().any():
+            raise ValueError(
+                f"trace {trace}: {col} of the trip is undefined (no ambient_c/hvac_on value in it)"
+            )
+    inputs = {
+        "trace": str(trace) if not isinstance(trace, pd.DataFrame) else "frame",
+        "rows_1hz": reg.n_rows,
+    } | trip_inputs(trip.iloc[0], model)
+    segments = reg.segments if minutes else None
+    return TripInputs(trip=trip, segments=segments, inputs=inputs, warnings=reg.warnings)
+
+
+def trip_inputs(t: pd.Series, model: str) -> dict[str, Any]:
+    """What the trip's regressors were computed from, for the report."""
+    keys = [
+        "distance_km",
+        "duration_h",
+        "mean_speed_kmh",
+        "mean_ambient_c",
+        "hvac_share",
+        "climb_m",
+        "descent_m",
+    ]
+    keys += [c for c in ("aero_macro" if model == "macro" else "aero", "aux") if c not in keys]
+    keys += {"hybrid": ["kinetic"]}.get(model, ["kinetic_pos", "kinetic_neg"] if is_micro(model) else [])
+    out = {}
+    for k in keys:
+        if k in t and not pd.isna(t[k]):
+            out[k] = float(t[k])
+    return out
