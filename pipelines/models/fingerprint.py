@@ -14,13 +14,8 @@ import hashlib
 
 import pandas as pd
 
-from pipelines.models.terms import (
-    EVIDENCE_COLUMNS,
-    MODEL_TERMS,
-    TRIP_RAW_COLUMNS,
-    is_micro,
-    term_column,
-)
+from pipelines.models.screening import EVIDENCE_COLUMNS
+from pipelines.models.terms import MODEL_TERMS, TRIP_RAW_COLUMNS, is_micro, term_column
 
 # Bump when a change in pipelines/models changes any published number for unchanged inputs.
 # 2: fits.input_ranges_json also holds the raw trip (and segment) inputs' ranges.
@@ -67,7 +62,7 @@ def fit_fingerprint(
     h.update(_canonical(rows, value_cols, sort))
     trip_ids = set(rows["trip_id"])
     t = trips[trips["trip_id"].isin(trip_ids)]
-    h.update(_canonical(t, ["trip_id", "energy_kwh", *EVIDENCE_COLUMNS], ["trip_id"]))
+    h.update(_canonical(t, ["trip_id", *EVIDENCE_COLUMNS], ["trip_id"]))
     d = decisions[decisions["trip_id"].isin(trip_ids)] if len(decisions) else decisions
     if len(d):  # no decision about these trips must hash the same as no decisions file
         h.update(_canonical(d.astype(str), list(d.columns), ["trip_id"]))

@@ -24,6 +24,31 @@ import pandas as pd
 from pipelines.models.fit import FitResult, fit_ols
 from pipelines.models.terms import is_micro
 
+# The trip columns whose values a candidate's ``evidence_json`` reports, in that order.
+EVIDENCE_VALUE_COLUMNS: tuple[str, ...] = (
+    "lapse_count",
+    "longest_lapse_s",
+    "gps_loss_s",
+    "position_jumps",
+    "speed_spikes",
+    "dropped_frames",
+    "energy_kwh",
+    "traction_kwh",
+    "regen_kwh",
+    "soc_start_pct",
+    "soc_end_pct",
+)
+# Every trips column screening weighs: the values above and what qualifies them (per-second rates,
+# GPS speed only, lapse fragments, each vehicle's SOC capacity). trip_evidence reads nothing else, and
+# the fit fingerprint hashes exactly these, so no evidence can change without a refit.
+EVIDENCE_COLUMNS: tuple[str, ...] = (
+    *EVIDENCE_VALUE_COLUMNS,
+    "duration_h",
+    "speed_source",
+    "split_by_lapse",  # proposed trips column (not yet in docs/contracts.md), see trip_evidence
+    "vehicle_id",
+)
+
 
 @dataclass(frozen=True)
 class ScreeningRules:
@@ -66,6 +91,8 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
     that excludes the trip even when the fit does not flag it: a lapse of ``severe_lapse_s`` or more). Missing columns are
     treated as no evidence: a source that cannot see a defect gives no reason to exclude for it.
     """
+    # Only the listed columns: what is read here is what the fingerprint hashes (EVIDENCE_COLUMNS).
+    trips = trips[["trip_id", *(c for c in EVIDENCE_COLUMNS if c in trips.columns)]]
 
     def col(name: str, default: float = 0.0) -> pd.Series:
         if name not in trips:
@@ -100,23 +127,7 @@ def trip_evidence(trips: pd.DataFrame, rules: ScreeningRules) -> pd.DataFrame:
         reasons["energy_vs_soc"] = ((energy - soc_kwh).abs() > tol).fillna(False)
     flags = pd.DataFrame({k: v.fillna(False).astype(bool) for k, v in reasons.items()})
     evidence = flags.apply(lambda r: ",".join(k for k, v in r.items() if v), axis=1)
-    looked = [
-        c
-        for c in (
-            "lapse_count",
-            "longest_lapse_s",
-            "gps_loss_s",
-            "position_jumps",
-            "speed_spikes",
-            "dropped_frames",
-            "energy_kwh",
-            "traction_kwh",
-            "regen_kwh",
-            "soc_start_pct",
-            "soc_end_pct",
-        )
-        if c in trips
-    ]
+    looked = [c for c in EVIDENCE_VALUE_COLUMNS if c in trips]
     values = trips[looked].astype(float).round(6)
     ev_json = [
         json.dumps({k: (None if pd.isna(v) else v) for k, v in row.items()})

@@ -68,23 +68,6 @@ TERM_LABELS: dict[str, str] = {
     "descent": "Neg. elevation",
 }
 
-# Columns of `trips` that carry data-quality evidence (screening) and enter the fit fingerprint.
-EVIDENCE_COLUMNS: tuple[str, ...] = (
-    "lapse_count",
-    "longest_lapse_s",
-    "gps_loss_s",
-    "position_jumps",
-    "speed_spikes",
-    "dropped_frames",
-    "traction_kwh",
-    "regen_kwh",
-    "soc_start_pct",
-    "soc_end_pct",
-    "duration_h",
-    "n_samples",
-)
-
-
 # Raw trip inputs whose fitted range is published beside the terms' (``fits.input_ranges_json``). The
 # models see temperature only through aux and duration only through aero/aux, so a -25 °C trip with the
 # climate off, or a 2-minute one, is outside what the fit saw without any term showing it.

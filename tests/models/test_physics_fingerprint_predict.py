@@ -225,3 +225,28 @@ def test_fingerprint_sees_raw_inputs_that_move_no_term(synth):
         a = fit_fingerprint(model, None, None, units(model, warm, synth.segments), warm, none, rj)
         b = fit_fingerprint(model, None, None, units(model, colder, synth.segments), colder, none, rj)
         assert a != b, model
+
+
+def test_fingerprint_sees_every_column_screening_weighs(synth):
+    """Screening's evidence columns are the fingerprint's: changing any one of them refits (no stale reuse)."""
+    from pipelines.models.fingerprint import fit_fingerprint
+    from pipelines.models.screening import EVIDENCE_COLUMNS, ScreeningRules, rules_json, trip_evidence
+
+    trips = with_year(synth.trips).assign(split_by_lapse=0)
+    rj, none = rules_json(ScreeningRules()), pd.DataFrame()
+    base = fit_fingerprint("macro", None, None, trips, trips, none, rj)
+    first = trips.index[0]
+    for col in EVIDENCE_COLUMNS:
+        changed = trips.copy()
+        if col in ("speed_source", "vehicle_id"):
+            changed[col] = changed[col].astype(object)
+            changed.loc[first, col] = "can" if col == "speed_source" else "other"
+        else:
+            changed[col] = changed[col].astype(float)
+            changed.loc[first, col] = changed.loc[first, col] + 1.0
+        assert fit_fingerprint("macro", None, None, trips, changed, none, rj) != base, col
+    # ...and trip_evidence reads no other column: a column outside the list changes no evidence.
+    noise = trips.assign(n_samples=trips["n_samples"] + 1, label="x")
+    pd.testing.assert_frame_equal(
+        trip_evidence(noise, ScreeningRules()), trip_evidence(trips, ScreeningRules())
+    )
