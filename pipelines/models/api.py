@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.models.fingerprint import MODELS_VERSION, fit_fingerprint
-from pipelines.models.published import FIT_KEY, PublishedFit, coefficient_rows
+from pipelines.models.published import PublishedFit, coefficient_rows
 from pipelines.models.screening import (
     ScreeningRules,
     decisions_frame,
@@ -20,7 +20,7 @@ from pipelines.models.screening import (
     screen_and_fit,
     trip_evidence,
 )
-from pipelines.models.terms import MODEL_TERMS, MODELS, key_mask, to_pandas, units, with_year
+from pipelines.models.terms import FIT_KEY, MODEL_TERMS, MODELS, fit_key_mask, to_pandas, units, with_year
 from pipelines.models.validation import accuracy, kfold_predictions
 
 KEY = list(FIT_KEY)
@@ -179,42 +179,39 @@ def _out_of_sample(models, ys, published, included, seg_pd, kfolds, level, prov)
             if train is None or test is None or test.empty or train["status"] == "not_estimable":
                 continue
             p = PublishedFit.from_row(train).predict(test, seg_pd, level=level)
-            out.append(
-                p.assign(
-                    model=model,
-                    year=y0,
-                    vehicle_id=None,
-                    method="year_ahead",
-                    fold=None,
-                    level=level,
-                    df=train["df"],
-                    excluded=False,
-                    fingerprint=train["fingerprint"],
-                    data_start=train["data_start"],
-                    data_end=train["data_end"],
-                    **prov,
-                )
-            )
+            window = (train["data_start"], train["data_end"])
+            labels = {"fold": None, "level": level, "df": train["df"]}
+            out.append(_fleet_rows(p, model, y0, "year_ahead", train["fingerprint"], window, prov, **labels))
         everything = included.get((model, None, None))
         if kfolds and everything is not None and len(everything) >= 2 * kfolds:
             p = kfold_predictions(model, everything, seg_pd, k=kfolds, level=level)
-            if len(p):
-                start, end = _window(everything)
+            if len(p):  # fold and df come with the rows: each fold has its own fit
+                fingerprint = published[(model, None, None)]["fingerprint"]
                 out.append(
-                    p.assign(
-                        model=model,
-                        year=None,
-                        vehicle_id=None,
-                        method="kfold",
-                        level=level,
-                        excluded=False,
-                        fingerprint=published[(model, None, None)]["fingerprint"],
-                        data_start=start,
-                        data_end=end,
-                        **prov,
-                    )
+                    _fleet_rows(p, model, None, "kfold", fingerprint, _window(everything), prov, level=level)
                 )
     return out
+
+
+def _fleet_rows(
+    p: pd.DataFrame, model: str, year, method: str, fingerprint: str, window: tuple, prov: dict, **labels
+) -> pd.DataFrame:
+    """Out-of-sample predictions of a fleet fit with the ``predictions`` key, method and provenance.
+
+    ``labels`` (fold, level, df) go between the method and ``excluded``, in the order given.
+    """
+    return p.assign(
+        model=model,
+        year=year,
+        vehicle_id=None,
+        method=method,
+        **labels,
+        excluded=False,
+        fingerprint=fingerprint,
+        data_start=window[0],
+        data_end=window[1],
+        **prov,
+    )
 
 
 def _same(prev_fits: pd.DataFrame, ktuple: tuple, fp: str) -> bool:
@@ -224,31 +221,22 @@ def _same(prev_fits: pd.DataFrame, ktuple: tuple, fp: str) -> bool:
         return False
 
 
-def _match(frame: pd.DataFrame, ktuple: tuple) -> pd.Series:
-    model, year, vehicle = ktuple
-    return (
-        key_mask(frame, "model", model)
-        & key_mask(frame, "year", year)
-        & key_mask(frame, "vehicle_id", vehicle)
-    )
-
-
 def _reuse(
     previous: ModelOutputs, ktuple: tuple, prov: dict
 ) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Copy an unchanged fit's rows from a previous run (keeping their original run id and version)."""
-    f = previous.fits[_match(previous.fits, ktuple)].iloc[0].to_dict()
+    f = previous.fits[fit_key_mask(previous.fits, *ktuple)].iloc[0].to_dict()
     f = {k: (None if isinstance(v, float) and np.isnan(v) and k in ("year",) else v) for k, v in f.items()}
     f["year"], f["vehicle_id"] = ktuple[1], ktuple[2]
-    c = previous.coefficients[_match(previous.coefficients, ktuple)]
+    c = previous.coefficients[fit_key_mask(previous.coefficients, *ktuple)]
     s = (
-        previous.screening[_match(previous.screening, ktuple)]
+        previous.screening[fit_key_mask(previous.screening, *ktuple)]
         if len(previous.screening)
         else previous.screening
     )
     p = previous.predictions
     if len(p):
-        p = p[_match(p, ktuple) & (p["method"] == "in_sample")]
+        p = p[fit_key_mask(p, *ktuple) & (p["method"] == "in_sample")]
     return f, c, s, p
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pandas as pd
 
-from pipelines.models.terms import MODEL_TERMS
+from pipelines.models.terms import FIT_KEY, MODEL_TERMS
 
-KEY = ["model", "year", "vehicle_id"]
+KEY = list(FIT_KEY)
 
 
 def term_set_problems(coefficients: pd.DataFrame) -> pd.DataFrame:

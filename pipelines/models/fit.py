@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 import statsmodels.api as sm
+from scipy.optimize import nnls
 from statsmodels.stats.outliers_influence import variance_inflation_factor
 
 from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro, range_inputs
@@ -59,15 +60,20 @@ class FitResult:
     cooks: pd.Series = field(repr=False)
 
 
+def _trip_sums(resid: np.ndarray, trip_ids: np.ndarray) -> tuple[pd.Series, pd.Series, pd.Series]:
+    """Per trip, in first-seen order: sum of its segment residuals, their sum of squares, and k."""
+    frame = pd.DataFrame({"e": resid, "t": trip_ids})
+    g = frame.groupby("t", sort=False)["e"]
+    return g.sum(), (frame["e"] ** 2).groupby(frame["t"], sort=False).sum(), g.size()
+
+
 def _within_trip_correlation(resid: np.ndarray, trip_ids: np.ndarray, sigma2: float) -> float:
     """Exchangeable within-trip correlation of segment residuals (moment estimator).
 
     ρ = Σ_trips Σ_{i≠j} e_i e_j / (σ² Σ_trips k(k−1)). Negative estimates are set to 0: a trip interval
     narrower than the independent-errors one is not something the data here can justify.
     """
-    frame = pd.DataFrame({"e": resid, "t": trip_ids})
-    g = frame.groupby("t", sort=False)["e"]
-    sums, sumsq, k = g.sum(), (frame["e"] ** 2).groupby(frame["t"], sort=False).sum(), g.size()
+    sums, sumsq, k = _trip_sums(resid, trip_ids)
     pairs = float((k * (k - 1)).sum())
     if pairs <= 0 or sigma2 <= 0:
         return 0.0
@@ -84,11 +90,8 @@ def _trip_variance(resid: np.ndarray, trip_ids: np.ndarray) -> dict[str, float]:
     The exchangeable model alone (τ² = 0) makes short trips' intervals too narrow when part of the error
     is per trip; the independent model (τ² = c = 0) makes all of them too narrow.
     """
-    from scipy.optimize import nnls
-
-    frame = pd.DataFrame({"e": resid, "t": trip_ids})
-    g = frame.groupby("t", sort=False)["e"]
-    sums, k = g.sum().to_numpy(), g.size().to_numpy(float)
+    sums, _, k = _trip_sums(resid, trip_ids)
+    sums, k = sums.to_numpy(), k.to_numpy(float)
     a = np.column_stack([np.ones_like(k), k, k * (k - 1.0)])
     coef, _ = nnls(a, sums**2)
     return {"tau2": float(coef[0]), "per_segment": float(coef[1]), "pair": float(coef[2])}

@@ -21,12 +21,9 @@ import pandas as pd
 
 from pipelines.models.fit import FitResult
 from pipelines.models.predict import predict_energy
-from pipelines.models.terms import MODEL_TERMS, design_matrix, range_inputs, trip_design, units
+from pipelines.models.terms import FIT_KEY, MODEL_TERMS, design_matrix, range_inputs, trip_design, units
 
-__all__ = ["FIT_KEY", "PublishedFit", "coefficient_rows", "finite_or_none", "predict_from_fit"]
-
-# A fit's key in every model table: year NULL = all years, vehicle_id NULL = fleet-pooled.
-FIT_KEY = ("model", "year", "vehicle_id")
+__all__ = ["PublishedFit", "coefficient_rows", "finite_or_none", "predict_from_fit"]
 
 # The ``fits`` columns a PublishedFit owns, in the order it writes them; any other column of a row
 # (provenance: n_excluded, fingerprint, data window, run and versions; ``source``) rides in ``extra``.

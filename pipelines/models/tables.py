@@ -10,6 +10,8 @@ import io
 import math
 
 import pandas as pd
+from rich.console import Console
+from rich.table import Table
 
 from pipelines.models.terms import MODEL_TERMS, TERM_LABELS, key_mask
 
@@ -81,10 +83,6 @@ def _f(v, fmt: str) -> str:
     return "" if v is None or pd.isna(v) else format(v, fmt)
 
 
-def _select(frame: pd.DataFrame, col: str, value) -> pd.Series:
-    return key_mask(frame, col, value)
-
-
 def paper_rows(
     coefficients: pd.DataFrame,
     *,
@@ -97,7 +95,7 @@ def paper_rows(
     A fit whose status is not ``ok`` shows its status and reason in the header row instead of passing as
     sound; a term that could not be estimated shows "not estimable".
     """
-    c = coefficients[_select(coefficients, "year", year) & _select(coefficients, "vehicle_id", vehicle_id)]
+    c = coefficients[key_mask(coefficients, "year", year) & key_mask(coefficients, "vehicle_id", vehicle_id)]
     rows: list[list[str]] = []
     for model in models or tuple(MODEL_TERMS):
         m = c[c["model"] == model].set_index("term")
@@ -166,9 +164,6 @@ def render_text(
 ) -> str:
     """The table as plain fixed-width text, or (``rich=True``) as a rich table rendered to text."""
     if rich:
-        from rich.console import Console
-        from rich.table import Table
-
         table = Table(title=title, show_lines=False)
         for i, col in enumerate(COLUMNS):
             table.add_column(col, justify="left" if i == 0 else "right")
@@ -201,30 +196,3 @@ def render_year(
     if fmt == "markdown":
         return render_markdown(rows, title)
     return render_text(rows, title, rich=fmt == "rich")
-
-
-def side_by_side(
-    coefficients: pd.DataFrame, *, year: int | None = None, vehicle_id: str | None = None
-) -> pd.DataFrame:
-    """Our coefficients next to the paper's, per model and term (macro, hybrid, micro 2 min)."""
-    c = coefficients[_select(coefficients, "year", year) & _select(coefficients, "vehicle_id", vehicle_id)]
-    rows = []
-    for model, ref in PAPER.items():
-        m = c[c["model"] == model].set_index("term")
-        for term, (b, _se, beta, pct) in ref["terms"].items():
-            ours = m.loc[term] if term in m.index else None
-            rows.append(
-                {
-                    "model": model,
-                    "term": TERM_LABELS[term],
-                    "adj_r2_paper": ref["adj_r2"],
-                    "adj_r2_ours": None if ours is None else ours["adj_r2"],
-                    "b_paper": b,
-                    "b_ours": None if ours is None else ours["b"],
-                    "beta_paper": beta,
-                    "beta_ours": None if ours is None else ours["beta"],
-                    "contribution_pct_paper": pct,
-                    "contribution_pct_ours": None if ours is None else ours["contribution_pct"],
-                }
-            )
-    return pd.DataFrame(rows)

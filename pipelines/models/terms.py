@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+# A fit's key in every model table: year NULL = all years, vehicle_id NULL = fleet-pooled.
+FIT_KEY: tuple[str, ...] = ("model", "year", "vehicle_id")
 MODELS: tuple[str, ...] = ("macro", "hybrid", "micro_2min", "micro_5min", "micro_10min")
 TERMS: tuple[str, ...] = (
     "constant",
@@ -206,3 +208,12 @@ def key_mask(frame: pd.DataFrame, column: str, value: Any) -> pd.Series:
     if value is None:
         return frame[column].isna().astype(bool)
     return frame[column].eq(value).fillna(False).astype(bool)
+
+
+def fit_key_mask(frame: pd.DataFrame, model: str, year: int | None, vehicle_id: str | None) -> pd.Series:
+    """Rows of one fit key (:func:`key_mask` on ``model``, ``year`` and ``vehicle_id``; None = NULL)."""
+    return (
+        key_mask(frame, "model", model)
+        & key_mask(frame, "year", year)
+        & key_mask(frame, "vehicle_id", vehicle_id)
+    )

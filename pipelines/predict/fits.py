@@ -13,7 +13,7 @@ import duckdb
 import pandas as pd
 
 from pipelines.models.published import PublishedFit
-from pipelines.models.terms import MODELS, key_mask
+from pipelines.models.terms import MODELS, fit_key_mask, key_mask
 
 __all__ = ["FitNotUsableError", "describe_key", "load_fit", "read_fits"]
 
@@ -93,9 +93,7 @@ def load_fit(
     else:
         source = "given fits frame"
     key = describe_key(model, year, vehicle)
-    rows = fits[
-        key_mask(fits, "model", model) & key_mask(fits, "year", year) & key_mask(fits, "vehicle_id", vehicle)
-    ]
+    rows = fits[fit_key_mask(fits, model, year, vehicle)]
     if rows.empty:
         have = fits[key_mask(fits, "model", model)]
         years = sorted({int(y) for y in have["year"].dropna()})

@@ -9,6 +9,7 @@ what the user typed, with the flag to blame, and the record of what the regresso
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -23,6 +24,7 @@ from pipelines.predict.trace import trace_regressors
 from pipelines.warehouse.runner import install_macros, run_sql
 
 __all__ = [
+    "MACRO_ARGS",
     "MACRO_FLAGS",
     "MAX_MEAN_SPEED_KMH",
     "TripInputs",
@@ -37,6 +39,15 @@ __all__ = [
 
 MAX_MEAN_SPEED_KMH = 250.0  # above this the inputs are a typo, not a trip
 
+# The macro arguments of ``ev-energy predict`` (and :func:`macro_inputs`), in the order reports show them.
+MACRO_ARGS: tuple[str, ...] = (
+    "distance_km",
+    "duration_min",
+    "ambient_c",
+    "hvac_share",
+    "climb_m",
+    "descent_m",
+)
 # The macro inputs' command-line flags, so a warning names what the user typed.
 MACRO_FLAGS: dict[str, str] = {
     "distance_km": "--distance-km",
@@ -154,33 +165,28 @@ def macro_trips(
     return frame
 
 
-def macro_inputs(
-    model: str,
-    *,
-    distance_km: float,
-    duration_min: float,
-    ambient_c: float,
-    hvac_share: float,
-    climb_m: float,
-    descent_m: float,
-) -> TripInputs:
-    """The planned trip of the macro arguments (``ev-energy predict`` without a trace), checked."""
+def macro_inputs(model: str, given: Mapping[str, float]) -> TripInputs:
+    """The planned trip of the macro arguments (``ev-energy predict`` without a trace), checked.
+
+    ``given``: ``distance_km``, ``duration_min``, ``ambient_c``, ``hvac_share``, ``climb_m``, ``descent_m``.
+    """
     if model != "macro":
         raise ValueError(
             f"--model {model} needs a trace (--trace FILE); only macro predicts from distance, time, "
             "temperature, climate use, climb and descent"
         )
+    duration_min = given["duration_min"]
     if not (isinstance(duration_min, int | float) and math.isfinite(duration_min)):
         raise ValueError(f"--duration-min {duration_min!r}: must be a finite number")
-    trip = macro_trips(distance_km, duration_min / 60.0, ambient_c, hvac_share, climb_m, descent_m)
-    inputs = {
-        "distance_km": float(distance_km),
-        "duration_min": float(duration_min),
-        "ambient_c": float(ambient_c),
-        "hvac_share": float(hvac_share),
-        "climb_m": float(climb_m),
-        "descent_m": float(descent_m),
-    }
+    trip = macro_trips(
+        given["distance_km"],
+        duration_min / 60.0,
+        given["ambient_c"],
+        given["hvac_share"],
+        given["climb_m"],
+        given["descent_m"],
+    )
+    inputs = {k: float(given[k]) for k in MACRO_ARGS}
     flags = {**MACRO_FLAGS, "mean_speed_kmh": "--distance-km / --duration-min"}
     return TripInputs(trip=trip, segments=None, inputs=inputs, flags=flags)
 

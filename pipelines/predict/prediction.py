@@ -21,7 +21,14 @@ import pandas as pd
 from pipelines.models.published import PublishedFit
 from pipelines.models.terms import MODEL_TERMS, is_micro, segment_minutes, trip_design, units
 from pipelines.predict.fits import describe_key
-from pipelines.predict.inputs import TripInputs, macro_inputs, trace_inputs, trip_inputs, with_trip_year
+from pipelines.predict.inputs import (
+    MACRO_ARGS,
+    TripInputs,
+    macro_inputs,
+    trace_inputs,
+    trip_inputs,
+    with_trip_year,
+)
 from pipelines.predict.warnings import range_warnings
 
 __all__ = [
@@ -315,16 +322,10 @@ def predict_macro(
 ) -> Prediction:
     """Macro-model prediction from the basic inputs of a planned trip (the paper's macro use case)."""
     fit = PublishedFit.of(fit)
-    given = macro_inputs(
-        fit.model,
-        distance_km=distance_km,
-        duration_min=duration_min,
-        ambient_c=ambient_c,
-        hvac_share=hvac_share,
-        climb_m=climb_m,
-        descent_m=descent_m,
+    args = dict(
+        zip(MACRO_ARGS, (distance_km, duration_min, ambient_c, hvac_share, climb_m, descent_m), strict=True)
     )
-    return _predict(fit, given, levels)
+    return _predict(fit, macro_inputs(fit.model, args), levels)
 
 
 def predict_trace(

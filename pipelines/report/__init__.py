@@ -5,7 +5,6 @@ from pipelines.report.html import (
     figures_markdown,
     report_figures,
     report_pngs,
-    tables_markdown,
 )
 
-__all__ = ["build_report", "figures_markdown", "report_figures", "report_pngs", "tables_markdown"]
+__all__ = ["build_report", "figures_markdown", "report_figures", "report_pngs"]

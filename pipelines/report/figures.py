@@ -18,7 +18,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from pipelines.models.published import PublishedFit
-from pipelines.models.terms import key_mask, trip_design
+from pipelines.models.terms import fit_key_mask, key_mask, trip_design
 
 
 def to_png_base64(fig: Figure, dpi: int = 100) -> str:
@@ -30,12 +30,7 @@ def to_png_base64(fig: Figure, dpi: int = 100) -> str:
 
 
 def _fleet_in_sample(predictions: pd.DataFrame, model: str, year=None) -> pd.DataFrame:
-    p = predictions[
-        key_mask(predictions, "model", model)
-        & key_mask(predictions, "year", year)
-        & key_mask(predictions, "vehicle_id", None)
-        & (predictions["method"] == "in_sample")
-    ]
+    p = predictions[fit_key_mask(predictions, model, year, None) & (predictions["method"] == "in_sample")]
     return p[~p["excluded"].astype(bool)]
 
 
@@ -93,9 +88,7 @@ def error_histograms(
 
 def term_shares(fits: pd.DataFrame, trips: pd.DataFrame, model: str = "macro") -> Figure:
     """Per-trip share of the auxiliary and the constant terms in the predicted energy (Figs. 3-4)."""
-    fit = fits[
-        key_mask(fits, "model", model) & key_mask(fits, "year", None) & key_mask(fits, "vehicle_id", None)
-    ]
+    fit = fits[fit_key_mask(fits, model, None, None)]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
     if fit.empty or fit["status"].iloc[0] == "not_estimable":
         return fig

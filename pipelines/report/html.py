@@ -13,7 +13,8 @@ from collections.abc import Mapping
 import pandas as pd
 
 from pipelines.models.physics import physics_checks
-from pipelines.models.tables import paper_reference_rows, paper_rows, render_markdown
+from pipelines.models.tables import COLUMNS, paper_reference_rows, paper_rows
+from pipelines.models.terms import with_year
 from pipelines.report import figures as F
 
 _CSS = """
@@ -28,12 +29,10 @@ img{max-width:100%}
 caption{caption-side:top;text-align:left;font-weight:bold;padding:4px 0}
 """
 
-_COLS = ["", "n", "Adjusted R²", "B", "SE B", "β", "P", "Avg. % Contribution"]
-
 
 def _paper_html(rows: list[list[str]], caption: str) -> str:
     out = [f"<table><caption>{html.escape(caption)}</caption><tr>"]
-    out += [f"<th>{html.escape(c)}</th>" for c in _COLS] + ["</tr>"]
+    out += [f"<th>{html.escape(c)}</th>" for c in COLUMNS] + ["</tr>"]
     for r in rows:
         cls = ' class="model"' if (r[1] or r[2]) else ""
         out.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>")
@@ -109,8 +108,6 @@ def build_report(
         mass_kg: vehicle mass for the climb-efficiency check.
         pngs: the figures from :func:`report_pngs`, when the caller also needs them elsewhere.
     """
-    from pipelines.models.terms import with_year
-
     trips = with_year(trips)
     c, fits = outputs.coefficients, outputs.fits
     prov = fits.iloc[0] if len(fits) else {}
@@ -185,12 +182,3 @@ def build_report(
         )
     parts.append("</body></html>")
     return "".join(parts)
-
-
-def tables_markdown(coefficients: pd.DataFrame) -> str:
-    """All years' tables in the paper layout, as Markdown (for the CLI and metadata)."""
-    years = sorted(int(y) for y in coefficients["year"].dropna().unique())
-    return "\n".join(
-        render_markdown(paper_rows(coefficients, year=y), f"{'All years' if y is None else y}, fleet")
-        for y in [*years, None]
-    )

@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 from pipelines.models.fit import fit_ols
-from pipelines.models.published import FIT_KEY, PublishedFit
-from pipelines.models.terms import MODELS, units, with_year
+from pipelines.models.published import PublishedFit
+from pipelines.models.terms import FIT_KEY, MODELS, units, with_year
 from pipelines.warehouse.sql import load_sql
 
 from .synthetic import make_synthetic
