@@ -2,6 +2,6 @@
 # inside the project's environment: `.venv/bin/dagster dev -w workspace.yaml`).
 load_from:
   - python_module:
-      module_name: pipelines.definitions
+      module_name: assets.definitions
       attribute: defs
       location_name: ev_energy

@@ -2,8 +2,12 @@
 
 import dagster as dg
 
-from pipelines.partitions import vehicle_day_partitions
-from pipelines.resources import LandingZone
+from assets.partitions import vehicle_day_partitions
+from assets.resources import LandingZone
+from pipelines import settings
+from pipelines.landing import fleet_freshness, freshness_table
+
+FRESHNESS_CHECK = "vehicles_uploading"
 
 raw_dumps = dg.AssetSpec(
     key="raw_dumps",
@@ -20,31 +24,22 @@ raw_dumps = dg.AssetSpec(
 
 @dg.asset_check(
     asset=raw_dumps.key,
-    name="vehicles_uploading",
+    name=FRESHNESS_CHECK,
     blocking=False,
     description="Warns when a vehicle has uploaded nothing for EV_ENERGY_STALE_AFTER_HOURS (default 72 h): "
     "its logger, modem or owner needs a look. Metadata lists every vehicle with its newest upload.",
 )
 def vehicles_uploading(landing: LandingZone) -> dg.AssetCheckResult:
-    """Freshness per vehicle: the age of the newest file in each `LANDING/<vehicle_id>/` folder."""
-    from pipelines.freshness import stale_after, vehicle_freshness
-
-    rows = [vehicle_freshness(landing.vehicle_dir(v)) for v in landing.vehicle_ids()]
+    """Freshness per vehicle: the age of the newest upload in each `LANDING/<vehicle_id>/` folder."""
+    rows = fleet_freshness(landing.path)
     stale = [r.vehicle_id for r in rows if r.stale]
-    table = ["| vehicle | newest upload (UTC) | age (h) | stale |", "|---|---|---|---|"] + [
-        f"| {r.vehicle_id} | {r.newest_upload:%Y-%m-%d %H:%M} | {r.age.total_seconds() / 3600:.1f} | "
-        f"{'yes' if r.stale else 'no'} |"
-        if r.newest_upload
-        else f"| {r.vehicle_id} | never | - | yes |"
-        for r in rows
-    ]
     return dg.AssetCheckResult(
         passed=not stale,
         severity=dg.AssetCheckSeverity.WARN,
         metadata={
             "vehicles": len(rows),
             "stale_vehicles": dg.MetadataValue.json(stale),
-            "threshold_hours": stale_after().total_seconds() / 3600,
-            "uploads": dg.MetadataValue.md("\n".join(table)),
+            "threshold_hours": settings.stale_after().total_seconds() / 3600,
+            "uploads": dg.MetadataValue.md(freshness_table(rows)),
         },
     )

@@ -1,35 +1,46 @@
 """The science stage: outlier screening, per-year fits, coefficient tables, predictions, the report."""
 
+from collections.abc import Iterator
+
 import dagster as dg
 
+from assets.resources import Home, LandingZone
 from assets.trips import WAREHOUSE_POOL, segments, trips
-from pipelines import __version__
-from pipelines.resources import Lake, LandingZone, WarehouseResource
+from pipelines import __version__, vehicles
+from pipelines.models.stage import (
+    COEFFICIENTS_EXPECTATIONS,
+    COEFFICIENTS_PHYSICS,
+    COEFFICIENTS_TERM_SETS,
+    MODEL_OUTPUTS,
+    PREDICTIONS_EXPECTATIONS,
+    CheckVerdict,
+    run_models_stage,
+)
+from pipelines.report.stage import build_model_report
 from pipelines.settings import expectations_dir
 
 MODELS_GROUP = "models"
-# The paper's vehicle as driven (docs/model.md), for the climb-efficiency check of vehicles without mass_kg.
-DEFAULT_MASS_KG = 1700.0
 
 MODEL_CHECKS = [
     dg.AssetCheckSpec(
-        "coefficients_expectations",
+        COEFFICIENTS_EXPECTATIONS,
         asset="coefficients",
         description="GX suite expectations/coefficients.json: complete term sets, finite values, adjusted R² in [0, 1].",
     ),
     dg.AssetCheckSpec(
-        "coefficients_term_sets",
+        COEFFICIENTS_TERM_SETS,
         asset="coefficients",
         description="Every fit lists exactly its model's terms (recounted from the rows).",
     ),
     dg.AssetCheckSpec(
-        "coefficients_physics",
+        COEFFICIENTS_PHYSICS,
         asset="coefficients",
         description="Warning: signs (positive for distance, aero, aux, kinetic, climb; negative for descent), "
-        "|B_descent| < B_climb, and the drivetrain efficiency implied by B_climb in a plausible range.",
+        "|B_descent| < B_climb, and the drivetrain efficiency implied by B_climb in a plausible range "
+        "(each vehicle's mass from its vehicle.toml, else the paper's 1700 kg).",
     ),
     dg.AssetCheckSpec(
-        "predictions_expectations",
+        PREDICTIONS_EXPECTATIONS,
         asset="predictions",
         description="GX suite expectations/predictions.json: finite predictions, intervals containing them.",
     ),
@@ -75,41 +86,38 @@ def _spec(key: str, deps: list, description: str) -> dg.AssetSpec:
     ],
 )
 def model_fits(
-    context: dg.AssetExecutionContext, warehouse: WarehouseResource, lake: Lake, landing: LandingZone
-):
+    context: dg.AssetExecutionContext, home: Home, landing: LandingZone
+) -> Iterator[dg.MaterializeResult | dg.AssetCheckResult]:
     """Screen, fit and publish every model over the warehouse's trips and segments."""
-    from pipelines.ingest import read_vehicle_config
-    from pipelines.model_stage import run_models_stage
-
-    masses = {v: read_vehicle_config(landing.vehicle_dir(v)).mass_kg for v in landing.vehicle_ids()}
     summary = run_models_stage(
-        warehouse=warehouse.get(),
-        published_dir=warehouse.published_dir,
-        state_dir=lake.state_dir,
+        home.layout.root,
         decisions_path=expectations_dir() / "screening_decisions.toml",
         run_id=context.run_id,
         code_version=__version__,
         log=context.log,
-        mass_kg={v: m for v, m in masses.items() if m} or DEFAULT_MASS_KG,
+        masses=vehicles.masses(landing.path),
     )
-    for key in ("screening", "fits", "coefficients", "predictions"):
+    for key in MODEL_OUTPUTS:
         metadata = dict(summary.metadata.get(key, {}))
         if key == "coefficients":
             metadata["tables"] = dg.MetadataValue.md(summary.tables_markdown)
         yield dg.MaterializeResult(asset_key=key, metadata=metadata)
     for verdict in summary.checks:
-        yield dg.AssetCheckResult(
-            asset_key=verdict.asset,
-            check_name=verdict.name,
-            passed=verdict.passed,
-            severity=dg.AssetCheckSeverity.ERROR
-            if verdict.severity == "error"
-            else dg.AssetCheckSeverity.WARN,
-            metadata={
-                k: dg.MetadataValue.json(v) if isinstance(v, list | dict) else v
-                for k, v in verdict.metadata.items()
-            },
-        )
+        yield _check_result(verdict)
+
+
+def _check_result(verdict: CheckVerdict) -> dg.AssetCheckResult:
+    """A stage verdict as Dagster's check result (lists and dicts shown as JSON)."""
+    return dg.AssetCheckResult(
+        asset_key=verdict.asset,
+        check_name=verdict.name,
+        passed=verdict.passed,
+        severity=dg.AssetCheckSeverity.ERROR if verdict.severity == "error" else dg.AssetCheckSeverity.WARN,
+        metadata={
+            k: dg.MetadataValue.json(v) if isinstance(v, list | dict) else v
+            for k, v in verdict.metadata.items()
+        },
+    )
 
 
 @dg.asset(
@@ -117,22 +125,17 @@ def model_fits(
     deps=["coefficients", "predictions"],
     kinds={"html", "matplotlib"},
 )
-def report(warehouse: WarehouseResource) -> dg.MaterializeResult:
+def report(home: Home, landing: LandingZone) -> dg.MaterializeResult:
     """The researchers' report, one self-contained HTML file (`HOME/published/report.html`): the
     coefficient tables beside the paper's Tables 1 and 2, prediction-interval width and relative error
     against trip energy, error histograms, the auxiliary and constant terms' share per trip, the
     regenerated share per trip, the four-quadrant acceleration vs battery-power plot and CMF
     histograms for trips and segments. The same figures are attached here as metadata.
     """
-    from pipelines.model_stage import build_model_report
-
-    path, figures = build_model_report(warehouse.get().published_path, warehouse.published_dir)
+    path, figures = build_model_report(home.layout.root, vehicles.masses(landing.path))
     return dg.MaterializeResult(
         metadata={
             "path": dg.MetadataValue.path(str(path)),
             **{name: dg.MetadataValue.md(md) for name, md in figures.items()},
         }
     )
-
-
-MODEL_ASSETS = [model_fits, report]

@@ -3,8 +3,9 @@
 import dagster as dg
 
 from assets.landing import raw_dumps
-from pipelines.partitions import days_by_vehicle, vehicle_day_partitions
-from pipelines.resources import Lake, LandingZone
+from assets.partitions import days_by_vehicle, vehicle_day_partitions
+from assets.resources import Home, LandingZone
+from pipelines.ingest.stage import ingest_vehicle_days
 
 EXPECTATIONS_CHECK = "telemetry_1hz_expectations"
 QUARANTINE_CHECK = "telemetry_1hz_quarantine"
@@ -36,7 +37,7 @@ QUARANTINE_CHECK = "telemetry_1hz_quarantine"
     ],
 )
 def telemetry_1hz(
-    context: dg.AssetExecutionContext, landing: LandingZone, lake: Lake
+    context: dg.AssetExecutionContext, landing: LandingZone, home: Home
 ) -> dg.MaterializeResult:
     """1 Hz telemetry per vehicle and local day, as Hive-partitioned Parquet under
     `HOME/lake/telemetry_1hz/vehicle=<id>/date=<YYYY-MM-DD>/`.
@@ -46,12 +47,9 @@ def telemetry_1hz(
     report (frames read, dropped and why, lapses, GPS loss) sits beside it under `lake/ingest_reports/`.
     Bad input never fails the run: it is named (file, line) in the logs and in the quarantine.
     """
-    from pipelines.telemetry_stage import ingest_vehicle_days
-
     result = ingest_vehicle_days(
         landing.path,
-        lake.root,
-        lake.state_dir / "file_index",
+        home.layout.root,
         days_by_vehicle(context.partition_keys),
         run_id=context.run_id,
         log=context.log,
@@ -75,7 +73,7 @@ def telemetry_1hz(
                 metadata={
                     "partitions_validated": result.with_data,
                     "partitions_passed": len(result.passed),
-                    "failures": dg.MetadataValue.md(_failures_md(result.failures, result.quarantined)),
+                    "failures": dg.MetadataValue.md(result.failures_markdown()),
                 },
             ),
             dg.AssetCheckResult(
@@ -86,18 +84,3 @@ def telemetry_1hz(
             ),
         ],
     )
-
-
-def _failures_md(partition_failures: dict, reasons: dict[str, str]) -> str:
-    if not reasons:
-        return "All partitions met the suite."
-    lines = ["| partition | reason |", "|---|---|"]
-    lines += [f"| {key} | {reason} |" for key, reason in sorted(reasons.items())]
-    details = [
-        f"- **{key}**: " + "; ".join(f.describe() for f in failures)
-        for key, failures in sorted(partition_failures.items())
-    ]
-    return "\n".join([*lines, "", *details[:50]])
-
-
-__all__ = ["telemetry_1hz"]

@@ -2,11 +2,17 @@
 
 import dagster as dg
 
-from pipelines.partitions import days_by_vehicle, trips_telemetry_mapping, vehicle_day_partitions
-from pipelines.resources import Lake, LandingZone, WarehouseResource
+from assets.partitions import days_by_vehicle, trips_telemetry_mapping, vehicle_day_partitions
+from assets.resources import Home, LandingZone
+from pipelines import vehicles
+from pipelines.quality import ValidationOutcome
+from pipelines.warehouse import WarehouseStageResult, build_segments_stage, build_trips_stage
 
 # One writer at a time on the warehouse: DuckDB allows a single writing process per file.
 WAREHOUSE_POOL = "warehouse"
+TRIPS_CHECK = "trips_expectations"
+SEGMENTS_CHECK = "segments_expectations"
+SEGMENTS_SUM_CHECK = "segments_sum_to_trips"
 
 # What every per-day warehouse asset shares: vehicle×day partitions, many of them per run, one writer.
 PER_DAY_WAREHOUSE_ASSET = {
@@ -23,51 +29,29 @@ PER_DAY_WAREHOUSE_ASSET = {
     deps=[dg.AssetDep("telemetry_1hz", partition_mapping=trips_telemetry_mapping)],
     check_specs=[
         dg.AssetCheckSpec(
-            "trips_expectations",
+            TRIPS_CHECK,
             asset="trips",
             description="GX suite expectations/trips.json over the run's trips: unique keys, positive "
             "durations and distances, Wh/km in a physical range, shares within [0, 1].",
         )
     ],
 )
-def trips(
-    context: dg.AssetExecutionContext, landing: LandingZone, lake: Lake, warehouse: WarehouseResource
-) -> dg.MaterializeResult:
+def trips(context: dg.AssetExecutionContext, landing: LandingZone, home: Home) -> dg.MaterializeResult:
     """One row per detected trip (table `trips`), with the macro and hybrid regressors, energies
     (net, traction, regenerated), SOC and the data-quality evidence the screening weighs.
 
     A trip belongs to the local day it starts on and reads that day's and the next day's telemetry,
     so a drive past midnight stays whole. Quarantined telemetry partitions are left out. Each
     vehicle-day is replaced in one transaction; trip ids are stable across reruns.
-    The rule that cuts trips is written in `sql/trips.sql`.
+    The rule that cuts trips is `sql/trips.sql`, shown in full in this materialization's metadata.
     """
-    from pipelines.ingest import read_vehicle_config
-    from pipelines.warehouse import build_trips_range
-    from pipelines.warehouse.checks import trips_frame
-
-    wh = warehouse.get()
-    written = 0
     by_vehicle = days_by_vehicle(context.partition_keys)
-    frames = []
-    with wh.connect() as con:
-        for vehicle_id, days in by_vehicle.items():
-            tz = read_vehicle_config(landing.vehicle_dir(vehicle_id)).timezone
-            written += build_trips_range(con, lake.root, vehicle_id, days, tz)
-            frames.append(trips_frame(con, vehicle_id, days))
-        wh.refresh_telemetry_view(con, lake.root)
-        totals = con.execute(
-            "SELECT count(*), coalesce(sum(distance_km), 0), coalesce(sum(energy_kwh), 0) FROM trips"
-        ).fetchone()
-    wh.publish()
+    result = build_trips_stage(
+        home.warehouse(), home.lake_root, by_vehicle, vehicles.timezones(landing.path, by_vehicle)
+    )
     return dg.MaterializeResult(
-        metadata={
-            "trips_written": written,
-            "vehicle_days": sum(len(d) for d in by_vehicle.values()),
-            "warehouse_trips": totals[0],
-            "warehouse_km": round(float(totals[1]), 1),
-            "warehouse_kwh": round(float(totals[2]), 1),
-        },
-        check_results=[gx_check_result("trips_expectations", "trips", frames)],
+        metadata=_metadata(result, {"trips_written": result.written}),
+        check_results=[_gx_check(TRIPS_CHECK, result.validation)],
     )
 
 
@@ -76,47 +60,32 @@ def trips(
     deps=[trips],
     check_specs=[
         dg.AssetCheckSpec(
-            "segments_expectations",
+            SEGMENTS_CHECK,
             asset="segments",
             description="GX suite expectations/segments.json over the run's segments.",
         ),
         dg.AssetCheckSpec(
-            "segments_sum_to_trips",
+            SEGMENTS_SUM_CHECK,
             asset="segments",
             description="The additive quantities of every trip's segments (distance, time, energy, "
             "aero, kinetic terms, climb, descent) add up to the trip's (sql/checks/segments_sum_to_trips.sql).",
         ),
     ],
 )
-def segments(
-    context: dg.AssetExecutionContext, lake: Lake, warehouse: WarehouseResource
-) -> dg.MaterializeResult:
+def segments(context: dg.AssetExecutionContext, home: Home) -> dg.MaterializeResult:
     """Consecutive 2, 5 and 10-minute blocks of every trip from its start (table `segments`), with
     the micro regressors (CMF⁺ and CMF⁻ apart); the last, shorter block is kept and flagged
-    `partial`, so a trip's segments add up to the trip.
+    `partial`, so a trip's segments add up to the trip. The rule is `sql/segments.sql`, shown in full
+    in this materialization's metadata.
     """
-    from pipelines.warehouse import build_segments_range, segments_sum_to_trips
-    from pipelines.warehouse.checks import segments_frame
-
-    wh = warehouse.get()
-    written = 0
-    by_vehicle = days_by_vehicle(context.partition_keys)
-    frames = []
-    with wh.connect() as con:
-        for vehicle_id, days in by_vehicle.items():
-            written += build_segments_range(con, lake.root, vehicle_id, days)
-            frames.append(segments_frame(con, vehicle_id, days))
-        offending = segments_sum_to_trips(con)
-        counts = dict(
-            con.execute("SELECT segment_minutes, count(*) FROM segments GROUP BY ALL ORDER BY 1").fetchall()
-        )
-    wh.publish()
+    result = build_segments_stage(home.warehouse(), home.lake_root, days_by_vehicle(context.partition_keys))
+    offending = result.offending
     return dg.MaterializeResult(
-        metadata={"segments_written": written, **{f"segments_{m}min": n for m, n in counts.items()}},
+        metadata=_metadata(result, {"segments_written": result.written}),
         check_results=[
-            gx_check_result("segments_expectations", "segments", frames),
+            _gx_check(SEGMENTS_CHECK, result.validation),
             dg.AssetCheckResult(
-                check_name="segments_sum_to_trips",
+                check_name=SEGMENTS_SUM_CHECK,
                 passed=not offending,
                 metadata={
                     "offending": len(offending),
@@ -129,18 +98,21 @@ def segments(
     )
 
 
-def gx_check_result(check_name: str, suite: str, frames: list) -> dg.AssetCheckResult:
-    """Run a GX suite over the frames the run wrote; the check's metadata says what failed."""
-    import pandas as pd
+def _metadata(result: WarehouseStageResult, written: dict[str, int]) -> dict:
+    """The stage's figures, the table's row count, and the SQL rule that built it."""
+    return {
+        **written,
+        "vehicle_days": result.vehicle_days,
+        **result.summary,
+        "dagster/row_count": result.row_count,
+        "rule": dg.MetadataValue.md(f"```sql\n{result.rule_sql.strip()}\n```"),
+    }
 
-    from pipelines.quality import validate_frame
 
-    frame = (
-        pd.concat([f for f in frames if len(f)], ignore_index=True) if any(len(f) for f in frames) else None
-    )
-    if frame is None:
+def _gx_check(check_name: str, outcome: ValidationOutcome | None) -> dg.AssetCheckResult:
+    """A GX suite's outcome as the check's result; a run that wrote no rows passes with 0 rows."""
+    if outcome is None:
         return dg.AssetCheckResult(check_name=check_name, passed=True, metadata={"rows": 0})
-    outcome = validate_frame(frame, suite)
     return dg.AssetCheckResult(
         check_name=check_name,
         passed=outcome.success,

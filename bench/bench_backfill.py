@@ -28,7 +28,8 @@ def main() -> None:
     parser.add_argument("--end", type=date.fromisoformat, default=date(2014, 12, 31))
     args = parser.parse_args()
 
-    from pipelines.runner import discover, run_pipeline
+    from assets.runner import run_pipeline
+    from pipelines.landing import days_with_data
 
     work = Path(tempfile.mkdtemp(prefix="bench_backfill_"))
     landing = args.landing
@@ -49,7 +50,7 @@ def main() -> None:
         partitions = outcome.vehicle_days
 
         # One daily run as the schedule launches it (a day and the day before), on the last day with data.
-        last = max(max(days) for days in discover(landing, home, None).values())
+        last = max(max(days) for days in days_with_data(landing, home, None).values())
         started = time.perf_counter()
         run_pipeline(landing, home, start=last - timedelta(days=1), end=last, instance=instance)
         daily_s = time.perf_counter() - started

@@ -6,7 +6,8 @@ Setup (timed separately, cached in --home): simulate one Leaf over 2013-2014 at 
 (``pipelines.simulate.simulate``) and ingest every day into the lake (``build_telemetry_day`` +
 ``write_partition``). The measured part is Parquet to tables only:
 
-1. the two-year vehicle in one SQL pass (``build_trips_and_segments_range`` over its 730 days);
+1. the two-year vehicle as the assets build it: one SQL pass per table over its 730 days
+   (``build_trips_range`` then ``build_segments_range``, what ``pipelines.warehouse.stage`` runs);
 2. optionally (``--daily``) the same day by day (``build_trips`` + ``build_segments`` per day), the
    cost of the daily schedule's path when used for a backfill;
 3. a fleet of ``--fleet`` vehicles, one range pass each into one warehouse, to show how the cost
@@ -31,8 +32,9 @@ import duckdb
 from pipelines.warehouse import (
     Warehouse,
     build_segments,
+    build_segments_range,
     build_trips,
-    build_trips_and_segments_range,
+    build_trips_range,
     segments_sum_to_trips,
 )
 
@@ -117,7 +119,8 @@ def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
         for v in vehicles:
             days = _lake_days(lake, v)
             t0 = time.perf_counter()
-            build_trips_and_segments_range(con, lake, v, days, TZ)
+            build_trips_range(con, lake, v, days, TZ)
+            build_segments_range(con, lake, v, days)
             per_vehicle.append(time.perf_counter() - t0)
         t_build = time.perf_counter() - t_all
         bad = len(segments_sum_to_trips(con))

@@ -181,10 +181,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
-    # Before the definitions load: the daily partitions start at the first day of *this* landing zone.
+    # Before the definitions load, so the UI's resources (built from the environment) match this run's.
     os.environ["EV_ENERGY_LANDING"] = str(args.landing.resolve())
     os.environ["EV_ENERGY_HOME"] = str(args.home.resolve())
-    from pipelines.runner import run_pipeline
+    # The one import of the Dagster layer from the library, late: `simulate` and `predict` need no
+    # Dagster, and the definitions must see the environment set just above.
+    from assets.runner import run_pipeline
 
     outcome = run_pipeline(
         landing=args.landing,

@@ -8,17 +8,18 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_LANDING`` | ``./data/landing`` | raw uploads, ``<landing>/<vehicle_id>/`` (read-only to us) |
 | ``EV_ENERGY_HOME`` | ``./data/home`` | outputs: ``lake/``, ``warehouse.duckdb``, ``published/`` |
 | ``EV_ENERGY_TIMEZONE`` | ``Europe/Brussels`` | default local time zone of vehicles and schedules |
-| ``EV_ENERGY_START_DATE`` | first day in the data | first day of the daily partitions |
+| ``EV_ENERGY_START_DATE`` | ``2010-12-01`` | first day of the daily partitions (a literal, not read from data) |
 | ``EV_ENERGY_EXPECTATIONS`` | ``<repo>/expectations`` | the GX suites and analyst decisions |
 | ``EV_ENERGY_SHARED`` | ``<repo>/../shared`` | the team's shared reference data (tests only) |
+| ``EV_ENERGY_STALE_AFTER_HOURS`` | ``72`` | a vehicle silent this long fails the freshness check |
+| ``EV_ENERGY_EXECUTOR`` | ``multiprocess`` | the UI's executor: multiprocess, in_process, k8s, celery |
+| ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run`` |
 """
 
 from __future__ import annotations
 
-import json
 import os
-import re
-from datetime import UTC, date, datetime, timedelta
+from datetime import date, timedelta
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -49,42 +50,36 @@ def default_timezone() -> str:
     return os.environ.get("EV_ENERGY_TIMEZONE", "Europe/Brussels")
 
 
-FALLBACK_START = date(2013, 1, 1)
-_DATE_IN_NAME = re.compile(r"(\d{4})-(\d{2})-(\d{2})")
+# The first production Nissan Leafs were delivered in December 2010: no log this pipeline reads is older.
+# A literal, so the definitions never depend on what lies in the landing zone when they load.
+DEFAULT_START_DATE = date(2010, 12, 1)
 
 
 def partitions_start_date() -> date:
-    """``EV_ENERGY_START_DATE``, else the first day in the data, else 2013-01-01 (the paper's start).
-
-    "The first day in the data" comes from the ingest file index when one exists, else from dates in
-    the landing zone's file names; reading raw files at definition load would be too slow.
-    """
+    """The first day of the daily partitions: ``EV_ENERGY_START_DATE`` (YYYY-MM-DD), else 2010-12-01."""
     raw = os.environ.get("EV_ENERGY_START_DATE")
-    if raw:
-        try:
-            return date.fromisoformat(raw)
-        except ValueError:
-            raise ValueError(f"EV_ENERGY_START_DATE must be YYYY-MM-DD, got {raw!r}") from None
-    return first_day_in_data(landing_dir(), home_dir() / ".state" / "file_index") or FALLBACK_START
+    if not raw:
+        return DEFAULT_START_DATE
+    try:
+        return date.fromisoformat(raw)
+    except ValueError:
+        raise ValueError(f"EV_ENERGY_START_DATE must be YYYY-MM-DD, got {raw!r}") from None
 
 
-def first_day_in_data(landing: Path, index_dir: Path) -> date | None:
-    starts = []
-    for index in sorted(index_dir.glob("*.json")) if index_dir.is_dir() else []:
-        try:
-            files = json.loads(index.read_text()).get("files", {})
-        except (OSError, ValueError):
-            continue
-        starts += [f["start_us"] for f in files.values() if isinstance(f, dict) and f.get("start_us")]
-    if starts:
-        # A day earlier than the first UTC timestamp covers every time zone's local day.
-        return datetime.fromtimestamp(min(starts) / 1e6, UTC).date() - timedelta(days=1)
-    days = []
-    for path in landing.glob("*/*") if landing.is_dir() else []:
-        match = _DATE_IN_NAME.search(path.name)
-        if match:
-            try:
-                days.append(date(*map(int, match.groups())))
-            except ValueError:
-                continue
-    return min(days) if days else None
+def stale_after() -> timedelta:
+    """``EV_ENERGY_STALE_AFTER_HOURS`` (default 72): a vehicle silent this long is flagged."""
+    raw = os.environ.get("EV_ENERGY_STALE_AFTER_HOURS", "72")
+    try:
+        return timedelta(hours=float(raw))
+    except ValueError:
+        raise ValueError(f"EV_ENERGY_STALE_AFTER_HOURS must be a number of hours, got {raw!r}") from None
+
+
+def executor_name() -> str:
+    """``EV_ENERGY_EXECUTOR`` (default ``multiprocess``): where the UI's and daemon's steps run."""
+    return os.environ.get("EV_ENERGY_EXECUTOR", "multiprocess")
+
+
+def log_level() -> str:
+    """``EV_ENERGY_LOG_LEVEL`` (default WARNING): Dagster's console log level for ``ev-energy run``."""
+    return os.environ.get("EV_ENERGY_LOG_LEVEL", "WARNING").upper()

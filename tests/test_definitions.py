@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import dagster as dg
@@ -12,7 +14,8 @@ SNAPSHOT = Path(__file__).parent / "snapshots" / "definitions.json"
 
 
 def describe(defs: dg.Definitions) -> dict:
-    """Asset keys with their partitioning and dependencies, checks, jobs, schedules and sensors."""
+    """Asset keys with their partitioning and dependencies, checks, what each job selects, schedules
+    with their crons and jobs, sensors with their jobs, and where the daily partitions start."""
     graph = defs.resolve_asset_graph()
     assets = {}
     for key in sorted(graph.get_all_asset_keys(), key=lambda k: k.to_user_string()):
@@ -24,16 +27,36 @@ def describe(defs: dg.Definitions) -> dict:
             "materializable": node.is_materializable,
             "checks": sorted(c.name for c in node.check_keys),
         }
+    jobs = {}
+    for job in sorted(defs.resolve_all_job_defs(), key=lambda j: j.name):
+        if job.name.startswith("__"):
+            continue
+        layer = job.asset_layer
+        jobs[job.name] = {
+            "assets": sorted(k.to_user_string() for k in layer.selected_asset_keys),
+            "checks": sorted(
+                f"{c.asset_key.to_user_string()}:{c.name}" for c in layer.asset_graph.asset_check_keys
+            ),
+            "partitioned": job.partitions_def is not None,
+        }
+    daily = graph.get(dg.AssetKey("telemetry_1hz")).partitions_def.get_partitions_def_for_dimension("date")
     return {
         "assets": assets,
-        "jobs": sorted(j.name for j in defs.resolve_all_job_defs() if not j.name.startswith("__")),
-        "schedules": sorted(s.name for s in defs.schedules or []),
-        "sensors": sorted(s.name for s in defs.sensors or []),
+        "jobs": jobs,
+        "schedules": {
+            s.name: {"cron": s.cron_schedule, "job": s.job_name, "timezone": s.execution_timezone}
+            for s in sorted(defs.schedules or [], key=lambda s: s.name)
+        },
+        "sensors": {
+            s.name: {"jobs": sorted(t.job_name for t in s.targets)}
+            for s in sorted(defs.sensors or [], key=lambda s: s.name)
+        },
+        "daily_partitions": {"start": daily.start.date().isoformat(), "timezone": daily.timezone},
     }
 
 
 def test_definitions_match_snapshot() -> None:
-    from pipelines.definitions import defs
+    from assets.definitions import defs
 
     current = describe(defs)
     if os.environ.get("UPDATE_SNAPSHOTS") == "1":
@@ -43,13 +66,30 @@ def test_definitions_match_snapshot() -> None:
 
 
 def test_definitions_validate() -> None:
-    from pipelines.definitions import defs
+    from assets.definitions import defs
 
     dg.Definitions.validate_loadable(defs)
 
 
+def test_definitions_read_no_data_at_load(tmp_path: Path) -> None:
+    """The partitions start on a literal date: definitions loaded beside old data do not move."""
+    landing = tmp_path / "landing" / "leaf01"
+    landing.mkdir(parents=True)
+    (landing / "leaf01_2009-03-01.log").write_text("(1235865600.000000) can0 1DB#0000000000000000\n")
+    env = {**os.environ, "EV_ENERGY_LANDING": str(tmp_path / "landing"), "EV_ENERGY_HOME": str(tmp_path)}
+    env.pop("EV_ENERGY_START_DATE", None)
+    code = (
+        "from assets.definitions import defs; import dagster as dg; "
+        "d = defs.resolve_asset_graph().get(dg.AssetKey('trips')).partitions_def"
+        ".get_partitions_def_for_dimension('date'); print(d.start.date())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == json.loads(SNAPSHOT.read_text())["daily_partitions"]["start"]
+    assert not (tmp_path / ".state").exists(), "loading the definitions must not index the landing zone"
+
+
 def test_vehicle_day_partitions_are_vehicle_by_date() -> None:
-    from pipelines.partitions import vehicle_day_partitions
+    from assets.partitions import vehicle_day_partitions
 
     names = [d.name for d in vehicle_day_partitions.partitions_defs]
     assert names == ["date", "vehicle"]

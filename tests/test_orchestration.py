@@ -9,8 +9,9 @@ from zoneinfo import ZoneInfo
 
 import dagster as dg
 
-from pipelines.partitions import VEHICLE
-from pipelines.sensors import fingerprint_landing, plan_landing, run_requests_for
+from assets.partitions import VEHICLE
+from assets.sensors import run_requests_for
+from pipelines.landing import fingerprint_landing, plan_landing
 
 RANGE_START = "dagster/asset_partition_range_start"
 RANGE_END = "dagster/asset_partition_range_end"
@@ -59,7 +60,7 @@ def test_plan_requests_new_days_once_and_again_on_change(tmp_path: Path) -> None
 
 
 def test_daily_schedule_requests_yesterday_for_every_vehicle() -> None:
-    from pipelines.definitions import defs
+    from assets.definitions import defs
 
     schedule = defs.get_schedule_def("daily_vehicle_days")
     with dg.instance_for_test() as instance:
@@ -73,7 +74,7 @@ def test_daily_schedule_requests_yesterday_for_every_vehicle() -> None:
 
 
 def test_daily_schedule_skips_without_vehicles() -> None:
-    from pipelines.definitions import defs
+    from assets.definitions import defs
 
     schedule = defs.get_schedule_def("daily_vehicle_days")
     with dg.instance_for_test() as instance:
@@ -85,8 +86,8 @@ def test_daily_schedule_skips_without_vehicles() -> None:
 
 
 def _evaluate_sensor(instance: dg.DagsterInstance, landing: Path, home: Path, cursor: str | None):
-    from pipelines.definitions import defs
-    from pipelines.resources import build_resources
+    from assets.definitions import defs
+    from assets.resources import build_resources
 
     sensor = defs.get_sensor_def("landing_files")
     context = dg.build_sensor_context(

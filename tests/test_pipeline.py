@@ -13,10 +13,10 @@ import duckdb
 import pyarrow.parquet as pq
 import pytest
 
+from assets.partitions import VEHICLE, vehicle_day_key
+from assets.resources import build_resources
 from assets.telemetry import EXPECTATIONS_CHECK, telemetry_1hz
 from assets.trips import segments, trips
-from pipelines.partitions import VEHICLE, vehicle_day_key
-from pipelines.resources import build_resources
 
 VEHICLE_ID = "leaf01"
 

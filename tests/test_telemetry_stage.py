@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from pipelines import settings
+from pipelines.ingest.stage import ingest_vehicle_days
 from pipelines.quality import quarantine
-from pipelines.telemetry_stage import ingest_vehicle_days
 
 TUM = settings.shared_dir() / "data" / "tum_i3"
 

@@ -125,7 +125,7 @@ def page(dagster_ui: str) -> Iterator:
 def test_catalog_lists_every_asset_and_check(dagster_ui: str, page) -> None:
     from playwright.sync_api import expect
 
-    from pipelines.definitions import defs
+    from assets.definitions import defs
 
     graph = defs.resolve_asset_graph()
     page.goto(f"{dagster_ui}/assets")

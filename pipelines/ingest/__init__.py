@@ -11,18 +11,22 @@ Public API (wired into Dagster by the pipeline):
 
 from pipelines.ingest.build import IngestResult, build_telemetry_day
 from pipelines.ingest.config import VehicleConfig, read_vehicle_config
-from pipelines.ingest.discover import discover_days
+from pipelines.ingest.discover import FileEntry, build_index, day_bounds_us, discover_days, local_days
 from pipelines.ingest.errors import IngestError, IngestIssue
 from pipelines.ingest.lake import TELEMETRY_SCHEMA, write_partition
 
 __all__ = [
     "TELEMETRY_SCHEMA",
+    "FileEntry",
     "IngestError",
     "IngestIssue",
     "IngestResult",
     "VehicleConfig",
+    "build_index",
     "build_telemetry_day",
+    "day_bounds_us",
     "discover_days",
+    "local_days",
     "read_vehicle_config",
     "write_partition",
 ]

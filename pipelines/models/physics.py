@@ -4,7 +4,7 @@
   (and kinetic_neg, where braking regenerates).
 - |B_descent| < B_climb: regeneration recovers less than climbing costs.
 - Drivetrain efficiency implied by the climb coefficient. Lifting m kg by 1 m costs m·g/3.6e6 kWh at the
-  wheels, so at the battery B_climb ≈ m·g/(3.6e6·η), η = m·g/(3.6e6·B_climb). docs/model.md quotes the
+  wheels, so at the battery B_climb ≈ m·g/(3.6e6·η), η = m·g/(3.6e6·B_climb). the paper's review (docs/models.md) quotes the
   paper's 3.08E-3 as "η ≈ 0.66", which is the inverse ratio B_climb·3.6e6/(m·g); both are reported
   (``value`` = η by the formula, ``detail`` also gives the ratio) and the check uses the formula.
   Plausible: 0.5 ≤ η ≤ 1 (η > 1 would mean climbing costs less than its potential energy).
@@ -15,6 +15,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import pandas as pd
+
+from pipelines.vehicles import PAPER_MASS_KG, mass_of
 
 G = 9.81
 SIGNS = {
@@ -32,12 +34,13 @@ SIGNS = {
 def physics_checks(
     coefficients: pd.DataFrame,
     *,
-    mass_kg: float | Mapping[str, float] = 1700.0,
+    mass_kg: float | Mapping[str, float] = PAPER_MASS_KG,
     eta_range: tuple[float, float] = (0.5, 1.0),
 ) -> pd.DataFrame:
     """One row per (fit key, check): ``check``, ``passed``, ``value``, ``detail``, ``severity`` = warn.
 
-    ``mass_kg`` is one mass or a mapping vehicle_id → mass (fleet fits use the mean of the mapping).
+    ``mass_kg`` is one mass or a mapping vehicle_id → mass (``pipelines.vehicles.mass_of``: fleet fits
+    weigh the fleet's mean).
     Only estimated terms of fits with status ``ok`` or ``too_few_trips`` are checked.
     """
     rows = []
@@ -68,7 +71,7 @@ def physics_checks(
                 }
             )
         if "climb" in b:
-            m = _mass(mass_kg, base["vehicle_id"])
+            m = mass_of(mass_kg, base["vehicle_id"])
             potential = m * G / 3.6e6
             eta = potential / b["climb"] if b["climb"] > 0 else float("nan")
             ratio = b["climb"] / potential
@@ -83,11 +86,3 @@ def physics_checks(
                 }
             )
     return pd.DataFrame(rows)
-
-
-def _mass(mass_kg: float | Mapping[str, float], vehicle_id) -> float:
-    if not isinstance(mass_kg, Mapping):
-        return float(mass_kg)
-    if vehicle_id is not None and not pd.isna(vehicle_id) and vehicle_id in mass_kg:
-        return float(mass_kg[vehicle_id])
-    return float(sum(mass_kg.values()) / len(mass_kg))

@@ -15,6 +15,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipelines.layout import LakeLayout
 from pipelines.storage import atomic_path
 
 SCHEMA = pa.schema(
@@ -39,7 +40,8 @@ class QuarantineEntry:
 
 
 def quarantine_path(lake_root: Path, asset: str = "telemetry_1hz") -> Path:
-    return lake_root / "quarantine" / f"{asset}.parquet"
+    """The quarantine table of ``asset`` in the lake (it may not exist yet)."""
+    return LakeLayout(Path(lake_root)).quarantine(asset)
 
 
 def load(lake_root: Path, asset: str = "telemetry_1hz") -> pa.Table:

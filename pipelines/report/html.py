@@ -15,6 +15,7 @@ import pandas as pd
 from pipelines.models.physics import physics_checks
 from pipelines.models.tables import paper_reference_rows, paper_rows, render_markdown
 from pipelines.report import figures as F
+from pipelines.vehicles import PAPER_MASS_KG
 
 _CSS = """
 body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -96,7 +97,7 @@ def build_report(
     segments: pd.DataFrame | None = None,
     *,
     telemetry: pd.DataFrame | None = None,
-    mass_kg: float | Mapping[str, float] = 1700.0,
+    mass_kg: float | Mapping[str, float] = PAPER_MASS_KG,
     title: str = "EV energy consumption models",
     pngs: dict[str, str] | None = None,
 ) -> str:

@@ -4,7 +4,8 @@ Each call reads the Parquet partitions it needs once (the requested days plus th
 :func:`pipelines.warehouse.lake.context_days`), computes the rows in temporary tables, then deletes
 the requested vehicle-days and inserts the new rows in one transaction, so a rerun never duplicates
 and a reader of the database never sees half a day. The ``*_range`` variants do many days in one SQL
-pass (backfills); the single-day functions are the same code with one day.
+pass (what the assets run, through :mod:`pipelines.warehouse.stage`); the single-day functions are the
+same code with one day.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ __all__ = [
     "build_segments",
     "build_segments_range",
     "build_trips",
-    "build_trips_and_segments_range",
     "build_trips_range",
     "load_telemetry_steps",
 ]
@@ -152,15 +152,13 @@ def build_segments_range(
     lake_root: Path,
     vehicle_id: str,
     days: Iterable[date],
-    timezone: str | None = None,
     rules: TripRules = DEFAULT_RULES,
     segment_minutes: Sequence[int] = SEGMENT_MINUTES,
 ) -> int:
     """Cut the trips of ``days`` (already in ``trips``) into blocks and write them; rows written.
 
     Reads the same telemetry as the trips and uses the same ``rules``, so the per-step quantities
-    are the trips' exactly. ``timezone`` is accepted for symmetry with :func:`build_trips_range`
-    and not needed: lake partitions and ``trips.date`` are already local days.
+    are the trips' exactly. No time zone: lake partitions and ``trips.date`` are already local days.
     """
     day_list = _days(days)
     if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
@@ -177,45 +175,7 @@ def build_segments(
     lake_root: Path,
     vehicle_id: str,
     day: date,
-    timezone: str | None = None,
     rules: TripRules = DEFAULT_RULES,
 ) -> int:
     """Write the 2/5/10-minute segments of the trips of ``vehicle_id`` on ``day``; rows written."""
-    return build_segments_range(con, lake_root, vehicle_id, [day], timezone, rules)
-
-
-def build_trips_and_segments_range(
-    con: duckdb.DuckDBPyConnection,
-    lake_root: Path,
-    vehicle_id: str,
-    days: Iterable[date],
-    timezone: str,
-    rules: TripRules = DEFAULT_RULES,
-    segment_minutes: Sequence[int] = SEGMENT_MINUTES,
-) -> tuple[int, int]:
-    """Trips and segments of ``days`` from one read of the telemetry, written in one transaction.
-
-    The backfill path: one Parquet scan for both tables. Returns (trip rows, segment rows).
-    """
-    day_list = _days(days)
-    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-        _detect_trips(con, vehicle_id, day_list, timezone, rules)
-    else:
-        _empty_staging(con, "trips_staging", "trips")
-    row = con.execute("SELECT count(*) FROM trips_staging").fetchone()
-    n_trips = int(row[0]) if row else 0
-    with transaction(con):
-        run_sql(con, "trips_write", {"vehicle_id": vehicle_id, "days": day_list})
-        # Segments are cut from the trips just inserted (visible inside the transaction).
-        if con.execute(
-            "SELECT count(*) FROM duckdb_tables() WHERE table_name = 'telemetry_steps'"
-        ).fetchone()[0]:
-            _segments_staging(con, vehicle_id, day_list, segment_minutes)
-        else:
-            _empty_staging(con, "segments_staging", "segments")
-        row = con.execute("SELECT count(*) FROM segments_staging").fetchone()
-        n_segments = int(row[0]) if row else 0
-        run_sql(con, "segments_write", {"vehicle_id": vehicle_id, "days": day_list})
-    for t in ("trips_staging", "segments_staging", "telemetry_steps"):
-        con.execute(f"DROP TABLE IF EXISTS temp.{t}")
-    return n_trips, n_segments
+    return build_segments_range(con, lake_root, vehicle_id, [day], rules)

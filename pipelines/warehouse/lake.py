@@ -8,17 +8,10 @@ from pathlib import Path
 
 import duckdb
 
-__all__ = ["context_days", "quarantine_path", "quarantined_days", "telemetry_files", "telemetry_root"]
+from pipelines.layout import LakeLayout
+from pipelines.quality.quarantine import quarantine_path
 
-
-def telemetry_root(lake_root: Path) -> Path:
-    """``lake_root/telemetry_1hz``."""
-    return Path(lake_root) / "telemetry_1hz"
-
-
-def quarantine_path(lake_root: Path) -> Path:
-    """``lake_root/quarantine/telemetry_1hz.parquet`` (may not exist)."""
-    return Path(lake_root) / "quarantine" / "telemetry_1hz.parquet"
+__all__ = ["context_days", "quarantined_days", "telemetry_files"]
 
 
 def quarantined_days(lake_root: Path, vehicle_id: str) -> set[date]:
@@ -51,7 +44,7 @@ def context_days(days: Iterable[date]) -> list[date]:
 
 def telemetry_files(lake_root: Path, vehicle_id: str, days: Iterable[date]) -> list[str]:
     """Absolute paths of the existing, non-quarantined Parquet files of ``vehicle_id`` on ``days``."""
-    root = telemetry_root(lake_root).resolve() / f"vehicle={vehicle_id}"
+    root = LakeLayout(Path(lake_root).resolve()).vehicle_telemetry(vehicle_id)
     bad = quarantined_days(lake_root, vehicle_id)
     files: list[str] = []
     for d in sorted(set(days)):

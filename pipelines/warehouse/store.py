@@ -26,12 +26,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import duckdb
+import pandas as pd
 
-from .lake import quarantine_path, telemetry_root
+from pipelines.layout import HomeLayout, LakeLayout
+from pipelines.quality.quarantine import quarantine_path
+
 from .runner import run_sql
 from .sql import load_sql, split_statements, sql_dir
 
-__all__ = ["Warehouse", "WarehouseBusyError", "ensure_schema", "refresh_telemetry_view"]
+__all__ = ["Warehouse", "WarehouseBusyError", "ensure_schema", "read_table", "refresh_telemetry_view"]
 
 
 class WarehouseBusyError(RuntimeError):
@@ -42,6 +45,13 @@ def ensure_schema(con: duckdb.DuckDBPyConnection) -> None:
     """Create the warehouse tables and their comments (``sql/schema/*.sql``, idempotent)."""
     for path in sorted((sql_dir() / "schema").glob("*.sql")):
         run_sql(con, f"schema/{path.name}")
+
+
+def read_table(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:
+    """A whole table of the main schema as a DataFrame; empty when the table does not exist yet."""
+    exists = run_sql(con, "table_exists", {"name": name}).fetchone()[0]
+    # The name is checked against the catalogue above, so quoting it as an identifier is safe.
+    return con.execute(f'SELECT * FROM "{name}"').df() if exists else pd.DataFrame()
 
 
 def _sql_string(value: str) -> str:
@@ -65,17 +75,11 @@ def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path) -> N
     if qpath.is_file():
         run_sql(con, "telemetry_quarantine", {"path": str(qpath)})
     else:
-        con.execute("DELETE FROM telemetry_quarantine")
-    root = telemetry_root(lake_root)
+        run_sql(con, "telemetry_quarantine_clear")
+    root = LakeLayout(lake_root).telemetry_root
     if root.is_dir() and next(root.glob("**/*.parquet"), None) is not None:
         glob = _sql_string(str(root / "**" / "*.parquet"))
-        con.execute(
-            "CREATE OR REPLACE VIEW telemetry AS\n"
-            "SELECT t.* EXCLUDE (vehicle)\n"
-            f"FROM read_parquet({glob}, hive_partitioning = true, union_by_name = true) AS t\n"
-            "WHERE NOT EXISTS (SELECT 1 FROM telemetry_quarantine AS q\n"
-            "                  WHERE q.vehicle_id = t.vehicle_id AND q.date = t.date)"
-        )
+        con.execute(load_sql("telemetry_view").replace("$lake_glob", glob))
     else:
         run_sql(con, "telemetry_view_empty")
     columns = {
@@ -103,17 +107,17 @@ class Warehouse:
     @property
     def build_path(self) -> Path:
         """``home/.build/warehouse.duckdb``: the pipeline's private database."""
-        return self.home / ".build" / "warehouse.duckdb"
+        return HomeLayout(self.home).build_db
 
     @property
     def published_path(self) -> Path:
         """``home/warehouse.duckdb``: the copy analysts open read-only."""
-        return self.home / "warehouse.duckdb"
+        return HomeLayout(self.home).warehouse
 
     @property
     def lock_path(self) -> Path:
         """Advisory lock serialising writers of the build database and publish."""
-        return self.home / ".build" / "warehouse.lock"
+        return HomeLayout(self.home).build_lock
 
     @contextlib.contextmanager
     def _lock(self, timeout_s: float) -> Iterator[None]:
@@ -162,8 +166,9 @@ class Warehouse:
         run; the pipeline never deletes notes.
         """
         with self.connect() as con:
-            con.execute(
-                "INSERT INTO trip_notes (trip_id, author, note, decision) VALUES ($trip_id, $author, $note, $decision)",
+            run_sql(
+                con,
+                "trip_notes_add",
                 {"trip_id": trip_id, "author": author, "note": note, "decision": decision},
             )
 

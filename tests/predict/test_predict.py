@@ -39,7 +39,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> dict:
     """A finished pipeline run on Dec 2013 - Jan 2014, and its tables loaded once."""
     import dagster
 
-    from pipelines.runner import run_pipeline
+    from assets.runner import run_pipeline
     from pipelines.simulate import simulate
 
     root = tmp_path_factory.mktemp("predict_run")

@@ -7,6 +7,8 @@ from datetime import UTC, date, datetime
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
+from pipelines.warehouse import Warehouse, WarehouseStageResult, build_segments_stage, build_trips_stage
+
 from .synth import Timeline
 
 VEHICLE = "leaf01"
@@ -144,3 +146,14 @@ class Scenario:
 
     def trip_id(self, label: str) -> str:
         return f"{VEHICLE}:{self.by_label(label).start.strftime('%Y%m%dT%H%M%SZ')}"
+
+
+def build_days(
+    wh: Warehouse, lake: Path, days: list[date], vehicle: str = VEHICLE, tz: str = TZ
+) -> tuple[WarehouseStageResult, WarehouseStageResult]:
+    """Trips, then segments, of ``days`` exactly as the assets build them (``pipelines.warehouse.stage``)."""
+    by_vehicle = {vehicle: sorted(days)}
+    return (
+        build_trips_stage(wh, lake, by_vehicle, {vehicle: tz}),
+        build_segments_stage(wh, lake, by_vehicle),
+    )

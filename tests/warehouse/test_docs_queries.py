@@ -8,9 +8,9 @@ from pathlib import Path
 import duckdb
 import pytest
 
-from pipelines.warehouse import Warehouse, build_trips_and_segments_range
+from pipelines.warehouse import Warehouse
 
-from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D
+from .scenario import D_NEXT, D_PREV, D, build_days
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "warehouse.md"
 QUERIES = re.findall(r"```sql\n(.*?)```", DOC.read_text(encoding="utf-8"), flags=re.S)
@@ -18,9 +18,8 @@ QUERIES = re.findall(r"```sql\n(.*?)```", DOC.read_text(encoding="utf-8"), flags
 
 @pytest.fixture
 def published(wh: Warehouse, lake: Path) -> tuple[Path, str]:
+    build_days(wh, lake, [D_PREV, D, D_NEXT])
     with wh.connect() as con:
-        build_trips_and_segments_range(con, lake, VEHICLE, [D_PREV, D, D_NEXT], TZ)
-        wh.refresh_telemetry_view(con, lake)
         excluded = con.execute("SELECT max(trip_id) FROM trips WHERE date = $d", {"d": D}).fetchone()[0]
         con.execute(
             "INSERT INTO screening (run_id, model, iteration, trip_id, std_resid, cooks_d, candidate,"

@@ -6,17 +6,17 @@ from pathlib import Path
 
 import pytest
 
-from pipelines.warehouse import Warehouse, build_trips_and_segments_range, segments_frame, trips_frame
+from pipelines.warehouse import Warehouse, segments_frame, trips_frame
 
-from .scenario import TZ, VEHICLE, D
+from .scenario import VEHICLE, D, build_days
 
 gx = pytest.importorskip("pipelines.quality.gx")
 
 
 @pytest.fixture
 def frames(wh: Warehouse, lake: Path):
+    build_days(wh, lake, [D])
     with wh.connect() as con:
-        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
         return trips_frame(con, VEHICLE, [D]), segments_frame(con, VEHICLE, [D])
 
 

@@ -13,11 +13,10 @@ from pipelines.warehouse import (
     Warehouse,
     build_segments,
     build_trips,
-    build_trips_and_segments_range,
     segments_sum_to_trips,
 )
 
-from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, Scenario
+from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, Scenario, build_days
 from .synth import reference_trip
 
 
@@ -103,9 +102,12 @@ def test_block_values_match_reference(built, scenario: Scenario) -> None:
 
 
 def test_one_pass_equals_separate_builds(wh: Warehouse, lake: Path, home: Path) -> None:
+    """The assets' path (all days of a run in one SQL pass per table) equals day-by-day builds."""
     days = [D_PREV, D, D_NEXT]
+    trips_result, segments_result = build_days(wh, lake, days)
+    n_trips, n_segments = trips_result.written, segments_result.written
+    assert segments_result.offending == [] and segments_result.validation.success
     with wh.connect() as con:
-        n_trips, n_segments = build_trips_and_segments_range(con, lake, VEHICLE, days, TZ)
         one = (
             con.execute("SELECT * FROM trips ORDER BY ALL").fetchall(),
             con.execute("SELECT * FROM segments ORDER BY ALL").fetchall(),
@@ -115,7 +117,7 @@ def test_one_pass_equals_separate_builds(wh: Warehouse, lake: Path, home: Path) 
     with other.connect() as con:
         for d in days:
             build_trips(con, lake, VEHICLE, d, TZ)
-            build_segments(con, lake, VEHICLE, d, TZ)
+            build_segments(con, lake, VEHICLE, d)
         two = (
             con.execute("SELECT * FROM trips ORDER BY ALL").fetchall(),
             con.execute("SELECT * FROM segments ORDER BY ALL").fetchall(),

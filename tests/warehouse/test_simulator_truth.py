@@ -13,7 +13,8 @@ from pathlib import Path
 import duckdb
 import pytest
 
-from pipelines.warehouse import Warehouse, build_trips_and_segments_range, segments_sum_to_trips
+from pipelines import vehicles
+from pipelines.warehouse import Warehouse, build_segments_stage, build_trips_stage
 
 simulate_mod = pytest.importorskip("pipelines.simulate")
 ingest = pytest.importorskip("pipelines.ingest")
@@ -37,13 +38,15 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Pat
 def test_trips_match_truth(simulated: tuple[Path, Path, Path]) -> None:
     base, truth, lake = simulated
     wh = Warehouse(base / "home")
+    days = {
+        vdir.name.removeprefix("vehicle="): sorted(
+            date.fromisoformat(p.name.removeprefix("date=")) for p in vdir.iterdir()
+        )
+        for vdir in sorted((lake / "telemetry_1hz").iterdir())
+    }
+    build_trips_stage(wh, lake, days, vehicles.timezones(base / "landing", days))
+    assert build_segments_stage(wh, lake, days).offending == []
     with wh.connect() as con:
-        for vdir in sorted((lake / "telemetry_1hz").iterdir()):
-            vid = vdir.name.removeprefix("vehicle=")
-            days = sorted(date.fromisoformat(p.name.removeprefix("date=")) for p in vdir.iterdir())
-            tz = ingest.read_vehicle_config(base / "landing" / vid).timezone
-            build_trips_and_segments_range(con, lake, vid, days, tz)
-        assert segments_sum_to_trips(con) == []
         con.execute(
             "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}
         )

@@ -14,9 +14,15 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from pipelines.warehouse import Warehouse, WarehouseBusyError, build_trips_and_segments_range, load_sql
+from pipelines.warehouse import (
+    Warehouse,
+    WarehouseBusyError,
+    build_segments_stage,
+    build_trips_stage,
+    load_sql,
+)
 
-from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D
+from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, build_days
 
 TABLES = ["trips", "segments", "screening", "fits", "coefficients", "predictions", "accuracy", "trip_notes"]
 
@@ -103,12 +109,11 @@ def test_telemetry_view_empty_lake_then_files_then_quarantine(tmp_path: Path, la
 
 
 def test_notes_survive_rebuilds_and_publish(wh: Warehouse, lake: Path) -> None:
+    build_days(wh, lake, [D])
     with wh.connect() as con:
-        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
         trip_id = con.execute("SELECT min(trip_id) FROM trips").fetchone()[0]
     wh.add_trip_note(trip_id, "GPS looked wrong near the tunnel", author="ana", decision="exclude")
-    with wh.connect() as con:
-        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
+    build_days(wh, lake, [D])
     con = duckdb.connect(str(wh.publish()), read_only=True)
     try:
         assert con.execute("SELECT n.decision FROM trip_notes n JOIN trips t USING (trip_id)").fetchall() == [
@@ -135,8 +140,7 @@ def _state(path: Path) -> list:
 
 
 def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
-    with wh.connect() as con:
-        build_trips_and_segments_range(con, lake, VEHICLE, [D], TZ)
+    build_days(wh, lake, [D])
     old = _state(wh.publish())
     script = str(Path(__file__).with_name("reader_proc.py"))
     readers = {
@@ -156,10 +160,12 @@ def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
         time.sleep(0.2)
         t0 = time.monotonic()
         # The writer neither fails nor waits: it opens, rewrites and publishes while one reader holds
-        # the published file open and another keeps opening it.
-        with wh.connect() as con:
-            build_trips_and_segments_range(con, lake, VEHICLE, [D_PREV, D, D_NEXT], TZ)
-        wh.publish()
+        # the published file open and another keeps opening it. As in a run, the trips stage
+        # publishes (trips new, segments not yet), then the segments stage publishes again.
+        by_vehicle = {VEHICLE: [D_PREV, D, D_NEXT]}
+        build_trips_stage(wh, lake, by_vehicle, {VEHICLE: TZ})
+        mid = _state(wh.published_path)
+        build_segments_stage(wh, lake, by_vehicle)
         elapsed = time.monotonic() - t0
         new = _state(wh.published_path)
         time.sleep(0.3)
@@ -175,14 +181,16 @@ def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
                 r.kill()
                 r.wait()
     assert results["held"]["errors"] == [] and results["fresh"]["errors"] == []
-    assert new != old and new[1] > old[1]
+    assert new != old and new[1] > old[1] and mid[1] == new[1] and mid[2] == old[2]
     assert elapsed < 10
-    # The long-lived connection keeps the state it opened; fresh connections see old, then new,
-    # never anything in between, and switch once.
+    # The long-lived connection keeps the state it opened; fresh connections see only published
+    # versions (old, after trips, after segments), in that order, never a half-written one.
     held, fresh = results["held"]["states"], results["fresh"]["states"]
     assert held and all(s == old for s in held)
-    assert fresh and all(s in (old, new) for s in fresh)
+    versions = [old, mid, new]
+    assert fresh and all(s in versions for s in fresh)
     assert fresh[0] == old and fresh[-1] == new
-    assert sum(fresh[i] != fresh[i - 1] for i in range(1, len(fresh))) == 1
+    seen = [versions.index(s) for s in fresh]
+    assert seen == sorted(seen)
     assert not list(wh.home.glob(".warehouse.duckdb.tmp-*"))
     assert os.path.exists(wh.build_path) and not os.path.exists(str(wh.build_path) + ".wal")

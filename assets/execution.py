@@ -10,15 +10,16 @@
 
 from __future__ import annotations
 
-import os
-
 import dagster as dg
+
+from pipelines import settings
 
 EXECUTORS = ("multiprocess", "in_process", "k8s", "celery")
 
 
 def executor_from_env() -> dg.ExecutorDefinition:
-    name = os.environ.get("EV_ENERGY_EXECUTOR", "multiprocess")
+    """The executor ``EV_ENERGY_EXECUTOR`` names (an optional package for k8s and celery)."""
+    name = settings.executor_name()
     if name == "multiprocess":
         return dg.multiprocess_executor
     if name == "in_process":
@@ -31,6 +32,7 @@ def executor_from_env() -> dg.ExecutorDefinition:
 
 
 def _optional(module: str, attribute: str, package: str) -> dg.ExecutorDefinition:
+    # Imported on demand: these packages are optional and absent from the default install.
     try:
         imported = __import__(module)
     except ImportError:

@@ -1,6 +1,6 @@
 """The model stage between the warehouse and the pure model code: read trips, fit, write, publish.
 
-``pipelines.models.fit_all`` does the science on DataFrames; this module moves the data: trips and
+The one entry the ``model_fits`` asset calls. ``pipelines.models.fit_all`` does the science on DataFrames; this module moves the data: trips and
 segments out of the build database, the outputs back in (one transaction), a published copy of the
 warehouse, and the files under ``HOME/published/``. Fits whose inputs did not change are reused
 from the previous outputs (their fingerprints match), so a new day of 2014 refits 2014 and all
@@ -10,16 +10,33 @@ years, not 2013.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import duckdb
 import pandas as pd
+from rich.console import Console
 
+from pipelines.layout import HomeLayout
+from pipelines.models.api import ModelOutputs, fit_all
+from pipelines.models.checks import term_set_problems
+from pipelines.models.physics import physics_checks
+from pipelines.models.tables import render_year
+from pipelines.quality import validate_frame
 from pipelines.storage import atomic_path, atomic_write_text
+from pipelines.warehouse import Warehouse
+from pipelines.warehouse.store import read_table
 
 OUTPUT_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
+# The model assets and their checks: one spelling for the asset's spec and this stage's verdicts.
+MODEL_OUTPUTS = ("screening", "fits", "coefficients", "predictions")
+COEFFICIENTS_EXPECTATIONS = "coefficients_expectations"
+COEFFICIENTS_TERM_SETS = "coefficients_term_sets"
+COEFFICIENTS_PHYSICS = "coefficients_physics"
+PREDICTIONS_EXPECTATIONS = "predictions_expectations"
+EXPECTATIONS_CHECKS = {"coefficients": COEFFICIENTS_EXPECTATIONS, "predictions": PREDICTIONS_EXPECTATIONS}
 
 
 @dataclass(frozen=True)
@@ -35,30 +52,17 @@ class CheckVerdict:
 
 @dataclass
 class StageSummary:
+    """What one run of the model stage did: metadata per output asset, published files, check verdicts."""
+
     metadata: dict[str, dict[str, Any]] = field(default_factory=dict)
     published: list[Path] = field(default_factory=list)
     checks: list[CheckVerdict] = field(default_factory=list)
     tables_markdown: str = ""
 
 
-def _table_exists(con: duckdb.DuckDBPyConnection, name: str) -> bool:
-    return bool(
-        con.execute(
-            "SELECT count(*) FROM information_schema.tables WHERE table_schema = 'main' AND table_name = ?",
-            [name],
-        ).fetchone()[0]
-    )
-
-
-def _read(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:
-    return con.execute(f'SELECT * FROM "{name}"').df() if _table_exists(con, name) else pd.DataFrame()
-
-
-def load_previous(con: duckdb.DuckDBPyConnection) -> Any:
+def load_previous(con: duckdb.DuckDBPyConnection) -> ModelOutputs | None:
     """The outputs of the last run, for reuse of unchanged fits (None on the first run)."""
-    from pipelines.models import ModelOutputs
-
-    frames = {name: _read(con, name) for name in OUTPUT_TABLES}
+    frames = {name: read_table(con, name) for name in OUTPUT_TABLES}
     if frames["fits"].empty or "fingerprint" not in frames["fits"]:
         return None
     return ModelOutputs(**frames)
@@ -81,20 +85,22 @@ def replace_table(con: duckdb.DuckDBPyConnection, name: str, frame: pd.DataFrame
 
 
 def run_models_stage(
-    warehouse: Any,
-    published_dir: Path,
-    state_dir: Path,
+    home: Path,
     decisions_path: Path,
     run_id: str,
     code_version: str,
     log: logging.Logger | Any,
-    mass_kg: float | dict[str, float] = 1700.0,
+    masses: Mapping[str, float],
 ) -> StageSummary:
-    from pipelines.models import fit_all
+    """Screen, fit and publish every model over HOME's warehouse; refit only what changed.
 
+    ``masses``: each vehicle's mass in kg (``pipelines.vehicles.masses``), for the physics check.
+    """
+    warehouse = Warehouse(Path(home))
+    published_dir = HomeLayout(Path(home)).published_dir
     with warehouse.connect() as con:
-        trips = _read(con, "trips")
-        segments = _read(con, "segments")
+        trips = read_table(con, "trips")
+        segments = read_table(con, "segments")
         previous = load_previous(con)
         log.info(f"fitting on {len(trips)} trips and {len(segments)} segments")
         outputs = fit_all(
@@ -117,25 +123,21 @@ def run_models_stage(
     summary = StageSummary()
     summary.published = publish_files(outputs, published_dir)
     summary.metadata = _metadata(outputs)
-    summary.checks = model_checks(outputs, mass_kg)
+    summary.checks = model_checks(outputs, masses)
     summary.tables_markdown = (published_dir / "coefficients.md").read_text()
     return summary
 
 
-def model_checks(outputs: Any, mass_kg: float | dict[str, float]) -> list[CheckVerdict]:
+def model_checks(outputs: ModelOutputs, masses: Mapping[str, float]) -> list[CheckVerdict]:
     """GX suites on coefficients and predictions, the term sets, and the physics of the coefficients."""
-    from pipelines.models.checks import term_set_problems
-    from pipelines.models.physics import physics_checks
-    from pipelines.quality import validate_frame
-
     verdicts = []
-    for asset in ("coefficients", "predictions"):
+    for asset, check in EXPECTATIONS_CHECKS.items():
         frame = getattr(outputs, asset)
         outcome = validate_frame(frame, asset) if len(frame) else None
         verdicts.append(
             CheckVerdict(
                 asset,
-                f"{asset}_expectations",
+                check,
                 outcome is None or outcome.success,
                 "error",
                 {"rows": len(frame), "report": outcome.report() if outcome else "no rows"},
@@ -145,19 +147,19 @@ def model_checks(outputs: Any, mass_kg: float | dict[str, float]) -> list[CheckV
     verdicts.append(
         CheckVerdict(
             "coefficients",
-            "coefficients_term_sets",
+            COEFFICIENTS_TERM_SETS,
             problems is None or problems.empty,
             "error",
             {"problems": [] if problems is None else problems.astype(str).to_dict("records")},
         )
     )
-    physics = physics_checks(outputs.coefficients, mass_kg=mass_kg) if len(outputs.coefficients) else None
+    physics = physics_checks(outputs.coefficients, mass_kg=masses) if len(outputs.coefficients) else None
     failed = physics[~physics["passed"]] if physics is not None and len(physics) else None
     shown = ["model", "year", "vehicle_id", "check", "value", "detail"]
     verdicts.append(
         CheckVerdict(
             "coefficients",
-            "coefficients_physics",
+            COEFFICIENTS_PHYSICS,
             failed is None or failed.empty,
             "warn",
             {
@@ -169,10 +171,8 @@ def model_checks(outputs: Any, mass_kg: float | dict[str, float]) -> list[CheckV
     return verdicts
 
 
-def publish_files(outputs: Any, published_dir: Path) -> list[Path]:
+def publish_files(outputs: ModelOutputs, published_dir: Path) -> list[Path]:
     """Coefficient tables as CSV, Parquet and Markdown (paper layout), and the other outputs as Parquet."""
-    from pipelines.models.tables import render_year
-
     published_dir.mkdir(parents=True, exist_ok=True)
     written = []
     coefficients = outputs.coefficients
@@ -192,7 +192,7 @@ def publish_files(outputs: Any, published_dir: Path) -> list[Path]:
     return written
 
 
-def _metadata(outputs: Any) -> dict[str, dict[str, Any]]:
+def _metadata(outputs: ModelOutputs) -> dict[str, dict[str, Any]]:
     fits = outputs.fits
     screening = outputs.screening
     excluded = int((screening["decision"] == "exclude").sum()) if len(screening) else 0
@@ -208,35 +208,18 @@ def _metadata(outputs: Any) -> dict[str, dict[str, Any]]:
     }
 
 
-def build_model_report(
-    warehouse_path: Path, published_dir: Path, sample_rows: int = 200_000
-) -> tuple[Path, dict]:
-    """The HTML report under ``published/report.html`` and the figures as Markdown for the UI.
-
-    Reads the published warehouse read-only, like any analyst: the report shows what was published.
-    """
-    from pipelines.models import ModelOutputs
-    from pipelines.report import build_report, figures_markdown, report_pngs
-
+def print_coefficient_tables(warehouse_path: Path, console: Console) -> None:
+    """The fleet tables per year and over all years from a published warehouse, as the paper's
+    Tables 1 and 2 lay them out."""
+    if not warehouse_path.exists():
+        console.print(f"[yellow]no warehouse at {warehouse_path}[/yellow]")
+        return
     with duckdb.connect(str(warehouse_path), read_only=True) as con:
-        frames = {name: _read(con, name) for name in OUTPUT_TABLES}
-        trips = _read(con, "trips")
-        segments = _read(con, "segments")
-        telemetry = _telemetry_sample(con, sample_rows)
-    outputs = ModelOutputs(**frames)
-    pngs = report_pngs(outputs, trips, segments, telemetry)
-    html = build_report(outputs, trips, segments, telemetry=telemetry, pngs=pngs)
-    target = atomic_write_text(published_dir / "report.html", html)
-    return target, figures_markdown(outputs, trips, segments, telemetry, pngs=pngs)
-
-
-def _telemetry_sample(con: duckdb.DuckDBPyConnection, rows: int) -> pd.DataFrame | None:
-    """1 Hz rows for the four-quadrant plot: a fixed-seed sample, so reruns draw the same figure."""
-    try:
-        return con.execute(
-            f"SELECT accel_mps2, battery_power_kw, speed_kmh FROM telemetry "
-            f"WHERE accel_mps2 IS NOT NULL AND battery_power_kw IS NOT NULL "
-            f"USING SAMPLE reservoir({int(rows)} ROWS) REPEATABLE (7)"
-        ).df()
-    except duckdb.Error:
-        return None
+        coefficients = read_table(con, "coefficients")
+    if coefficients.empty:
+        console.print("[yellow]no coefficients were published (too few trips?)[/yellow]")
+        return
+    fleet = coefficients[coefficients["vehicle_id"].isna()]
+    years = sorted({int(y) for y in fleet["year"].dropna()})
+    for year in [*years, None]:
+        console.print(render_year(coefficients, year, fmt="text"))

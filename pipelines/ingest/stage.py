@@ -13,6 +13,8 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
+from pipelines.ingest import build_index, build_telemetry_day, read_vehicle_config, write_partition
+from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
@@ -22,6 +24,8 @@ BATCH_DAYS = 31
 
 @dataclass
 class TelemetryStageResult:
+    """What one run of the telemetry stage did, for the asset's metadata and its two checks."""
+
     partitions: int = 0
     with_data: int = 0
     rows: int = 0
@@ -34,6 +38,18 @@ class TelemetryStageResult:
     def any_passed(self) -> bool:
         """False only when there was data and none of it passed: the blocking check's verdict."""
         return bool(self.passed) or self.with_data == 0
+
+    def failures_markdown(self, max_details: int = 50) -> str:
+        """The quarantined partitions with their reasons, then the failed expectations of each."""
+        if not self.quarantined:
+            return "All partitions met the suite."
+        lines = ["| partition | reason |", "|---|---|"]
+        lines += [f"| {key} | {reason} |" for key, reason in sorted(self.quarantined.items())]
+        details = [
+            f"- **{key}**: " + "; ".join(f.describe() for f in failures)
+            for key, failures in sorted(self.failures.items())
+        ]
+        return "\n".join([*lines, "", *details[:max_details]])
 
 
 def _concerns_day(file: str, day: date, report: dict[str, Any]) -> bool:
@@ -48,23 +64,25 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
 
 def ingest_vehicle_days(
     landing_dir: Path,
-    lake_root: Path,
-    index_dir: Path,
+    home: Path,
     days_by_vehicle: dict[str, list[date]],
     run_id: str | None,
     log: logging.Logger | Any,
     batch_days: int = BATCH_DAYS,
 ) -> TelemetryStageResult:
-    """Build every vehicle-day, validate each batch in one GX pass, write it, update the quarantine."""
-    from pipelines.ingest import build_telemetry_day, read_vehicle_config, write_partition
-    from pipelines.ingest.discover import build_index
+    """Build every vehicle-day, validate each batch in one GX pass, write it, update the quarantine.
 
+    ``landing_dir``: the landing zone (read-only); ``home``: the pipeline's HOME (lake and file index
+    under it, see ``pipelines.layout``).
+    """
+    layout = HomeLayout(Path(home))
+    lake_root = layout.lake.root
     result = TelemetryStageResult()
     logged: set[str] = set()
     for vehicle_id, days in days_by_vehicle.items():
         vehicle_dir = landing_dir / vehicle_id
         config = read_vehicle_config(vehicle_dir)
-        entries = build_index(vehicle_dir, config, index_dir / f"{vehicle_id}.json")
+        entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
         for batch in _batches(days, batch_days):
             tables, reports, errors = {}, {}, {}
             for day in batch:

@@ -1,4 +1,8 @@
-"""Partitions: every per-day stage is partitioned by vehicle (dynamic) × local calendar day."""
+"""Partitions: every per-day stage is partitioned by vehicle (dynamic) × local calendar day.
+
+The daily dimension starts on a literal date from settings (``EV_ENERGY_START_DATE``), never on what
+lies in the landing zone, so loading the definitions reads no data and older uploads change nothing.
+"""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 Vehicles found under the landing zone are registered as dynamic partitions; each vehicle's days
 are materialized in one run over a partition range (asset bodies take many partition keys at once),
-then the model stage runs once over the warehouse.
+then the model stage runs once over the warehouse. ``ev-energy run`` calls :func:`run_pipeline`.
 """
 
 from __future__ import annotations
@@ -16,13 +16,21 @@ from pathlib import Path
 import dagster as dg
 from rich.console import Console
 
-from pipelines.partitions import VEHICLE, partition_range_tags
+from assets.definitions import build_definitions
+from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
+from assets.partitions import VEHICLE, daily_partitions, partition_range_tags
+from pipelines import settings
+from pipelines.landing import days_with_data
+from pipelines.layout import HomeLayout
+from pipelines.models.stage import print_coefficient_tables
 
 console = Console(stderr=False, highlight=False, soft_wrap=True)
 
 
 @dataclass
 class RunOutcome:
+    """What ``ev-energy run`` did: whether every run succeeded, their ids, how much, how long."""
+
     success: bool
     runs: list[str] = field(default_factory=list)
     vehicle_days: int = 0
@@ -34,28 +42,6 @@ def instance_for_run() -> dg.DagsterInstance:
     return dg.DagsterInstance.get() if os.environ.get("DAGSTER_HOME") else dg.DagsterInstance.ephemeral()
 
 
-def discover(landing: Path, home: Path, vehicles: list[str] | None) -> dict[str, list[date]]:
-    """The local days with data, per vehicle folder of the landing zone."""
-    from pipelines.ingest import discover_days, read_vehicle_config
-    from pipelines.resources import Lake, LandingZone
-
-    zone = LandingZone(root=str(landing))
-    lake = Lake(home=str(home))
-    found = zone.vehicle_ids()
-    if vehicles:
-        missing = sorted(set(vehicles) - set(found))
-        if missing:
-            raise FileNotFoundError(f"no vehicle folder {', '.join(missing)} under {landing}")
-        found = [v for v in found if v in vehicles]
-    days = {}
-    for vehicle_id in found:
-        vehicle_dir = zone.vehicle_dir(vehicle_id)
-        config = read_vehicle_config(vehicle_dir)
-        index = lake.state_dir / "file_index" / f"{vehicle_id}.json"
-        days[vehicle_id] = sorted(discover_days(vehicle_dir, config, index_path=index))
-    return days
-
-
 def run_pipeline(
     landing: Path,
     home: Path,
@@ -64,9 +50,7 @@ def run_pipeline(
     end: date | None = None,
     instance: dg.DagsterInstance | None = None,
 ) -> RunOutcome:
-    """Materialize every stage for every vehicle-day found (optionally one vehicle, one range)."""
-    from pipelines.definitions import MODELS_JOB, VEHICLE_DAYS_JOB, build_definitions
-
+    """Materialize every stage for every vehicle-day found (optionally some vehicles, one range)."""
     landing, home = landing.resolve(), home.resolve()
     if not landing.is_dir():
         raise NotADirectoryError(f"landing zone {landing} does not exist")
@@ -76,7 +60,7 @@ def run_pipeline(
     started = time.perf_counter()
     defs = build_definitions(landing, home)
     instance = instance or instance_for_run()
-    days = discover(landing, home, vehicles)
+    days = days_with_data(landing, home, vehicles)
     if not days:
         raise FileNotFoundError(f"no vehicle folders under {landing} (expected LANDING/<vehicle_id>/)")
     _check_within_partitions(days)
@@ -114,38 +98,33 @@ def run_pipeline(
     outcome.runs.append(result.run_id)
     outcome.success &= result.success
     outcome.seconds = time.perf_counter() - started
-    _print_summary(home, outcome)
+    _print_summary(HomeLayout(home), outcome)
     return outcome
 
 
 def _log_config() -> dict:
-    """Dagster's console log level for in-process runs: ``EV_ENERGY_LOG_LEVEL`` (default WARNING)."""
-    level = os.environ.get("EV_ENERGY_LOG_LEVEL", "WARNING").upper()
-    return {"loggers": {"console": {"config": {"log_level": level}}}}
+    """Dagster's console log level for in-process runs (``EV_ENERGY_LOG_LEVEL``)."""
+    return {"loggers": {"console": {"config": {"log_level": settings.log_level()}}}}
 
 
 def _check_within_partitions(days: dict[str, list[date]]) -> None:
-    from pipelines.partitions import daily_partitions
-
     first_allowed = daily_partitions.start.date()
     early = {v: d[0] for v, d in days.items() if d and d[0] < first_allowed}
     if early:
         detail = ", ".join(f"{v} from {d}" for v, d in sorted(early.items()))
         raise ValueError(
             f"data starts before the first daily partition ({first_allowed}): {detail}; "
-            "set EV_ENERGY_START_DATE=YYYY-MM-DD (or unset it to start at the first day in the data)"
+            "set EV_ENERGY_START_DATE=YYYY-MM-DD to an earlier day"
         )
 
 
-def _print_summary(home: Path, outcome: RunOutcome) -> None:
-    from pipelines.publish import print_coefficient_tables
-
-    print_coefficient_tables(home / "warehouse.duckdb", console)
+def _print_summary(layout: HomeLayout, outcome: RunOutcome) -> None:
+    print_coefficient_tables(layout.warehouse, console)
     status = "[green]succeeded[/green]" if outcome.success else "[red]FAILED (see the log above)[/red]"
     console.print(
         f"\nPipeline {status} in {outcome.seconds:.0f} s over {outcome.vehicle_days} vehicle-days "
         f"({len(outcome.runs)} runs).\n"
-        f"  warehouse: {home / 'warehouse.duckdb'}  (duckdb {home / 'warehouse.duckdb'} -readonly)\n"
-        f"  lake:      {home / 'lake'}\n"
-        f"  published: {home / 'published'}"
+        f"  warehouse: {layout.warehouse}  (duckdb {layout.warehouse} -readonly)\n"
+        f"  lake:      {layout.lake.root}\n"
+        f"  published: {layout.published_dir}"
     )

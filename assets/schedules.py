@@ -1,0 +1,55 @@
+"""The schedules: yesterday's vehicle-days every morning, and the freshness check every hour."""
+
+from datetime import date, datetime, timedelta
+from zoneinfo import ZoneInfo
+
+import dagster as dg
+
+from assets.jobs import freshness_job, vehicle_days_job
+from assets.partitions import VEHICLE, partition_range_tags
+from pipelines import settings
+from pipelines.landing import rebuild_window
+
+DAILY_CRON = "0 4 * * *"
+FRESHNESS_CRON = "15 * * * *"
+TIMEZONE = settings.default_timezone()
+
+
+def daily_run_requests(vehicles: list[str], today: date) -> list[dg.RunRequest]:
+    """One run per vehicle over yesterday and the day before (see ``pipelines.landing.rebuild_window``)."""
+    yesterday = today - timedelta(days=1)
+    first, last = rebuild_window(yesterday, yesterday)
+    return [
+        dg.RunRequest(
+            run_key=f"daily:{vehicle_id}:{yesterday.isoformat()}",
+            tags={**partition_range_tags(vehicle_id, first, last), "ev_energy/trigger": "daily"},
+        )
+        for vehicle_id in sorted(vehicles)
+    ]
+
+
+@dg.schedule(
+    name="daily_vehicle_days",
+    cron_schedule=DAILY_CRON,
+    execution_timezone=TIMEZONE,
+    job=vehicle_days_job,
+    description=f"Every day at 04:00 {TIMEZONE}: yesterday's telemetry, trips and segments for every "
+    "vehicle (then the models refit what changed, see the models_after_vehicle_days sensor).",
+    default_status=dg.DefaultScheduleStatus.RUNNING,
+)
+def daily_vehicle_days(context: dg.ScheduleEvaluationContext) -> list[dg.RunRequest] | dg.SkipReason:
+    """Yesterday for every registered vehicle, in the configured time zone."""
+    vehicles = context.instance.get_dynamic_partitions(VEHICLE)
+    if not vehicles:
+        return dg.SkipReason("no vehicles registered yet (the landing sensor registers them)")
+    tick = context.scheduled_execution_time or datetime.now(ZoneInfo(TIMEZONE))
+    return daily_run_requests(vehicles, tick.astimezone(ZoneInfo(TIMEZONE)).date())
+
+
+hourly_vehicle_freshness = dg.ScheduleDefinition(
+    name="hourly_vehicle_freshness",
+    job=freshness_job,
+    cron_schedule=FRESHNESS_CRON,
+    default_status=dg.DefaultScheduleStatus.RUNNING,
+    description="Every hour: flag vehicles that stopped uploading.",
+)

@@ -1,0 +1,174 @@
+"""The landing zone as the orchestration sees it: what changed since the last look, what to rebuild,
+and which vehicles stopped uploading. Pure functions; the sensors and checks in ``assets`` call them.
+
+The landing sensor's cursor remembers every upload it has seen (size and modification time), so a
+file is processed once; a changed file (a re-upload) is processed again. Run keys derive from the
+files' fingerprints, so a tick evaluated twice never launches a run twice.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from datetime import UTC, date, datetime, timedelta
+from pathlib import Path
+
+from pipelines import settings
+from pipelines.ingest import build_index, discover_days, local_days, read_vehicle_config
+from pipelines.layout import HomeLayout, LandingLayout, upload_files
+
+Fingerprints = dict[str, dict[str, str]]  # vehicle -> file (relative) -> "size:mtime_ns"
+
+
+@dataclass(frozen=True)
+class LandingPlan:
+    """What one sensor tick should do."""
+
+    new_vehicles: list[str]
+    changed: dict[str, dict[str, str]]  # vehicle -> changed files with their fingerprints
+    days: dict[str, list[date]]  # vehicle -> local days those files touch
+    cursor: Fingerprints
+
+    def files_digest(self, vehicle_id: str) -> str:
+        """A short, stable digest of one vehicle's changed files: the run key of their run."""
+        text = json.dumps(self.changed[vehicle_id], sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def fingerprint_landing(root: Path, vehicles: list[str]) -> Fingerprints:
+    """Size and mtime of every upload under each vehicle folder."""
+    out: Fingerprints = {}
+    for vehicle_id in vehicles:
+        folder = Path(root) / vehicle_id
+        files = {}
+        for path in upload_files(folder):
+            stat = path.stat()
+            files[path.relative_to(folder).as_posix()] = f"{stat.st_size}:{stat.st_mtime_ns}"
+        out[vehicle_id] = files
+    return out
+
+
+def plan_landing(
+    current: Fingerprints,
+    previous: Fingerprints,
+    registered: set[str],
+    days_of: Callable[[str, list[str]], list[date]],
+) -> LandingPlan:
+    """Compare the landing zone with the cursor: new vehicles, new or changed files, the days they touch."""
+    changed = {}
+    days = {}
+    for vehicle_id, files in current.items():
+        seen = previous.get(vehicle_id, {})
+        fresh = {name: fp for name, fp in files.items() if seen.get(name) != fp}
+        if fresh:
+            touched = sorted(set(days_of(vehicle_id, sorted(fresh))))
+            if touched:
+                changed[vehicle_id] = fresh
+                days[vehicle_id] = touched
+    new_vehicles = sorted(v for v in current if v not in registered)
+    return LandingPlan(new_vehicles, changed, days, current)
+
+
+def load_cursor(raw: str | None) -> Fingerprints:
+    """The sensor's cursor back from its JSON; a missing or unreadable cursor means nothing seen yet."""
+    if not raw:
+        return {}
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        return {}
+    return value if isinstance(value, Mapping) else {}
+
+
+def rebuild_window(first_new: date, last_new: date) -> tuple[date, date]:
+    """The days to rebuild when ``first_new``..``last_new`` changed: the day before as well.
+
+    The trips of day D read the telemetry of D+1, so the last trip of the day before may continue into
+    the first new day; every write replaces, so the extra day is harmless. Never before the partitions.
+    """
+    return max(first_new - timedelta(days=1), settings.partitions_start_date()), last_new
+
+
+def days_touched(landing_root: Path, home: Path) -> Callable[[str, list[str]], list[date]]:
+    """The local days each vehicle's named files hold data for, through the ingest file index."""
+    landing = LandingLayout(Path(landing_root))
+    layout = HomeLayout(Path(home))
+
+    def days_of(vehicle_id: str, files: list[str]) -> list[date]:
+        vehicle_dir = landing.vehicle_dir(vehicle_id)
+        config = read_vehicle_config(vehicle_dir)
+        index = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+        wanted = set(files)
+        days: set[date] = set()
+        # Side files (GPS) count too: a late NMEA upload changes the day's telemetry.
+        for entry in index:
+            if entry.name in wanted and entry.start_us is not None and entry.end_us is not None:
+                days.update(local_days(entry.start_us, entry.end_us, config.tz))
+        return sorted(days)
+
+    return days_of
+
+
+def days_with_data(
+    landing_root: Path, home: Path, vehicles: list[str] | None = None
+) -> dict[str, list[date]]:
+    """The local days with data, per vehicle folder of the landing zone (optionally only ``vehicles``)."""
+    landing = LandingLayout(Path(landing_root))
+    layout = HomeLayout(Path(home))
+    found = landing.vehicle_ids()
+    if vehicles:
+        missing = sorted(set(vehicles) - set(found))
+        if missing:
+            raise FileNotFoundError(f"no vehicle folder {', '.join(missing)} under {landing.root}")
+        found = [v for v in found if v in vehicles]
+    days = {}
+    for vehicle_id in found:
+        vehicle_dir = landing.vehicle_dir(vehicle_id)
+        config = read_vehicle_config(vehicle_dir)
+        days[vehicle_id] = sorted(discover_days(vehicle_dir, config, layout.file_index(vehicle_id)))
+    return days
+
+
+@dataclass(frozen=True)
+class VehicleFreshness:
+    """How long ago a vehicle last uploaded, and whether that is too long."""
+
+    vehicle_id: str
+    newest_upload: datetime | None
+    age: timedelta | None
+    stale: bool
+
+
+def vehicle_freshness(
+    vehicle_dir: Path, now: datetime | None = None, threshold: timedelta | None = None
+) -> VehicleFreshness:
+    """The age of the newest upload of one vehicle folder against ``threshold`` (default: settings)."""
+    now = now or datetime.now(UTC)
+    threshold = threshold or settings.stale_after()
+    mtimes = [p.stat().st_mtime for p in upload_files(vehicle_dir)]
+    if not mtimes:
+        return VehicleFreshness(Path(vehicle_dir).name, None, None, True)
+    newest = datetime.fromtimestamp(max(mtimes), UTC)
+    age = now - newest
+    return VehicleFreshness(Path(vehicle_dir).name, newest, age, age > threshold)
+
+
+def fleet_freshness(landing_root: Path, now: datetime | None = None) -> list[VehicleFreshness]:
+    """The freshness of every vehicle folder of the landing zone, by vehicle id."""
+    landing = LandingLayout(Path(landing_root))
+    return [vehicle_freshness(landing.vehicle_dir(v), now) for v in landing.vehicle_ids()]
+
+
+def freshness_table(rows: list[VehicleFreshness]) -> str:
+    """The freshness of every vehicle as a Markdown table (the check's metadata)."""
+    lines = ["| vehicle | newest upload (UTC) | age (h) | stale |", "|---|---|---|---|"]
+    for r in rows:
+        if r.newest_upload is None or r.age is None:
+            lines.append(f"| {r.vehicle_id} | never | - | yes |")
+        else:
+            hours = r.age.total_seconds() / 3600
+            stale = "yes" if r.stale else "no"
+            lines.append(f"| {r.vehicle_id} | {r.newest_upload:%Y-%m-%d %H:%M} | {hours:.1f} | {stale} |")
+    return "\n".join(lines)

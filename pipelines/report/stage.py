@@ -1,0 +1,50 @@
+"""The report stage: the researchers' HTML report and its figures, from the published warehouse.
+
+The one entry the ``report`` asset calls. It reads the published copy read-only, like any analyst, so
+the report shows what was published.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import duckdb
+import pandas as pd
+
+from pipelines.layout import HomeLayout
+from pipelines.models.api import ModelOutputs
+from pipelines.models.stage import OUTPUT_TABLES
+from pipelines.report.html import build_report, figures_markdown, report_pngs
+from pipelines.storage import atomic_write_text
+from pipelines.warehouse import load_sql
+from pipelines.warehouse.store import read_table
+
+SAMPLE_ROWS = 200_000
+
+
+def build_model_report(
+    home: Path, masses: Mapping[str, float], sample_rows: int = SAMPLE_ROWS
+) -> tuple[Path, dict[str, str]]:
+    """Write ``HOME/published/report.html``; return its path and the figures as Markdown for the UI.
+
+    ``masses``: each vehicle's mass (``pipelines.vehicles.masses``), for the physics table.
+    """
+    layout = HomeLayout(Path(home))
+    with duckdb.connect(str(layout.warehouse), read_only=True) as con:
+        outputs = ModelOutputs(**{name: read_table(con, name) for name in OUTPUT_TABLES})
+        trips = read_table(con, "trips")
+        segments = read_table(con, "segments")
+        telemetry = telemetry_sample(con, sample_rows)
+    pngs = report_pngs(outputs, trips, segments, telemetry)
+    html = build_report(outputs, trips, segments, telemetry=telemetry, mass_kg=masses, pngs=pngs)
+    target = atomic_write_text(layout.published_dir / "report.html", html)
+    return target, figures_markdown(outputs, trips, segments, telemetry, pngs=pngs)
+
+
+def telemetry_sample(con: duckdb.DuckDBPyConnection, rows: int) -> pd.DataFrame | None:
+    """A repeatable sample of 1 Hz rows (``sql/report_telemetry_sample.sql``); None without telemetry."""
+    try:
+        return con.execute(load_sql("report_telemetry_sample").replace("__ROWS__", str(int(rows)))).df()
+    except duckdb.Error:
+        return None
