@@ -1,8 +1,13 @@
-"""The ``ev-energy`` command line: simulate a fleet, run the pipeline, (and predict)."""
+"""The ``ev-energy`` command line: simulate a fleet, run the pipeline, predict a trip.
+
+Each command imports the code it runs inside its own function, on purpose: ``ev-energy --help`` and a
+mistyped option answer at once instead of after loading polars, statsmodels and Dagster.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import warnings
@@ -102,7 +107,7 @@ def _year(text: str) -> int | None:
 
 
 def _add_predict_parser(sub: argparse._SubParsersAction) -> None:
-    from pipelines.models.terms import MODELS
+    from pipelines.models.terms import MODELS  # late: see the module docstring
 
     pred = sub.add_parser(
         "predict",
@@ -160,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from pipelines.simulate import simulate
+    from pipelines.simulate import simulate  # late: see the module docstring
 
     if args.end < args.start:
         raise ValueError(f"--end {args.end} is before --start {args.start}")
@@ -199,9 +204,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _predict(args: argparse.Namespace) -> int:
-    import json
-
-    from pipelines.predict import load_fit, predict_macro, predict_trace
+    from pipelines.predict import load_fit, predict_macro, predict_trace  # late: see the module docstring
 
     macro_args = {
         "distance_km": "--distance-km",

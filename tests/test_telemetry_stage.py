@@ -31,10 +31,10 @@ def test_stray_file_is_reported_once_and_quarantines_no_day(
     logger = logging.getLogger("test_telemetry_stage")
     with caplog.at_level(logging.WARNING, logger=logger.name):
         result = ingest_vehicle_days(
-            tmp_path / "landing", tmp_path / "lake", tmp_path / "index", {"tum01": days}, "run", logger
+            tmp_path / "landing", tmp_path / "home", {"tum01": days}, "run", logger
         )
 
     assert result.with_data == 2 and result.quarantined == {}
-    assert quarantine.load(tmp_path / "lake").num_rows == 0
+    assert quarantine.load(tmp_path / "home" / "lake").num_rows == 0
     stray = [r for r in caplog.records if "notes.bin" in r.getMessage()]
     assert len(stray) == 1 and stray[0].levelno == logging.ERROR

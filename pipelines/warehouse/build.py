@@ -10,7 +10,7 @@ same code with one day.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from datetime import date
 from pathlib import Path
 
@@ -113,6 +113,30 @@ def _segments_staging(
     )
 
 
+def _rebuild(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    days: Iterable[date],
+    rules: TripRules,
+    table: str,
+    stage: Callable[[list[date]], None],
+) -> int:
+    """Stage ``table``'s rows of ``days`` from the telemetry, then replace those days in one transaction.
+
+    No telemetry (none logged, or all quarantined) stages no rows, so the write only deletes: a day whose
+    upload vanished loses its rows instead of keeping stale ones.
+    """
+    day_list = _days(days)
+    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+        stage(day_list)
+    else:
+        _empty_staging(con, f"{table}_staging", table)
+    n = _write(con, f"{table}_write", f"{table}_staging", vehicle_id, day_list)
+    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+    return n
+
+
 def build_trips_range(
     con: duckdb.DuckDBPyConnection,
     lake_root: Path,
@@ -125,14 +149,15 @@ def build_trips_range(
 
     Returns the number of trip rows written.
     """
-    day_list = _days(days)
-    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-        _detect_trips(con, vehicle_id, day_list, timezone, rules)
-    else:
-        _empty_staging(con, "trips_staging", "trips")
-    n = _write(con, "trips_write", "trips_staging", vehicle_id, day_list)
-    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
-    return n
+    return _rebuild(
+        con,
+        lake_root,
+        vehicle_id,
+        days,
+        rules,
+        "trips",
+        lambda d: _detect_trips(con, vehicle_id, d, timezone, rules),
+    )
 
 
 def build_trips(
@@ -160,14 +185,15 @@ def build_segments_range(
     Reads the same telemetry as the trips and uses the same ``rules``, so the per-step quantities
     are the trips' exactly. No time zone: lake partitions and ``trips.date`` are already local days.
     """
-    day_list = _days(days)
-    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-        _segments_staging(con, vehicle_id, day_list, segment_minutes)
-    else:
-        _empty_staging(con, "segments_staging", "segments")
-    n = _write(con, "segments_write", "segments_staging", vehicle_id, day_list)
-    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
-    return n
+    return _rebuild(
+        con,
+        lake_root,
+        vehicle_id,
+        days,
+        rules,
+        "segments",
+        lambda d: _segments_staging(con, vehicle_id, d, segment_minutes),
+    )
 
 
 def build_segments(
