@@ -126,6 +126,32 @@ def payload_words(payload: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p.view(">u8").ravel().astype(np.uint64), p.view("<u8").ravel()
 
 
+def decode_signals(
+    spec: MessageSpec, be: np.ndarray, le: np.ndarray
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Physical values of every data signal of a message from its payload words (see
+    :func:`payload_words`): ``raw * factor + offset`` of the (sign-extended) raw field, NaN where the
+    raw value is one of the DBC's ``Invalid`` sentinels.
+
+    Returns the values by signal name (CRC and rolling counter are checks, not data, and left out)
+    and, per frame, how many of its values were sentinels. The one place the DBC's scaling rule is
+    applied: the whole-day decoder and the streamed one must give the same numbers.
+    """
+    signals: dict[str, np.ndarray] = {}
+    sentinel = np.zeros(len(be), dtype=np.int64)
+    for s in spec.signals:
+        if s.name in ("CRC", spec.counter):
+            continue
+        raw = extract_raw(be, le, s)
+        val = raw * s.scale + s.offset
+        if s.invalid_raw:
+            bad = np.isin(raw, s.invalid_raw)
+            sentinel += bad
+            val[bad] = np.nan
+        signals[s.name] = val
+    return signals, sentinel
+
+
 def decode_message(
     spec: MessageSpec, ts_us: np.ndarray, payload: np.ndarray, dlc: np.ndarray | None = None
 ) -> DecodedMessage:
@@ -157,17 +183,6 @@ def decode_message(
             stuck = np.r_[False, (ctr[1:] == ctr[:-1]) & (dt < 0.5e6)]
             dropped["stuck_counter"] = int(stuck.sum())
             ts_us, be, le = ts_us[~stuck], be[~stuck], le[~stuck]
-    signals: dict[str, np.ndarray] = {}
-    n_sentinel = 0
-    for s in spec.signals:
-        if s.name in ("CRC", spec.counter):
-            continue
-        raw = extract_raw(be, le, s)
-        val = raw * s.scale + s.offset
-        if s.invalid_raw:
-            bad = np.isin(raw, s.invalid_raw)
-            n_sentinel += int(bad.sum())
-            val[bad] = np.nan
-        signals[s.name] = val
-    dropped["sentinel"] = n_sentinel
+    signals, sentinel = decode_signals(spec, be, le)
+    dropped["sentinel"] = int(sentinel.sum())
     return DecodedMessage(spec.frame_id, spec.name, ts_us, signals, dropped)

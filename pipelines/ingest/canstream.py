@@ -30,7 +30,7 @@ import numpy as np
 import polars as pl
 
 from pipelines.can.crc import crc8_rows
-from pipelines.can.decode import FULL_RATE_MAX_DT_S, MessageSpec, extract_raw, payload_words
+from pipelines.can.decode import FULL_RATE_MAX_DT_S, MessageSpec, decode_signals, extract_raw, payload_words
 from pipelines.ingest.frames import Frames
 
 US = 1_000_000
@@ -248,18 +248,7 @@ class CanDayStream:
             if n_le < len(dt):
                 st.min_gt = min(st.min_gt, float(dt[~le_mask].min()))
             st.last_ctr, st.last_ts = int(ctr[-1]), int(ts[-1])
-        cols: dict[str, np.ndarray] = {}
-        sentinel = np.zeros(len(ts), dtype=np.int64)
-        for s in spec.signals:
-            if s.name in ("CRC", spec.counter):
-                continue
-            raw = extract_raw(be, le, s)
-            val = raw * s.scale + s.offset
-            if s.invalid_raw:
-                bad = np.isin(raw, s.invalid_raw)
-                sentinel += bad
-                val[bad] = np.nan
-            cols[s.name] = val
+        cols, sentinel = decode_signals(spec, be, le)
         means = {
             n
             for n, (_, how) in self.columns.items()
