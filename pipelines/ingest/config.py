@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
+from pipelines.can.decode import LEAF_DBC
 from pipelines.ingest.errors import IngestError
+from pipelines.ingest.formats.registry import DATA_FORMATS
+from pipelines.layout import VEHICLE_CONFIG, VEHICLE_ID_RE
 
-DEFAULT_DBC = Path(__file__).resolve().parents[1] / "can" / "leaf.dbc"
+DEFAULT_DBC = LEAF_DBC
 DEFAULT_TIMEZONE = "Europe/Brussels"
-FORMATS = ("candump", "asc", "blf", "trc", "mf4", "leafspy", "tum_i3")
-VEHICLE_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+FORMATS = DATA_FORMATS  # what ``format`` may name: a data format of the registry
 _KEYS = {"format", "dbc", "timezone", "model", "mass_kg"}
 
 
@@ -44,7 +45,7 @@ def read_vehicle_config(vehicle_dir: Path) -> VehicleConfig:
     vehicle_id = vehicle_dir.name
     if not VEHICLE_ID_RE.match(vehicle_id):
         raise IngestError(vehicle_id, "vehicle folder name must match [A-Za-z0-9_-]{1,64}")
-    path = vehicle_dir / "vehicle.toml"
+    path = vehicle_dir / VEHICLE_CONFIG
     if not path.exists():
         return VehicleConfig(vehicle_id=vehicle_id)
     try:

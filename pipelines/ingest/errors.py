@@ -1,8 +1,13 @@
-"""Issues found while ingesting: bad input is reported, never raised out of a run."""
+"""Issues found while ingesting: bad input is reported, never raised out of a run.
+
+Also :class:`DayLog`, what a day's build gathers besides its rows: the issues and the counts the
+partition's report is made of.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from typing import Literal
 
 Severity = Literal["warning", "error"]
@@ -41,3 +46,27 @@ class IngestError(Exception):
     def issue(self) -> IngestIssue:
         """The error as an issue record."""
         return IngestIssue(self.file, self.line, "error", self.message)
+
+
+@dataclass
+class DayLog:
+    """What building one vehicle-day gathered besides its rows.
+
+    ``files``: the files read, as named in the report and the table's metadata; ``frames_read``:
+    frames (bus logs) or rows (decoded logs) read; ``dropped``: frames dropped by reason;
+    ``extra``: further report fields of the source (e.g. NMEA line counts, Leaf Spy's cadence).
+    """
+
+    files: list[str] = field(default_factory=list)
+    frames_read: int = 0
+    dropped: Counter = field(default_factory=Counter)
+    issues: list[IngestIssue] = field(default_factory=list)
+    extra: dict = field(default_factory=dict)
+
+    def absorb(self, other: DayLog) -> None:
+        """Add everything ``other`` gathered (a trial that is kept)."""
+        self.files.extend(other.files)
+        self.frames_read += other.frames_read
+        self.dropped.update(other.dropped)
+        self.issues.extend(other.issues)
+        self.extra.update(other.extra)

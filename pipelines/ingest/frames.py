@@ -1,10 +1,17 @@
-"""Raw CAN frames of one or more files as columns (the common form of every bus-log reader)."""
+"""Raw CAN frames of one or more files as columns (the common form of every bus-log reader).
+
+Also what every bus-log format hands the day build besides its frames (:class:`FileTally`), and
+the two ways a format that reads a whole file at once serves the index and the streamed day build.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from pipelines.ingest.errors import IngestError, IngestIssue
 
 
 @dataclass
@@ -101,3 +108,50 @@ def clock_jumps_back(ts_us: np.ndarray, tolerance_us: int = 1_000_000) -> tuple[
     behind = ts_us < running - tolerance_us
     starts = np.flatnonzero(behind & ~np.r_[False, behind[:-1]])
     return behind, starts
+
+
+def id_counts(can_id: np.ndarray) -> dict[int, int]:
+    """Frames per CAN id (what a "wrong car?" message names)."""
+    ids, n = np.unique(can_id, return_counts=True)
+    return dict(zip(ids.tolist(), n.tolist(), strict=True))
+
+
+@dataclass
+class FileTally:
+    """What reading one bus-log file counted, filled in as its chunks are read: frames read, corrupt
+    lines, every frame's id (wanted or not) and the reader's issues."""
+
+    frames_read: int = 0
+    corrupt_line: int = 0
+    id_counts: dict[int, int] = field(default_factory=dict)
+    issues: list[IngestIssue] = field(default_factory=list)
+
+
+BusRead = tuple[Frames, dict[str, int], list[IngestIssue]]  # frames, counts, issues of one whole file
+
+
+def whole_file_chunk(read: BusRead, wanted: np.ndarray, tally: FileTally) -> Iterator[Frames]:
+    """A bus log read whole (``wanted=None``) as the one chunk of the streamed day build.
+
+    Desktop-tool exports are small, so their formats read the whole file and stream it as one chunk
+    of the wanted frames; the counts describe every frame of the file.
+    """
+    fr_all, counts, issues = read
+    tally.issues.extend(issues)
+    tally.frames_read = counts.get("frames_read", 0)
+    tally.corrupt_line = counts.get("corrupt_line", 0)
+    tally.id_counts = id_counts(fr_all.can_id) if len(fr_all) else {}
+    yield fr_all.take(np.isin(fr_all.can_id, wanted))
+
+
+def whole_file_span(name: str, read: BusRead) -> tuple[int | None, int | None]:
+    """UTC span (µs) of a bus log read whole.
+
+    Raises :class:`IngestError` with the reader's errors when it gave no frame, so the index keeps
+    why the file has no span and the day build can refuse it with that reason.
+    """
+    fr, _, issues = read
+    errors = [i.message for i in issues if i.severity == "error"]
+    if not len(fr) and errors:
+        raise IngestError(name, "; ".join(errors))
+    return (int(fr.ts_us.min()), int(fr.ts_us.max())) if len(fr) else (None, None)

@@ -10,6 +10,7 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipelines.layout import LakeLayout
 from pipelines.storage import atomic_path, atomic_write_text
 
 INGEST_VERSION = "ingest-1"
@@ -117,25 +118,13 @@ def to_table(df: pl.DataFrame, source_files: list[str]) -> pa.Table:
 
 
 def partition_path(lake_root: Path, vehicle_id: str, day: date) -> Path:
-    """``lake_root/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet``."""
-    return (
-        Path(lake_root)
-        / "telemetry_1hz"
-        / f"vehicle={vehicle_id}"
-        / f"date={day.isoformat()}"
-        / "part-0.parquet"
-    )
+    """``lake_root/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet`` (see :class:`LakeLayout`)."""
+    return LakeLayout(Path(lake_root)).partition(vehicle_id, day)
 
 
 def report_path(lake_root: Path, vehicle_id: str, day: date) -> Path:
-    """``lake_root/ingest_reports/vehicle=<id>/date=<D>/report.json``."""
-    return (
-        Path(lake_root)
-        / "ingest_reports"
-        / f"vehicle={vehicle_id}"
-        / f"date={day.isoformat()}"
-        / "report.json"
-    )
+    """``lake_root/ingest_reports/vehicle=<id>/date=<D>/report.json`` (see :class:`LakeLayout`)."""
+    return LakeLayout(Path(lake_root)).report(vehicle_id, day)
 
 
 def write_partition(lake_root: Path, vehicle_id: str, day: date, table: pa.Table, report: dict) -> Path:

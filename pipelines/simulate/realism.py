@@ -64,7 +64,7 @@ def _trip_summary(speed_kmh: np.ndarray, power_kw: np.ndarray) -> tuple[float, f
 
 def tum_sample(folder: Path) -> Sample:
     """All TUM trips in ``folder`` (``Trip*.csv[.gz]``), read with the project's TUM reader."""
-    from pipelines.ingest.tum import read_tum_trip
+    from pipelines.ingest.formats.tum import read_tum_trip
 
     whkm, vmean, amb, cur, pw, acc = [], [], [], [], [], []
     for path in sorted(folder.glob("Trip*.csv*")):

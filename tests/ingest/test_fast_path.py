@@ -14,9 +14,9 @@ from polars.testing import assert_frame_equal
 
 from pipelines.can.crc import crc8
 from pipelines.ingest import build_telemetry_day, canstream, read_vehicle_config
-from pipelines.ingest import candump as cd
-from pipelines.ingest.candump import ReadStats, parse_chunk
 from pipelines.ingest.discover import build_index
+from pipelines.ingest.formats import textio
+from pipelines.ingest.formats.candump import ReadStats, parse_chunk
 
 from .leafgen import candump_lines, make_drive, write_text
 
@@ -63,7 +63,7 @@ def _nasty_lines(seed: int = 7) -> list[str]:
 @pytest.fixture
 def small_blocks(monkeypatch: pytest.MonkeyPatch) -> None:
     """Tiny chunks and blocks: seconds, duplicates and jitter straddle many borders."""
-    monkeypatch.setattr(cd, "CHUNK_BYTES", 4096)
+    monkeypatch.setattr(textio, "CHUNK_BYTES", 4096)
     monkeypatch.setattr(canstream, "BLOCK_FRAMES", 700)
 
 
@@ -115,16 +115,16 @@ def test_fast_and_simple_paths_agree_on_a_truncated_gzip(tmp_path: Path, small_b
 def test_files_interleaving_in_time_fall_back_to_the_whole_day(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from pipelines.ingest import build
+    from pipelines.ingest import build_can
 
     calls: list[str] = []
-    simple = build._can_seconds_simple
+    simple = build_can._can_seconds_simple
 
     def spy(*args, **kwargs):
         calls.append("simple")
         return simple(*args, **kwargs)
 
-    monkeypatch.setattr(build, "_can_seconds_simple", spy)
+    monkeypatch.setattr(build_can, "_can_seconds_simple", spy)
     vd = tmp_path / "leaf01"
     lines = candump_lines(make_drive(T0, 300, seed=1), rate_hz=10)
     write_text(vd / "a.log", lines[len(lines) // 2 :])

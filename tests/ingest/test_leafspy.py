@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config, write_partition
-from pipelines.ingest.leafspy import EXTRA, HEADER_155
+from pipelines.ingest.formats.leafspy import EXTRA, HEADER_155
 
 VIN = "SJNFAAZE0U6012345"
 T0 = int(datetime(2014, 7, 1, 7, 30, tzinfo=UTC).timestamp())  # 09:30 Brussels (CEST)

@@ -11,7 +11,7 @@ from asammdf.blocks import v4_constants as v4c
 from asammdf.blocks.source_utils import Source
 
 from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
-from pipelines.ingest.mf4 import read_mf4
+from pipelines.ingest.formats.mf4 import read_mf4
 
 from .daycompare import assert_same_telemetry, build_day
 from .leafgen import candump_lines, frames_of, make_drive, write_text

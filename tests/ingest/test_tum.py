@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from pipelines.ingest.tum import parse_overview_date, read_overview, read_tum_trip
+from pipelines.ingest.formats.tum import parse_overview_date, read_overview, read_tum_trip
 
 
 def test_read_tum_trip_sign_and_shape(tum_dir: Path) -> None:

@@ -9,7 +9,7 @@ import polars as pl
 import pytest
 
 from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
-from pipelines.ingest.tum import read_overview, read_tum_trip
+from pipelines.ingest.formats.tum import read_overview, read_tum_trip
 
 TRIPS = ["TripA03", "TripA04", "TripA05", "TripB03"]
 

@@ -13,9 +13,8 @@ import pytest
 from polars.testing import assert_frame_equal
 
 from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
-from pipelines.ingest.discover import sniff
-from pipelines.ingest.tum import parse_overview_date, read_overview
-from pipelines.ingest.tum_source import find_overview, trip_start
+from pipelines.ingest.formats.registry import sniff
+from pipelines.ingest.formats.tum import find_overview, parse_overview_date, read_overview, trip_start
 from pipelines.settings import shared_dir
 
 # A03 and A04 follow each other on 2019-06-28 (hyphen dates); B03 is dated 2019_12_08_09-38-26.

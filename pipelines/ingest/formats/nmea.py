@@ -7,12 +7,13 @@ and ``*`` is one reduction over it, and fields are split with polars string expr
 from __future__ import annotations
 
 from pathlib import Path
+from zoneinfo import ZoneInfo
 
 import numpy as np
 import polars as pl
 
-from pipelines.ingest.candump import iter_text_chunks
 from pipelines.ingest.errors import IngestIssue
+from pipelines.ingest.formats.textio import iter_text_chunks
 
 MAX_LINE = 128
 _HEXV = np.full(256, 255, dtype=np.int16)
@@ -184,7 +185,20 @@ def read_nmea(path: Path, name: str) -> tuple[pl.DataFrame, dict[str, int], list
     return out.sort("ts_us").cast(GPS_SCHEMA), counts, issues  # type: ignore[arg-type]
 
 
-def sniff_nmea(head: bytes) -> bool:
+def read(
+    path: Path, name: str, vehicle_dir: Path, tz: ZoneInfo
+) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
+    """:func:`read_nmea` with the registry's reader arguments (NMEA times are UTC: no zone needed)."""
+    return read_nmea(path, name)
+
+
+def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
+    """UTC span (µs) of the fixes of a side file (read whole: the files are small)."""
+    df, _, _ = read_nmea(path, path.relative_to(vehicle_dir).as_posix())
+    return (int(df["ts_us"].min()), int(df["ts_us"].max())) if df.height else (None, None)  # type: ignore[arg-type]
+
+
+def recognise(path: Path, head: bytes, first_line: str) -> bool:
     """Whether the first lines are NMEA sentences."""
     lines = [ln for ln in head.splitlines()[:20] if ln.strip()]
     return bool(lines) and sum(1 for ln in lines if ln.startswith(b"$GP") or ln.startswith(b"$GN")) >= max(

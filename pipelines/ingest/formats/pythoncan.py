@@ -9,14 +9,16 @@ header's start time added; a file with no absolute clock is refused.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from datetime import UTC, datetime
 from email.utils import parsedate_to_datetime
 from pathlib import Path
+from zoneinfo import ZoneInfo
 
 import numpy as np
 
 from pipelines.ingest.errors import IngestIssue
-from pipelines.ingest.frames import Frames
+from pipelines.ingest.frames import BusRead, FileTally, Frames, whole_file_chunk, whole_file_span
 
 _ABSOLUTE_MIN_S = 946_684_800  # 2000-01-01: smaller timestamps are offsets from the file's start
 _ASC_DATE_FORMATS = (
@@ -115,3 +117,37 @@ def read_pythoncan(
     if wanted is not None:
         fr = fr.take(np.isin(fr.can_id, wanted))
     return fr, {"frames_read": len(t), "corrupt_line": 0}, issues
+
+
+def read(path: Path, name: str, wanted: np.ndarray | None = None, fast: bool = True, *, fmt: str) -> BusRead:
+    """:func:`read_pythoncan` with the registry's reader arguments (``fast`` is moot)."""
+    return read_pythoncan(path, name, fmt, wanted)
+
+
+def chunks(path: Path, name: str, wanted: np.ndarray, tally: FileTally, *, fmt: str) -> Iterator[Frames]:
+    """The file read whole, as one chunk of the streamed day build."""
+    yield from whole_file_chunk(read_pythoncan(path, name, fmt, None), wanted, tally)
+
+
+def span(path: Path, vehicle_dir: Path, tz: ZoneInfo, *, fmt: str) -> tuple[int | None, int | None]:
+    """UTC span (µs) of the file's frames (read whole); no absolute clock is an error, not no span."""
+    name = path.relative_to(vehicle_dir).as_posix()
+    return whole_file_span(name, read_pythoncan(path, name, fmt, None))
+
+
+def recognise_blf(path: Path, head: bytes, first_line: str) -> bool:
+    """The BLF file signature."""
+    return head.startswith(b"LOGG")
+
+
+def recognise_asc(path: Path, head: bytes, first_line: str) -> bool:
+    """A Vector ASC header: a trigger block, or the ``date`` line with ``base hex``."""
+    low = head[:4096].decode("latin-1", "replace").lower()
+    return "begin triggerblock" in low or (low.startswith("date ") and "base hex" in low)
+
+
+def recognise_trc(path: Path, head: bytes, first_line: str) -> bool:
+    """A PEAK TRC header (``;$FILEVERSION``, or a comment block naming PCAN for TRC 1.x)."""
+    return first_line.startswith(";$FILEVERSION") or (
+        first_line.startswith(";") and "PCAN" in head[:2048].decode("latin-1", "replace")
+    )

@@ -6,13 +6,15 @@ bus logging); asammdf exposes the members of the composite channel by those name
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+from zoneinfo import ZoneInfo
 
 import numpy as np
 
 from pipelines.ingest.errors import IngestIssue
-from pipelines.ingest.frames import Frames
+from pipelines.ingest.frames import BusRead, FileTally, Frames, whole_file_chunk, whole_file_span
 
 
 def _groups_with(mdf: Any, channel: str) -> set[int]:
@@ -97,3 +99,24 @@ def read_mf4(
     if wanted is not None:
         fr = fr.take(np.isin(fr.can_id, wanted))
     return fr, {"frames_read": len(t)}, issues
+
+
+def read(path: Path, name: str, wanted: np.ndarray | None = None, fast: bool = True) -> BusRead:
+    """:func:`read_mf4` with the registry's reader arguments (one way to read: ``fast`` is moot)."""
+    return read_mf4(path, name, wanted)
+
+
+def chunks(path: Path, name: str, wanted: np.ndarray, tally: FileTally) -> Iterator[Frames]:
+    """The file read whole, as one chunk of the streamed day build."""
+    yield from whole_file_chunk(read_mf4(path, name, None), wanted, tally)
+
+
+def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
+    """UTC span (µs) of the file's frames (read whole); no bus logging is an error, not no span."""
+    name = path.relative_to(vehicle_dir).as_posix()
+    return whole_file_span(name, read_mf4(path, name, None))
+
+
+def recognise(path: Path, head: bytes, first_line: str) -> bool:
+    """The MDF identification block (``UnFinMF``: a logger cut before finalising the file)."""
+    return head.startswith(b"MDF     ") or head.startswith(b"UnFinMF")

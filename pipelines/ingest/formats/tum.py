@@ -2,8 +2,12 @@
 
 Each file is 10 Hz rows with a relative clock (``Time [s]`` from the trip start), latin-1, CRLF.
 The absolute start comes from the publisher's overview sheet (``Overview.xlsx`` or its CSV
-conversion), local Munich time. The battery current is negative while discharging in the source;
-everything this module returns uses the project's convention, **+ = discharge**.
+conversion) in the vehicle folder, local Munich time; one file is one trip (``source_trip`` = its
+row in the sheet). The battery current is negative while discharging in the source; everything
+this module returns uses the project's convention, **+ = discharge**.
+
+Two formats live here: ``tum_i3`` (a trip file, decoded samples) and ``tum_overview`` (the sheet,
+a side file that gives the trips their clock).
 """
 
 from __future__ import annotations
@@ -12,12 +16,14 @@ import gzip
 import io
 import re
 from datetime import datetime
+from functools import lru_cache
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
 import polars as pl
 
-from pipelines.ingest.errors import IngestError
+from pipelines.ingest.errors import IngestError, IngestIssue
+from pipelines.ingest.formats.textio import read_bytes
 
 TUM_TZ = ZoneInfo("Europe/Berlin")
 
@@ -37,12 +43,6 @@ _COLUMNS = {
 }
 _REQUIRED = ("time_s", "speed_kmh", "battery_voltage_v", "battery_current_a")
 _DATE_RE = re.compile(r"^\s*(\d{4})[-_](\d{2})[-_](\d{2})[_ T](\d{2})[-:](\d{2})[-:](\d{2})\s*$")
-
-
-def read_bytes(path: Path) -> bytes:
-    """Whole file content, gunzipped when it starts with the gzip magic."""
-    raw = Path(path).read_bytes()
-    return gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw
 
 
 def is_tum_header(first_line: str) -> bool:
@@ -184,3 +184,102 @@ def trip_name(path: Path) -> str:
         if name.lower().endswith(suffix):
             name = name[: -len(suffix)]
     return name
+
+
+def find_overview(vehicle_dir: Path) -> Path | None:
+    """The overview sheet in the vehicle folder: ``Overview.xlsx`` preferred, else a CSV conversion."""
+    cands = sorted(Path(vehicle_dir).rglob("*"), key=lambda p: (p.suffix.lower() != ".xlsx", p.name))
+    for p in cands:
+        if (
+            p.is_file()
+            and p.suffix.lower() in (".xlsx", ".csv")
+            and "overview" in p.name.lower()
+            and is_overview(p)
+        ):
+            return p
+    for p in cands:
+        if p.is_file() and p.suffix.lower() in (".xlsx", ".csv") and is_overview(p):
+            return p
+    return None
+
+
+@lru_cache(maxsize=16)
+def _overview_cached(path: Path, mtime_ns: int) -> pl.DataFrame:
+    return read_overview(path)
+
+
+def overview(vehicle_dir: Path) -> pl.DataFrame:
+    """The overview sheet of the folder; raises :class:`IngestError` if there is none."""
+    p = find_overview(vehicle_dir)
+    if p is None:
+        raise IngestError(
+            "(vehicle folder)",
+            "TUM i3 trip files have no absolute clock: expected the publisher's overview sheet "
+            "(Overview.xlsx or overview.csv with Trip and Date columns) in the vehicle folder",
+        )
+    return _overview_cached(p, p.stat().st_mtime_ns)
+
+
+def trip_start(path: Path, vehicle_dir: Path) -> tuple[int, int]:
+    """(start UTC µs, trip index in the sheet) of one trip file."""
+    ov = overview(vehicle_dir)
+    name = trip_name(path)
+    hit = ov.with_row_index("idx").filter(pl.col("trip") == name)
+    if hit.height == 0:
+        raise IngestError(
+            Path(path).relative_to(vehicle_dir).as_posix(),
+            f"trip {name!r} is not in the overview sheet; expected a row with Trip = {name}",
+        )
+    start = hit["start_utc"][0]
+    return int(start.timestamp() * 1_000_000), int(hit["idx"][0])
+
+
+def tum_span(path: Path, vehicle_dir: Path) -> tuple[int, int]:
+    """UTC span of a trip file (start from the sheet, end from the last relative time)."""
+    start, _ = trip_start(path, vehicle_dir)
+    df = read_tum_trip(path)
+    return start, start + int(float(df["time_s"].max()) * 1e6)  # type: ignore[arg-type]
+
+
+def tum_samples(path: Path, vehicle_dir: Path) -> pl.DataFrame:
+    """Raw rows with absolute ``ts_us``, power and ``source_trip``, ready for resampling."""
+    start, idx = trip_start(path, vehicle_dir)
+    df = read_tum_trip(path)
+    return df.with_columns(
+        (pl.lit(start) + (pl.col("time_s") * 1e6).round().cast(pl.Int64)).alias("ts_us"),
+        (pl.col("battery_voltage_v") * pl.col("battery_current_a") / 1000).alias("battery_power_kw"),
+        ((pl.col("heating_power_kw").fill_null(0) > 0) | (pl.col("aircon_power_kw").fill_null(0) > 0)).alias(
+            "hvac_on"
+        ),
+        (pl.col("heating_power_kw") * 1000).alias("heater_power_w"),
+        pl.lit(idx, dtype=pl.Int32).alias("source_trip"),
+    )
+
+
+def read(
+    path: Path, name: str, vehicle_dir: Path, tz: ZoneInfo
+) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
+    """:func:`tum_samples` with the registry's reader arguments; a trip the sheet cannot date is an
+    error issue (the sheet's clock is Munich time whatever ``tz`` says)."""
+    try:
+        df = tum_samples(path, vehicle_dir)
+    except IngestError as exc:
+        return pl.DataFrame(), {}, [exc.issue()]
+    return df, {"frames_read": df.height}, []
+
+
+def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
+    """:func:`tum_span` with the registry's span arguments."""
+    return tum_span(path, vehicle_dir)
+
+
+def recognise(path: Path, head: bytes, first_line: str) -> bool:
+    """A TUM trip file (its header)."""
+    return is_tum_header(first_line)
+
+
+def recognise_sheet(path: Path, head: bytes, first_line: str) -> bool | str:
+    """The overview sheet: a spreadsheet (decided by opening it, its content is a zip) or its CSV."""
+    if path.suffix.lower() == ".xlsx":
+        return True if is_overview(path) else "a spreadsheet that is not the TUM overview"
+    return first_line.startswith("Trip,Date,")

@@ -9,21 +9,14 @@ the VIN in the file name never leave this module.
 from __future__ import annotations
 
 import re
+from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
 from zoneinfo import ZoneInfo
 
-import numpy as np
 import polars as pl
 
-from pipelines.ingest.derive import derive
-from pipelines.ingest.discover import FileEntry
 from pipelines.ingest.errors import IngestIssue
-from pipelines.ingest.resample import ANY, MEAN, resample
-from pipelines.ingest.tum import read_bytes
-
-if TYPE_CHECKING:
-    from pipelines.ingest.build import _Acc
+from pipelines.ingest.formats.textio import read_bytes
 
 _HEAD = (
     "Date/Time,Lat,Long,Elv,Speed,Gids,SOC,AHr,Pack Volts,Pack Amps,Max CP mV,Min CP mV,Avg CP mV,CP mV Diff,"
@@ -45,6 +38,8 @@ LAYOUTS = {
 }
 _MISSING = {"", "na", "none", "n/a", "nan"}
 _VIN_IN_NAME = re.compile(r"(Log_)[A-Za-z0-9]{6,17}(_)")
+_HEADER_START = "Date/Time,Lat,Long"
+_ROW_START = re.compile(rb"^\d{1,2}/\d{1,2}/\d{4} \d{1,2}:\d{2}:\d{2},")  # a headerless continuation file
 
 
 def redact_name(name: str) -> str:
@@ -119,8 +114,6 @@ def read_leafspy(
     path: Path, name: str, tz: ZoneInfo
 ) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
     """Rows with ``ts_us`` (UTC), battery, speed, position, SOC/GIDs, ambient °C, HVAC, plug state."""
-    from datetime import datetime
-
     issues: list[IngestIssue] = []
     try:
         text = read_bytes(path).decode("utf-8", "replace")
@@ -199,32 +192,19 @@ def read_leafspy(
     )
 
 
-def leafspy_day(vehicle_dir: Path, config, files: list[FileEntry], acc: _Acc) -> pl.DataFrame | None:
-    """Leaf Spy rows of the day's files at their own cadence (no invented rows), derived columns added."""
-    parts = []
-    for e in files:
-        df, counts, issues = read_leafspy(vehicle_dir / e.name, e.name, config.tz)
-        acc.issues.extend(issues)
-        acc.frames_read += counts.get("frames_read", 0)
-        acc.dropped["corrupt_line"] += counts.get("corrupt_line", 0)
-        if df.height:
-            acc.files.append(redact_name(e.name))
-            parts.append(df)
-    if not parts:
-        return None
-    raw = pl.concat(parts).sort("ts_us")
-    n = raw.height
-    raw = raw.unique("ts_us", keep="first", maintain_order=True)
-    acc.dropped["duplicate"] += n - raw.height
-    aggs = {c: MEAN for c in ("battery_voltage_v", "battery_current_a", "battery_power_kw", "speed_can_kmh", "gids",
-                              "soc_pct", "ambient_c", "heater_power_w", "lat", "lon", "alt_m")}  # fmt: skip
-    aggs.update({"hvac_on": ANY, "plugged": ANY, "gps_fix": ANY})
-    df = resample(raw, aggs, [])
-    cadence = float(np.median(np.diff(df["ts_us"].to_numpy()))) / 1e6 if df.height > 2 else 5.0
-    df = df.with_columns(
-        pl.lit(None, dtype=pl.Int32).alias("source_trip"),
-        pl.lit(None, dtype=pl.Float64).alias("charge_limit_kw"),
-        pl.lit(None, dtype=pl.Float64).alias("discharge_limit_kw"),
-    )
-    acc.extra["nominal_cadence_s"] = cadence
-    return derive(df, cadence_s=max(cadence, 1.0), has_can_speed=True)
+def read(
+    path: Path, name: str, vehicle_dir: Path, tz: ZoneInfo
+) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
+    """:func:`read_leafspy` with the registry's reader arguments (the phone's clock is local: ``tz``)."""
+    return read_leafspy(path, name, tz)
+
+
+def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
+    """UTC span (µs) of the file's rows (read whole: a log is a few thousand rows)."""
+    df, _, _ = read_leafspy(path, path.relative_to(vehicle_dir).as_posix(), tz)
+    return (int(df["ts_us"].min()), int(df["ts_us"].max())) if df.height else (None, None)  # type: ignore[arg-type]
+
+
+def recognise(path: Path, head: bytes, first_line: str) -> bool:
+    """The Leaf Spy header, or a first row of a headerless continuation file."""
+    return first_line.startswith(_HEADER_START) or bool(_ROW_START.match(head))
