@@ -192,7 +192,7 @@ def build_frames(rows: Samples, rate: str, rng: np.random.Generator, counter0: i
     return Frames(ts[order], np.concatenate(parts_id)[order], np.concatenate(parts_d)[order])
 
 
-def _digits(x: np.ndarray, width: int) -> np.ndarray:
+def ascii_digits(x: np.ndarray, width: int) -> np.ndarray:
     """Zero-padded decimal ASCII digits of non-negative integers, shape (N, width)."""
     pow10 = (10 ** np.arange(width - 1, -1, -1, dtype=np.int64)).astype(x.dtype)
     return ((x[:, None] // pow10[None, :]) % 10 + 48).astype(np.uint8)
@@ -207,9 +207,9 @@ def format_candump(fr: Frames, interface: str = "can0") -> bytes:
     # Frames of a second share its digits: format each run of equal seconds once.
     starts = np.flatnonzero(np.concatenate([[True], sec[1:] != sec[:-1]])) if n else np.zeros(0, np.int64)
     runs = np.diff(np.concatenate([starts, [n]]))
-    buf[:, 1:11] = np.repeat(_digits(sec[starts], 10), runs, axis=0)
+    buf[:, 1:11] = np.repeat(ascii_digits(sec[starts], 10), runs, axis=0)
     buf[:, 11] = ord(".")
-    buf[:, 12:18] = _digits((fr.ts_us % 1_000_000).astype(np.int32), 6)
+    buf[:, 12:18] = ascii_digits((fr.ts_us % 1_000_000).astype(np.int32), 6)
     buf[:, 18:25] = np.frombuffer(f") {interface} ".encode(), dtype=np.uint8)
     cid = fr.can_id.astype(np.int64)
     buf[:, 25] = HEX[(cid >> 8) & 0xF]

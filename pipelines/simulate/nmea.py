@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipelines.simulate.frames import HEX, _digits
+from pipelines.simulate.frames import HEX, ascii_digits
 from pipelines.simulate.samples import Samples
 
 
@@ -21,7 +21,7 @@ def _fixed(x: np.ndarray, int_width: int, dec: int) -> np.ndarray:
     """Non-negative numbers as ``int_width`` digits, a point and ``dec`` decimals."""
     scaled = np.round(np.abs(x) * 10**dec).astype(np.int64)
     return np.hstack(
-        [_digits(scaled // 10**dec, int_width), _const(".", x.size), _digits(scaled % 10**dec, dec)]
+        [ascii_digits(scaled // 10**dec, int_width), _const(".", x.size), ascii_digits(scaled % 10**dec, dec)]
     )
 
 
@@ -30,12 +30,12 @@ def _time_fields(sec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     day = sec // 86400
     sod = sec % 86400
     hhmmss = (sod // 3600) * 10000 + (sod % 3600 // 60) * 100 + sod % 60
-    t = np.hstack([_digits(hhmmss, 6), _const(".00", sec.size)])
+    t = np.hstack([ascii_digits(hhmmss, 6), _const(".00", sec.size)])
     dates = day.astype("datetime64[D]")
     y = dates.astype("datetime64[Y]").astype(np.int64) + 1970
     m = dates.astype("datetime64[M]").astype(np.int64) % 12 + 1
     dd = (dates - dates.astype("datetime64[M]")).astype(np.int64) + 1
-    return t, _digits(dd * 10000 + m * 100 + y % 100, 6)
+    return t, ascii_digits(dd * 10000 + m * 100 + y % 100, 6)
 
 
 def _latlon(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -49,10 +49,10 @@ def _latlon(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         deg, minutes = deg + carry, np.where(carry, minutes - 600000, minutes)
         return np.hstack(
             [
-                _digits(deg, deg_width),
-                _digits(minutes // 10000, 2),
+                ascii_digits(deg, deg_width),
+                ascii_digits(minutes // 10000, 2),
                 _const(".", x.size),
-                _digits(minutes % 10000, 4),
+                ascii_digits(minutes % 10000, 4),
             ]
         )
 
@@ -103,7 +103,7 @@ def sentences(rows: Samples) -> list[tuple[np.ndarray, np.ndarray]]:
             alt_f[:, 0] = np.where(
                 alt < 0, ord("-"), alt_f[:, 0]
             )  # |alt| < 1000: the sign takes the lead digit
-            sats = _digits(rows["gps_sats"][sel].astype(np.int64), 2)
+            sats = ascii_digits(rows["gps_sats"][sel].astype(np.int64), 2)
             hdop = _fixed(rows["gps_hdop"][sel], 1, 1)
             gga = np.hstack(
                 [
