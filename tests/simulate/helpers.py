@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import re
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,16 @@ def nmea_ok(line: bytes) -> bool:
     for b in m[1]:
         cs ^= b
     return cs == int(m[2], 16)
+
+
+def rmc_second(line: bytes) -> int | None:
+    """UTC epoch second of an ``$GPRMC`` sentence (time and date fields), None for other lines."""
+    p = line.split(b",")
+    if not line.startswith(b"$GPRMC") or len(p) < 10 or len(p[1]) < 6 or len(p[9]) != 6:
+        return None
+    t, d = p[1].decode(), p[9].decode()
+    day = datetime(2000 + int(d[4:6]), int(d[2:4]), int(d[0:2]), tzinfo=UTC)
+    return int(day.timestamp()) + int(t[0:2]) * 3600 + int(t[2:4]) * 60 + int(t[4:6])
 
 
 def telemetry_1hz(folder: Path) -> pl.DataFrame:

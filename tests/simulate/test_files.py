@@ -8,25 +8,24 @@ from datetime import date, datetime, time
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
+import cantools
 import numpy as np
 import polars as pl
 import pytest
 
 from pipelines.can.crc import crc8
+from pipelines.can.decode import LEAF_DBC
 from pipelines.simulate import FaultConfig, simulate
 
-from .helpers import nmea_ok, read_candump
+from .helpers import nmea_ok, read_candump, rmc_second
 
-DBC = Path(__file__).resolve().parents[2] / "pipelines" / "can" / "leaf.dbc"
 TZ = ZoneInfo("Europe/Brussels")
 CRC_IDS = {0x1DB, 0x1DC, 0x55B}
 
 
 def _db():
-    if not DBC.exists():
-        pytest.skip("pipelines/can/leaf.dbc is not written yet")
-    cantools = pytest.importorskip("cantools")
-    return cantools.database.load_file(str(DBC))
+    # The project's own DBC (shipped in the package): missing, the test fails rather than skips.
+    return cantools.database.load_file(str(LEAF_DBC))
 
 
 def test_layout_and_vehicle_toml(clean_sim) -> None:
@@ -102,21 +101,42 @@ def test_faulty_frames_are_exactly_the_injected_ones(faulty_sim) -> None:
         assert n_bad - n_corrupt - n_trunc <= bad_crc <= n_bad
 
 
+def _void_and_logged_seconds(nm: Path) -> tuple[set[int], set[int]]:
+    """UTC seconds whose (checksum-valid) RMC sentence reports a void fix, and all seconds with one."""
+    void, logged = set(), set()
+    for x in nm.read_bytes().split(b"\n"):
+        sec = rmc_second(x) if nmea_ok(x) else None
+        if sec is not None:
+            logged.add(sec)
+            if x.split(b",")[2] == b"V":
+                void.add(sec)
+    return void, logged
+
+
 def test_nmea_sentences_check_unless_injected(clean_sim, faulty_sim) -> None:
     for nm in sorted((clean_sim[0] / "leaf01").glob("*.nmea")):
         lines = nm.read_bytes().split(b"\n")
         assert lines[-1] == b""
         assert all(nmea_ok(x) for x in lines[:-1])
         assert {x[:6] for x in lines[:-1]} == {b"$GPRMC", b"$GPGGA"}
+        assert _void_and_logged_seconds(nm)[0] == set()  # no GPS loss injected: every fix valid
     landing, truth, _ = faulty_sim
     faults = pl.read_parquet(truth / "faults.parquet")
+    lost: set[int] = set()  # seconds inside an injected GPS loss
+    for a, b in faults.filter(pl.col("kind") == "gps_loss").select("start_ts", "end_ts").iter_rows():
+        lost.update(range(int(a.timestamp()), int(b.timestamp())))
+    n_void = 0
     for nm in sorted((landing / "leaf01").glob("*.nmea")):
         f = faults.filter(pl.col("file") == nm.name)
         lines = [x for x in nm.read_bytes().split(b"\n") if x]
         failing = sum(not nmea_ok(x) for x in lines)
         expected = f.filter(pl.col("kind").is_in(["nmea_bad_checksum", "truncated_last_line"])).height
         assert failing == expected
-        assert any(b",V," in x for x in lines) or nm.stat().st_size == 0 or True
+        # a void fix (RMC status V) is written exactly in the logged seconds of an injected loss
+        void, logged = _void_and_logged_seconds(nm)
+        assert void == logged & lost, nm.name
+        n_void += len(void)
+    assert n_void > 0  # the faulty weeks do lose the GPS (gps_loss_prob = 0.5)
 
 
 def test_gps_error_is_realistic(clean_sim) -> None:
