@@ -1,11 +1,11 @@
-"""Bus-log frames to 1 Hz aggregates in bounded memory (the fast path of ``build._build_can``).
+"""Bus-log frames to 1 Hz aggregates in bounded memory (the stream engine of ``build_can``).
 
 A full-rate vehicle-day is ~65 M frames (~25 M of the DBC's messages): holding them all, as the
 simple path does, costs gigabytes. Here frames flow through in blocks and only per-second partial
 aggregates are kept (sums and counts for means, the last non-null value and its time for "last"
 columns, frame counts), about a hundred bytes per message and second.
 
-The rules are the simple path's (``build._read_frames`` + ``frames.sort_dedupe`` +
+The rules are the simple path's (``build_can._read_frames`` + ``frames.sort_dedupe`` +
 ``decode.decode_message`` + ``resample.resample``), made incremental:
 - clock jumps back: the running maximum of the file's clock is carried across blocks;
 - overlap with earlier files: a frame inside an earlier file's span is dropped (that is what the

@@ -34,7 +34,8 @@ class IngestIssue:
 class IngestError(Exception):
     """Raised inside readers for a problem that makes a whole file (or day) unusable.
 
-    The orchestration in ``build.py`` catches it and turns it into an error issue.
+    The day build (``build.py``) turns it into an error issue; the file index (``discover.py``) keeps
+    its message as the reason a file has no time span.
     """
 
     def __init__(self, file: str, message: str, line: int | None = None) -> None:
