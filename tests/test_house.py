@@ -13,20 +13,10 @@ import ast
 from collections.abc import Iterator
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "pipelines"
-# Modules of the Dagster layer that still live under pipelines/: the move to assets/ empties this set
-# (the integrator deletes each name as its module moves; a name of a module that is gone is harmless).
-DAGSTER_ALLOWED = {
-    "pipelines.definitions",
-    "pipelines.partitions",
-    "pipelines.resources",
-    "pipelines.schedules",
-    "pipelines.sensors",
-    "pipelines.execution",
-    "pipelines.runner",
-    "pipelines.cli",
-}
+# The one way up from the library to the Dagster layer: ``ev-energy run`` starts the runner, late.
+UPWARD_ALLOWED = {("pipelines.cli", "assets.runner")}
 
 
 def module_name(path: Path) -> str:
@@ -60,10 +50,17 @@ def imports(name: str, path: Path) -> Iterator[tuple[str, list[str], int]]:
 
 def graph(modules: dict[str, Path]) -> dict[str, set[str]]:
     """Edges between library modules."""
+    return graph_of(modules, prefixes=(PACKAGE + ".",))
+
+
+def graph_of(
+    modules: dict[str, Path], prefixes: tuple[str, ...] = ("pipelines.", "assets.")
+) -> dict[str, set[str]]:
+    """Edges between the given modules (imports of other modules under ``prefixes`` count too)."""
     out: dict[str, set[str]] = {m: set() for m in modules}
     for m, path in modules.items():
         for target, names, _ in imports(m, path):
-            if target not in modules and not target.startswith(PACKAGE + "."):
+            if target not in modules and not target.startswith(prefixes):
                 continue
             subs = {f"{target}.{n}" for n in names if f"{target}.{n}" in modules}
             rest = [n for n in names if f"{target}.{n}" not in modules]
@@ -140,13 +137,31 @@ def test_ingest_imports_run_one_way() -> None:
     assert ing + "build" not in edges[ing + "discover"] and ing + "build_can" not in edges[ing + "discover"]
 
 
+def test_no_import_circle_with_the_dagster_layer() -> None:
+    """The library and the Dagster layer together: assets import pipelines, never the other way round
+    (but for the CLI's late start of the runner, which is outside any circle)."""
+    both = {**MODULES, **{module_name(p): p for p in sorted((ROOT / "assets").rglob("*.py"))}}
+    edges = {m: {t for t in targets if t in both} for m, targets in graph_of(both).items()}
+    assert cycles(edges) == []
+
+
+def test_every_dagster_import_lives_in_assets() -> None:
+    """One Dagster layer: every module that imports ``dagster`` is under ``assets/`` (tests aside)."""
+    offenders = sorted(
+        str(p.relative_to(ROOT))
+        for p in ROOT.rglob("*.py")
+        if not {"assets", "tests", "bench", ".venv"} & set(p.relative_to(ROOT).parts[:1])
+        and any(t.split(".")[0] == "dagster" for t, _, _ in imports(module_name(p), p))
+    )
+    assert offenders == []
+
+
 def test_no_dagster_and_no_assets_below_assets() -> None:
     offenders = [
         f"{m}:{line} imports {target}"
         for m, path in MODULES.items()
-        if m not in DAGSTER_ALLOWED
         for target, _, line in imports(m, path)
-        if target.split(".")[0] in ("dagster", "assets")
+        if target.split(".")[0] in ("dagster", "assets") and (m, target) not in UPWARD_ALLOWED
     ]
     assert offenders == []
 
