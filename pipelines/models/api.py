@@ -200,18 +200,9 @@ def _fleet_rows(
 
     ``labels`` (fold, level, df) go between the method and ``excluded``, in the order given.
     """
-    return p.assign(
-        model=model,
-        year=year,
-        vehicle_id=None,
-        method=method,
-        **labels,
-        excluded=False,
-        fingerprint=fingerprint,
-        data_start=window[0],
-        data_end=window[1],
-        **prov,
-    )
+    key = {"model": model, "year": year, "vehicle_id": None, "method": method}
+    source = {"excluded": False, "fingerprint": fingerprint, "data_start": window[0], "data_end": window[1]}
+    return p.assign(**key, **labels, **source, **prov)
 
 
 def _same(prev_fits: pd.DataFrame, ktuple: tuple, fp: str) -> bool:
