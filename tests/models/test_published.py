@@ -56,6 +56,7 @@ def test_not_estimable_fit_publishes_empty_sets(synth):
     assert json.loads(row["cov_json"]) == {"terms": [], "matrix": []}
     assert row["adj_r2"] is None and row["sigma2"] is None and row["trip_var_json"] is None
     assert PublishedFit.from_row(row).to_row() == row
+    assert PublishedFit.from_row(row).extra == {}  # every column to_row writes is a field, none is extra
 
 
 def test_row_columns_are_the_fits_table(synth):
