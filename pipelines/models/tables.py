@@ -24,7 +24,7 @@ MODEL_LABELS = {
 }
 
 # The paper's Tables 1 and 2 (2013-2014, one vehicle). Table 2's acceleration SEs and the negative
-# acceleration's B/contribution are typesetting errors (docs/model.md): shown, never tested against.
+# acceleration's B/contribution are typesetting errors (docs/models.md, "The paper's tables, read closely"): shown, never tested against.
 PAPER: dict[str, dict] = {
     "macro": {
         "adj_r2": 0.956,

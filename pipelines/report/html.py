@@ -142,7 +142,8 @@ def build_report(
     parts.append(_paper_html(paper_reference_rows(), "De Cauwer et al. 2015, Tables 1-2"))
     parts.append(
         "</div><p>The paper's Table 2 acceleration SEs and the negative-acceleration B and contribution are "
-        "typesetting errors, and its hybrid acceleration B is not on the same CMF scale (docs/model.md).</p>"
+        "typesetting errors, and its hybrid acceleration B is not on the same CMF scale "
+        "(docs/models.md, <i>The paper's tables, read closely</i>).</p>"
     )
 
     if len(fits):
