@@ -15,6 +15,7 @@ from typing import Literal
 from zoneinfo import ZoneInfo
 
 import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from pipelines.simulate.drivers import make_drivers
 from pipelines.simulate.faults import FaultConfig
@@ -157,8 +158,6 @@ def _progress(enabled: bool, total: int):
     """A rich progress bar over vehicle-days, or None."""
     if not enabled:
         return None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
     prog = Progress(TextColumn("simulate"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     prog.start()
     return prog, prog.add_task("days", total=total)

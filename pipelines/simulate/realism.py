@@ -17,6 +17,7 @@ from zoneinfo import ZoneInfo
 
 import numpy as np
 
+from pipelines.ingest.formats.tum import read_tum_trip
 from pipelines.simulate.drivers import make_drivers
 from pipelines.simulate.faults import FaultConfig
 from pipelines.simulate.routes import build_routes
@@ -64,8 +65,6 @@ def _trip_summary(speed_kmh: np.ndarray, power_kw: np.ndarray) -> tuple[float, f
 
 def tum_sample(folder: Path) -> Sample:
     """All TUM trips in ``folder`` (``Trip*.csv[.gz]``), read with the project's TUM reader."""
-    from pipelines.ingest.formats.tum import read_tum_trip
-
     whkm, vmean, amb, cur, pw, acc = [], [], [], [], [], []
     for path in sorted(folder.glob("Trip*.csv*")):
         df = read_tum_trip(path)
@@ -150,6 +149,7 @@ def summary(s: Sample) -> dict[str, float]:
 
 def figure(real: Sample, sim: Sample, path: Path) -> None:
     """Four panels, real against simulated: Wh/km vs mean speed and vs ambient, current and acceleration."""
+    # Late, and with the file backend: only the realism figure needs matplotlib, on machines with no screen.
     import matplotlib
 
     matplotlib.use("Agg")
