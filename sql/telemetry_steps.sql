@@ -18,8 +18,13 @@ WITH raw AS (
     SELECT
         ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw,
         alt_smooth_m, ambient_c, hvac_on, soc_pct, coalesce(charging, false) AS charging,
-        gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source
-    FROM read_parquet($files, hive_partitioning = true, union_by_name = true)
+        gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source, quality_flags
+    -- quality_flags is new in ingest-2: the empty relation gives it (NULL) to a lake of older partitions
+    FROM (
+        FROM read_parquet($files, hive_partitioning = true, union_by_name = true)
+        UNION ALL BY NAME
+        SELECT CAST(NULL AS INTEGER) AS quality_flags WHERE false
+    )
     WHERE vehicle_id = $vehicle_id
 ),
 lagged AS (
@@ -44,7 +49,7 @@ stepped AS (
             WHEN prev_ts IS NULL THEN NULL
             WHEN lapse_s IS NOT NULL AND step_distance_km IS NOT NULL THEN step_distance_km
             WHEN epoch(ts - prev_ts) <= $gap_s
-                THEN (coalesce(speed_kmh, 0) + coalesce(prev_speed_kmh, 0)) / 2 * epoch(ts - prev_ts) / 3600
+                THEN (abs(coalesce(speed_kmh, 0)) + abs(coalesce(prev_speed_kmh, 0))) / 2 * epoch(ts - prev_ts) / 3600
         END AS d_km,
         CASE
             WHEN prev_ts IS NULL THEN NULL
@@ -94,7 +99,7 @@ flagged AS (
 SELECT
     ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,
     aero_step, dv2, climb_step, descent_step, ambient_c, hvac_on, soc_pct, charging, moving,
-    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames,
+    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames, quality_flags,
     -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
     -- event lies after the first and up to the second.
     sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count

@@ -33,4 +33,5 @@ COMMENT ON COLUMN telemetry.gps_fix IS 'Valid GPS fix in the second';
 COMMENT ON COLUMN telemetry.position_jump IS 'Position moved further than the speed allows';
 COMMENT ON COLUMN telemetry.speed_spike IS 'GPS speed far above CAN speed or > 200 km/h';
 COMMENT ON COLUMN telemetry.charging IS 'Plugged in / charging';
+COMMENT ON COLUMN telemetry.quality_flags IS 'Bitmask of row quality flags (pipelines.ingest.quality.FLAG_BITS; 0 = clean, NULL = written before ingest-2)';
 COMMENT ON COLUMN telemetry.date IS 'Local day of the partition (hive key date=)';

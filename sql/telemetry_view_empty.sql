@@ -35,5 +35,6 @@ SELECT
     CAST(NULL AS BOOLEAN) AS position_jump,
     CAST(NULL AS BOOLEAN) AS speed_spike,
     CAST(NULL AS BOOLEAN) AS charging,
+    CAST(NULL AS INTEGER) AS quality_flags,
     CAST(NULL AS DATE) AS date
 WHERE false;

@@ -98,7 +98,8 @@ agg AS (
         count(*) FILTER (WHERE is_step AND position_jump) AS position_jumps,
         count(*) FILTER (WHERE is_step AND speed_spike) AS speed_spikes,
         coalesce(sum(nominal_frames - n_frames)
-            FILTER (WHERE n_frames < $frame_shortfall * nominal_frames), 0) AS dropped_frames
+            FILTER (WHERE n_frames < $frame_shortfall * nominal_frames), 0) AS dropped_frames,
+        avg(CASE WHEN coalesce(quality_flags, 0) <> 0 THEN 1.0 ELSE 0.0 END) AS flagged_share
     FROM trip_rows
     GROUP BY seq
 )
@@ -135,7 +136,8 @@ SELECT
     CAST(gps_loss_s AS INTEGER) AS gps_loss_s,
     CAST(position_jumps AS INTEGER) AS position_jumps,
     CAST(speed_spikes AS INTEGER) AS speed_spikes,
-    CAST(round(dropped_frames) AS INTEGER) AS dropped_frames
+    CAST(round(dropped_frames) AS INTEGER) AS dropped_frames,
+    flagged_share
 FROM agg
 WHERE distance_km > $min_distance_km
 ORDER BY start_ts;

@@ -33,13 +33,28 @@ def test_unknown_expectation_type_is_refused(tmp_path: Path, monkeypatch: pytest
 
 
 def test_one_pass_judges_each_partition_with_its_own_mostly() -> None:
-    # 2 % of day B's speeds are impossible: B fails its 99.9 % "mostly", though over A+B it is 1 %.
-    good = pd.DataFrame({"partition": "A", "speed_kmh": [50.0] * 1000})
-    bad = pd.DataFrame({"partition": "B", "speed_kmh": [50.0] * 980 + [400.0] * 20})
+    # 60 % of day B's seconds are flagged: B fails the 50 % "mostly", though over A+B it is 30 %.
+    good = pd.DataFrame({"partition": "A", "quality_ok": [True] * 1000})
+    bad = pd.DataFrame({"partition": "B", "quality_ok": [True] * 400 + [False] * 600})
     frame = pd.concat([good, bad], ignore_index=True)
     frame["vehicle_id"] = "leaf01"
     frame["ts"] = pd.date_range("2013-01-01", periods=len(frame), freq="s", tz="UTC")
     outcome = validate_frame(frame, "telemetry_1hz", partition_column="partition")
     failed = {f.column for f in outcome.partition_failures.get("B", [])}
-    assert "speed_kmh" in failed
-    assert "speed_kmh" not in {f.column for f in outcome.partition_failures.get("A", [])}
+    assert "quality_ok" in failed
+    assert "quality_ok" not in {f.column for f in outcome.partition_failures.get("A", [])}
+
+
+def test_not_null_mostly_counts_every_row() -> None:
+    # 40 % of day B has no speed: it passes "speed on 1 % of the seconds"; day C has none at all.
+    frame = pd.DataFrame(
+        {
+            "partition": ["B"] * 100 + ["C"] * 100,
+            "speed_kmh": [50.0] * 60 + [None] * 40 + [None] * 100,
+        }
+    )
+    frame["vehicle_id"] = "leaf01"
+    frame["ts"] = pd.date_range("2013-01-01", periods=len(frame), freq="s", tz="UTC")
+    outcome = validate_frame(frame, "telemetry_1hz", partition_column="partition")
+    assert "speed_kmh" not in {f.column for f in outcome.partition_failures.get("B", [])}
+    assert "speed_kmh" in {f.column for f in outcome.partition_failures.get("C", [])}

@@ -30,9 +30,7 @@ def test_stray_file_is_reported_once_and_quarantines_no_day(
 
     logger = logging.getLogger("test_telemetry_stage")
     with caplog.at_level(logging.WARNING, logger=logger.name):
-        result = ingest_vehicle_days(
-            tmp_path / "landing", tmp_path / "home", {"tum01": days}, "run", logger
-        )
+        result = ingest_vehicle_days(tmp_path / "landing", tmp_path / "home", {"tum01": days}, "run", logger)
 
     assert result.with_data == 2 and result.quarantined == {}
     assert quarantine.load(tmp_path / "home" / "lake").num_rows == 0

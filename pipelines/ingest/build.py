@@ -23,6 +23,7 @@ from pipelines.ingest.discover import FileEntry, build_index, day_bounds_us
 from pipelines.ingest.errors import DayLog, IngestError, IngestIssue
 from pipelines.ingest.formats import registry
 from pipelines.ingest.lake import empty_table, to_table
+from pipelines.ingest.quality import day_profile, flag_shares
 from pipelines.ingest.resample import ANY, MEAN, last, resample
 
 DROP_REASONS = (
@@ -158,6 +159,7 @@ def _report(config: VehicleConfig, day: date, source: str | None, log: DayLog, t
         "lapses": lapses,
         "longest_lapse_s": longest,
         "seconds_without_gps_fix": no_fix,
+        "quality": flag_shares(table),
         "issues": {
             "errors": sum(i.severity == "error" for i in log.issues),
             "warnings": sum(i.severity == "warning" for i in log.issues),
@@ -216,7 +218,7 @@ def _tum_day(
         for c in ("lat", "lon", "gids", "charge_limit_kw", "discharge_limit_kw")
     )
     df = df.with_columns(pl.lit(False).alias("gps_fix"))
-    return derive(df, cadence_s=1.0, has_can_speed=True)
+    return derive(df, cadence_s=1.0, has_can_speed=True, profile=day_profile(config, "tum_i3", log.extra))
 
 
 def _leafspy_day(
@@ -250,7 +252,10 @@ def _leafspy_day(
         pl.lit(None, dtype=pl.Float64).alias("discharge_limit_kw"),
     )
     log.extra["nominal_cadence_s"] = cadence
-    return derive(df, cadence_s=max(cadence, 1.0), has_can_speed=True)
+    pack = raw["pack_ah"].drop_nulls() if "pack_ah" in raw.columns else pl.Series([], dtype=pl.Float64)
+    pack_ah = float(pack.median()) if pack.len() else None  # type: ignore[arg-type]
+    profile = day_profile(config, "leafspy", log.extra, pack_ah)
+    return derive(df, cadence_s=max(cadence, 1.0), has_can_speed=True, profile=profile)
 
 
 # The day rule of each decoded-sample format: its rows are resampled (TUM, 10 Hz) or kept at their

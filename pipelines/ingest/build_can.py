@@ -22,6 +22,7 @@ from pipelines.ingest.discover import FileEntry
 from pipelines.ingest.errors import DayLog, IngestIssue
 from pipelines.ingest.formats import registry
 from pipelines.ingest.frames import FileTally, Frames, clock_jumps_back, id_counts, sort_dedupe
+from pipelines.ingest.quality import day_profile
 from pipelines.ingest.resample import MEAN, Agg, last, resample
 
 # Signal names (in the DBC) -> telemetry column, with their resampling rule (docs/contracts.md).
@@ -90,7 +91,8 @@ def build_can_day(
         (pl.col("hvac_on") > 0.5).alias("hvac_on"), pl.lit(None, dtype=pl.Int32).alias("source_trip")
     )
     df = _join_gps(vehicle_dir, config, df, gps, log)
-    return derive(df, cadence_s=1.0, has_can_speed=has_can_speed)
+    profile = day_profile(config, fmt, log.extra)
+    return derive(df, cadence_s=1.0, has_can_speed=has_can_speed, profile=profile)
 
 
 def _wrong_car(name: str, counts: dict[int, int], dbc_name: str) -> IngestIssue:

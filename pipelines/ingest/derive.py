@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
+from pipelines.ingest.quality import ACCEL_LIMIT_MPS2, apply_bounds, flag_derived
+from pipelines.vehicles.profiles import VehicleProfile
+
 EARTH_RADIUS_M = 6_371_008.8
 LAPSE_FACTOR = 3.0  # a lapse is a step longer than 3 nominal cadences (> 3 s at 1 Hz, the paper's rule)
 MAX_INTEGRATE_GAP_S = 60.0  # beyond this (or 12 cadences) a gap is the car off: nothing integrated across
@@ -74,9 +77,19 @@ def smooth_along_distance(
         return np.where(cnt > 0, (csum[hi] - csum[lo]) / cnt, np.nan)
 
 
-def derive(df: pl.DataFrame, cadence_s: float, has_can_speed: bool) -> pl.DataFrame:
-    """Add speed, distance, acceleration, altitude smoothing, energy and quality columns."""
+def derive(
+    df: pl.DataFrame, cadence_s: float, has_can_speed: bool, profile: VehicleProfile | None = None
+) -> pl.DataFrame:
+    """Add speed, distance, acceleration, altitude smoothing, energy and quality columns.
+
+    With ``profile``, values outside its bounds are nulled first and flagged (``quality_flags``,
+    ``pipelines.ingest.quality``); speeds are signed (reversing), distance counts |v|.
+    """
     n = df.height
+    if profile is not None:
+        df, flags = apply_bounds(df, profile)
+    else:
+        flags = np.zeros(n, np.int32)
     t = df["ts_us"].to_numpy().astype(np.float64) / 1e6
     trip = df["source_trip"].fill_null(-1).to_numpy()
     lapse = np.r_[np.nan, np.diff(t)] if n else np.zeros(0)
@@ -101,8 +114,9 @@ def derive(df: pl.DataFrame, cadence_s: float, has_can_speed: bool) -> pl.DataFr
     source = np.where(use_can, "can", np.where(np.isnan(speed_gps), None, "gps"))
 
     v = np.nan_to_num(speed, nan=0.0)
+    v_abs = np.abs(v)  # reversing (a signed, negative speed) covers distance too
     step_km = np.zeros(n)
-    step_km[1:] = (v[1:] + v[:-1]) / 2 * lapse[1:] / 3600
+    step_km[1:] = (v_abs[1:] + v_abs[:-1]) / 2 * lapse[1:] / 3600
     step_km = np.where(integrable, step_km, 0.0)
     cum_km = np.cumsum(step_km)
 
@@ -117,7 +131,7 @@ def derive(df: pl.DataFrame, cadence_s: float, has_can_speed: bool) -> pl.DataFr
     alt_smooth = smooth_along_distance(cum_km, alt)
 
     # Quality: a GPS step longer than the speed allows, or a GPS-implied speed far above the CAN's.
-    vmax = np.fmax(np.r_[np.nan, v[:-1]] if n else v, v)
+    vmax = np.fmax(np.r_[np.nan, v_abs[:-1]] if n else v_abs, v_abs)
     allowed_m = np.where(use_can, vmax, SPIKE_KMH) / 3.6 * np.nan_to_num(lapse, nan=0.0) * 1.5 + 50.0
     position_jump = pair_fix & same_trip & (np.nan_to_num(d_m, nan=0.0) > allowed_m)
     sg = np.nan_to_num(speed_gps, nan=0.0)
@@ -125,11 +139,14 @@ def derive(df: pl.DataFrame, cadence_s: float, has_can_speed: bool) -> pl.DataFr
 
     current = df["battery_current_a"].cast(pl.Float64).to_numpy()
     # Charging: current into the pack with the car standing for a while (regen stops below ~7 km/h).
-    still = pl.Series(v).rolling_max(11, min_samples=1, center=True).to_numpy() < 0.5
+    still = pl.Series(v_abs).rolling_max(11, min_samples=1, center=True).to_numpy() < 0.5
     charging = (np.nan_to_num(current, nan=0.0) < -1.0) & still
     if "plugged" in df.columns:
         # a plugged car standing is charging whatever its neighbours (rows may be minutes apart)
-        charging |= df["plugged"].fill_null(False).to_numpy() & (v < 0.5)
+        charging |= df["plugged"].fill_null(False).to_numpy() & (v_abs < 0.5)
+    flags = flag_derived(flags, accel, position_jump, speed_spike)
+    with np.errstate(invalid="ignore"):
+        accel = np.where(np.abs(accel) > ACCEL_LIMIT_MPS2, np.nan, accel)
 
     return df.with_columns(
         pl.Series("speed_gps_kmh", speed_gps),
@@ -145,6 +162,7 @@ def derive(df: pl.DataFrame, cadence_s: float, has_can_speed: bool) -> pl.DataFr
         pl.Series("position_jump", position_jump),
         pl.Series("speed_spike", speed_spike),
         pl.Series("charging", charging),
+        pl.Series("quality_flags", flags, dtype=pl.Int32),
     ).with_columns(
         pl.col(c).fill_nan(None)
         for c in ("speed_gps_kmh", "speed_kmh", "alt_smooth_m", "accel_mps2", "lapse_s")

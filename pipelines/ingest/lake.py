@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 from pipelines.layout import LakeLayout
 from pipelines.storage import atomic_path, atomic_write_text
 
-INGEST_VERSION = "ingest-1"
+INGEST_VERSION = "ingest-2"
 
 UNITS: dict[str, str] = {
     "ts": "UTC, start of the 1-second bin",
@@ -37,6 +37,7 @@ UNITS: dict[str, str] = {
     "accel_mps2": "m/s^2",
     "step_energy_kwh": "kWh, + = drawn from the battery",
     "lapse_s": "s",
+    "quality_flags": "bitmask of pipelines.ingest.quality.FLAG_BITS (0 = clean)",
 }
 
 _FIELDS: list[tuple[str, pa.DataType]] = [
@@ -72,6 +73,8 @@ _FIELDS: list[tuple[str, pa.DataType]] = [
     ("position_jump", pa.bool_()),
     ("speed_spike", pa.bool_()),
     ("charging", pa.bool_()),
+    # Last, and new in ingest-2: partitions written before it lack the column (read with union_by_name).
+    ("quality_flags", pa.int32()),
 ]
 
 

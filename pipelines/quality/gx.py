@@ -195,8 +195,9 @@ def _per_partition(
     mostly = float(kwargs.get("mostly", 1.0))
     base_col = kwargs.get("column")
     keys = frame[partition_column]
-    # GX's ``mostly`` counts non-null values of the column; judge each partition the same way.
-    if base_col is not None and base_col in frame:
+    # GX's ``mostly`` counts non-null values of the column (but every row when nulls are what it
+    # looks for); judge each partition the same way.
+    if base_col is not None and base_col in frame and expectation != "expect_column_values_to_not_be_null":
         denominators = frame[base_col].notna().groupby(keys).sum()
     else:
         denominators = keys.value_counts()

@@ -12,6 +12,7 @@ import pyarrow as pa
 
 from pipelines.quality.gx import ValidationOutcome, validate_frame
 from pipelines.quality.quarantine import QuarantineEntry
+from pipelines.vehicles.profiles import PROFILES, UNKNOWN, VehicleProfile
 
 SUITE = "telemetry_1hz"
 PARTITION = "partition"
@@ -43,9 +44,28 @@ def validation_frame(
         df["ts_step_s"] = ts.diff().dt.total_seconds().fillna(1.0)
         simple = df["battery_voltage_v"] * df["battery_current_a"] / 1000.0
         df["power_vi_gap_kw"] = (df["battery_power_kw"] - simple).abs()
-        df["crc_pass_rate"] = crc_pass_rate(reports.get((vehicle_id, day), {}))
+        report = reports.get((vehicle_id, day), {})
+        df["crc_pass_rate"] = crc_pass_rate(report)
+        flags = df["quality_flags"] if "quality_flags" in df else pd.Series(0, index=df.index)
+        df["quality_ok"] = flags.fillna(0).astype("int64") == 0
+        df["within_profile"] = within_profile(df, PROFILES.get(str(report.get("profile")), UNKNOWN))
         frames.append(df)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def within_profile(df: pd.DataFrame, profile: VehicleProfile) -> pd.Series:
+    """Whether each row's battery and speed values are inside the day's profile bounds (or null)."""
+    ok = pd.Series(True, index=df.index)
+    for column, (lo, hi) in (
+        ("battery_voltage_v", profile.voltage_bounds),
+        ("battery_current_a", profile.current_bounds_a),
+        ("battery_power_kw", profile.power_bounds_kw),
+        ("speed_can_kmh", profile.speed_bounds_kmh),
+    ):
+        if column in df:
+            x = df[column]
+            ok &= x.isna() | x.between(lo, hi)
+    return ok
 
 
 def judge_partitions(

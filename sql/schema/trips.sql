@@ -33,7 +33,8 @@ CREATE TABLE IF NOT EXISTS trips (
     gps_loss_s       INTEGER,
     position_jumps   INTEGER,
     speed_spikes     INTEGER,
-    dropped_frames   INTEGER
+    dropped_frames   INTEGER,
+    flagged_share    DOUBLE
 );
 
 COMMENT ON TABLE trips IS 'One row per detected trip: a drive from the first moving second (CAN speed > 0.1 km/h, GPS speed > 2 km/h) after parking to the last moving second before a standstill >= 15 min, a logger gap > 10 min, a charge or a source_trip change (thresholds: pipelines.warehouse.TripRules). Steps are summed over the rows after start_ts up to end_ts. Rebuilt per vehicle-day (delete+insert); trip_id is stable across reruns.';
@@ -70,3 +71,4 @@ COMMENT ON COLUMN trips.gps_loss_s IS 'Seconds (rows) inside the trip without a 
 COMMENT ON COLUMN trips.position_jumps IS 'Rows flagged position_jump inside the trip, count';
 COMMENT ON COLUMN trips.speed_spikes IS 'Rows flagged speed_spike inside the trip, count';
 COMMENT ON COLUMN trips.dropped_frames IS 'Estimated frames missing: sum over rows of (trip median n_frames - n_frames) where a second holds < 90 % of the median, count';
+COMMENT ON COLUMN trips.flagged_share IS 'Share of the trip''s rows (seconds) with any telemetry quality flag (quality_flags <> 0: a value nulled as impossible, a GPS jump or spike; docs/contracts.md section 2), ratio';

@@ -143,6 +143,7 @@ class Timeline:
                     "position_jump": r.position_jump,
                     "speed_spike": r.speed_spike,
                     "charging": r.charging,
+                    "quality_flags": 0,
                 }
                 for k, v in vals.items():
                     cols[k].append(v)

@@ -1,8 +1,12 @@
-"""The vehicles of a landing zone as the later stages need them: time zone and mass, from one place.
+"""The vehicles of a landing zone as the later stages need them: time zone, mass and profile, from one place.
 
-Each vehicle's ``vehicle.toml`` (``pipelines.ingest.config``) may name its time zone and mass; a vehicle
-that names no mass is taken to weigh what the paper's Leaf weighed as driven, so the physics check of
-the coefficients and the report's physics table use the same mass for the same vehicle.
+Each vehicle's ``vehicle.toml`` (``pipelines.ingest.config``) may name its time zone, model and mass; a
+vehicle that names no mass weighs what its profile says (``profiles.py``: the model's car as driven),
+and a vehicle of no known model what the paper's Leaf weighed as driven, so the physics check of the
+coefficients and the report's physics table use the same mass for the same vehicle.
+
+Ingest imports ``pipelines.vehicles.profiles`` (the bounds); this package imports only the ingest's
+``config`` module, which never imports the profiles, so neither import order makes a circle.
 """
 
 from __future__ import annotations
@@ -12,11 +16,31 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipelines.ingest import VehicleConfig, read_vehicle_config
+from pipelines.ingest.config import VehicleConfig, read_vehicle_config
 from pipelines.layout import LandingLayout
+from pipelines.vehicles.profiles import (
+    PAPER_MASS_KG,
+    PROFILES,
+    UNKNOWN,
+    VehicleProfile,
+    profile_for_model,
+    recognise,
+    resolve,
+)
 
-# The paper's 2012 Nissan Leaf as driven (kerb weight plus driver and logger; docs/models.md).
-PAPER_MASS_KG = 1700.0
+__all__ = [
+    "PAPER_MASS_KG",
+    "PROFILES",
+    "UNKNOWN",
+    "VehicleProfile",
+    "mass_of",
+    "masses",
+    "profile_for_model",
+    "recognise",
+    "resolve",
+    "timezones",
+    "vehicle_configs",
+]
 
 
 def vehicle_configs(landing_root: Path, vehicle_ids: Iterable[str] | None = None) -> dict[str, VehicleConfig]:
@@ -32,8 +56,13 @@ def timezones(landing_root: Path, vehicle_ids: Iterable[str]) -> dict[str, str]:
 
 
 def masses(landing_root: Path) -> dict[str, float]:
-    """Every vehicle's mass in kg: its own ``mass_kg``, else :data:`PAPER_MASS_KG`."""
-    return {v: c.mass_kg or PAPER_MASS_KG for v, c in vehicle_configs(landing_root).items()}
+    """Every vehicle's mass in kg: its own ``mass_kg``, else its model's profile, else :data:`PAPER_MASS_KG`."""
+    return {v: c.mass_kg or _profile_mass(c.model) for v, c in vehicle_configs(landing_root).items()}
+
+
+def _profile_mass(model: str | None) -> float:
+    profile = profile_for_model(model)
+    return PAPER_MASS_KG if profile is None else profile.mass_kg
 
 
 def mass_of(masses_kg: Mapping[str, float] | float, vehicle_id: str | None) -> float:
