@@ -63,7 +63,6 @@ def run_pipeline(
     days = days_with_data(landing, home, vehicles)
     if not days:
         raise FileNotFoundError(f"no vehicle folders under {landing} (expected LANDING/<vehicle_id>/)")
-    _check_within_partitions(days)
     instance.add_dynamic_partitions(VEHICLE, list(days))
 
     outcome = RunOutcome(success=True)

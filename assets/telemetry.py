@@ -25,7 +25,9 @@ QUARANTINE_CHECK = "telemetry_1hz_quarantine"
             description=(
                 "GX suite expectations/telemetry_1hz.json over every partition of the run, in one pass. "
                 "Failing partitions are quarantined (lake/quarantine/telemetry_1hz.parquet) and left out "
-                "downstream; the check blocks the downstream step only when no partition of the run passed."
+                "downstream: a quarantine is data, not a failure. The check blocks the downstream step only "
+                "when the suite could not judge the data (an expectation raised, or a table-level "
+                "expectation such as a contract column failed)."
             ),
         ),
         dg.AssetCheckSpec(
@@ -60,6 +62,8 @@ def telemetry_1hz(
             "partitions_with_data": result.with_data,
             "rows": result.rows,
             "quarantined": len(result.quarantined),
+            "vehicles_refused": dg.MetadataValue.json(result.refused),
+            "flagged_share_by_day": dg.MetadataValue.json(result.flagged),
             "ingest_warnings": len(result.warnings),
             "first_warnings": dg.MetadataValue.md(
                 "\n".join(f"- {w}" for w in result.warnings[:20]) or "none"
@@ -68,11 +72,14 @@ def telemetry_1hz(
         check_results=[
             dg.AssetCheckResult(
                 check_name=EXPECTATIONS_CHECK,
-                passed=result.any_passed,
+                passed=result.contract_held,
                 severity=dg.AssetCheckSeverity.ERROR,
                 metadata={
                     "partitions_validated": result.with_data,
                     "partitions_passed": len(result.passed),
+                    "suite_errors": dg.MetadataValue.md(
+                        "\n".join(f"- {e}" for e in result.suite_errors) or "none"
+                    ),
                     "failures": dg.MetadataValue.md(result.failures_markdown()),
                 },
             ),

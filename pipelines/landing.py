@@ -16,8 +16,8 @@ from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 
 from pipelines import settings
-from pipelines.ingest import build_index, discover_days, local_days, read_vehicle_config
-from pipelines.layout import HomeLayout, LandingLayout, upload_files
+from pipelines.ingest import IngestError, build_index, discover_days, local_days, read_vehicle_config
+from pipelines.layout import VEHICLE_ID_RE, HomeLayout, LandingLayout, upload_files
 
 Fingerprints = dict[str, dict[str, str]]  # vehicle -> file (relative) -> "size:mtime_ns"
 
@@ -111,24 +111,75 @@ def days_touched(landing_root: Path, home: Path) -> Callable[[str, list[str]], l
     return days_of
 
 
-def days_with_data(
-    landing_root: Path, home: Path, vehicles: list[str] | None = None
-) -> dict[str, list[date]]:
-    """The local days with data, per vehicle folder of the landing zone (optionally only ``vehicles``)."""
+@dataclass(frozen=True)
+class RefusedDays:
+    """A vehicle folder, or one of its days, that cannot be processed, and why (``day`` None: all of it)."""
+
+    vehicle_id: str
+    day: date | None
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.vehicle_id}{'' if self.day is None else ' ' + self.day.isoformat()}: {self.reason}"
+
+
+class LandingDays(dict[str, list[date]]):
+    """vehicle -> local days with data (a plain dict), and ``refused``: what was left out and why."""
+
+    def __init__(self, days: Mapping[str, list[date]], refused: list[RefusedDays]) -> None:
+        super().__init__(days)
+        self.refused = refused
+
+
+def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = None) -> LandingDays:
+    """The local days with data, per vehicle folder of the landing zone (optionally only ``vehicles``).
+
+    One bad input never stops the others: a folder whose name is no vehicle id, whose ``vehicle.toml``
+    is invalid or whose files cannot be indexed, and every day before the first daily partition
+    (``settings.partitions_start_date()``), is left out and named in ``refused`` with its reason; the
+    other vehicles and days are returned as found.
+    """
     landing = LandingLayout(Path(landing_root))
     layout = HomeLayout(Path(home))
     found = landing.vehicle_ids()
+    refused: list[RefusedDays] = []
     if vehicles:
         missing = sorted(set(vehicles) - set(found))
         if missing:
             raise FileNotFoundError(f"no vehicle folder {', '.join(missing)} under {landing.root}")
         found = [v for v in found if v in vehicles]
+    elif landing.root.is_dir():
+        refused += [
+            RefusedDays(p.name, None, f"folder name is not a vehicle id ({VEHICLE_ID_RE.pattern}); not read")
+            for p in sorted(landing.root.iterdir())
+            if p.is_dir() and not p.name.startswith(".") and p.name not in found
+        ]
+    first_day = settings.partitions_start_date()
     days = {}
     for vehicle_id in found:
         vehicle_dir = landing.vehicle_dir(vehicle_id)
-        config = read_vehicle_config(vehicle_dir)
-        days[vehicle_id] = sorted(discover_days(vehicle_dir, config, layout.file_index(vehicle_id)))
-    return days
+        try:
+            config = read_vehicle_config(vehicle_dir)
+            found_days = sorted(discover_days(vehicle_dir, config, layout.file_index(vehicle_id)))
+            index = build_index(vehicle_dir, config, layout.file_index(vehicle_id))  # cached just now
+        except IngestError as exc:
+            refused.append(RefusedDays(vehicle_id, None, str(exc.issue())))
+            continue
+        except OSError as exc:
+            refused.append(RefusedDays(vehicle_id, None, f"cannot index the folder ({exc})"))
+            continue
+        refused += [
+            RefusedDays(vehicle_id, None, f"file {e.name} refused: {e.note or 'not a known format'}")
+            for e in index
+            if e.format is None or (e.start_us is None and e.note is not None)
+        ]
+        early = [d for d in found_days if d < first_day]
+        refused += [
+            RefusedDays(vehicle_id, d, f"before the first daily partition {first_day} (EV_ENERGY_START_DATE)")
+            for d in early
+        ]
+        days[vehicle_id] = [d for d in found_days if d >= first_day]
+    return LandingDays(days, refused)
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ DROP_REASONS = (
     "sentinel",
     "bad_dlc",
     "overlap",
+    "outside_span",
 )
 
 

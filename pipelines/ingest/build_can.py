@@ -21,9 +21,14 @@ from pipelines.ingest.derive import derive
 from pipelines.ingest.discover import FileEntry
 from pipelines.ingest.errors import DayLog, IngestIssue
 from pipelines.ingest.formats import registry
-from pipelines.ingest.frames import FileTally, Frames, clock_jumps_back, id_counts, sort_dedupe
+from pipelines.ingest.frames import BULK_GAP_US, FileTally, Frames, clock_jumps_back, id_counts, sort_dedupe
 from pipelines.ingest.quality import day_profile
 from pipelines.ingest.resample import MEAN, Agg, last, resample
+
+# A frame further than this outside its file's indexed span (the bulk of its timestamps) is a clock
+# jump of days or years or a garbled timestamp: dropped and reported, never the start of a new clock
+# run (the span is sampled at chunk ends, so the margin is the bulk rule's own day, not less).
+SPAN_MARGIN_US = BULK_GAP_US
 
 # Signal names (in the DBC) -> telemetry column, with their resampling rule (docs/contracts.md).
 CAN_SLOW_SIGNALS: dict[str, tuple[str, Agg]] = {
@@ -119,6 +124,24 @@ def _clock_warning(name: str, lines: list[int], n_behind: int) -> IngestIssue:
     )
 
 
+def _outside_warning(name: str, lines: list[int], n: int) -> IngestIssue:
+    shown = ", ".join(str(x) for x in lines[:5])
+    return IngestIssue(
+        name,
+        lines[0],
+        "warning",
+        f"{n} frame(s) far outside the file's own time span (a clock jump or a garbled timestamp) were "
+        f"dropped, at line(s) {shown}",
+    )
+
+
+def _outside(e: FileEntry, ts_us: np.ndarray) -> np.ndarray:
+    """Frames outside the file's indexed (bulk) span by more than ``SPAN_MARGIN_US``."""
+    if e.start_us is None or e.end_us is None:
+        return np.zeros(len(ts_us), bool)
+    return (ts_us < e.start_us - SPAN_MARGIN_US) | (ts_us > e.end_us + SPAN_MARGIN_US)
+
+
 def _overlap_warning(name: str, pname: str, o0: int, o1: int, n: int) -> IngestIssue:
     return IngestIssue(
         name,
@@ -157,6 +180,11 @@ def _read_frames(logs: _BusLogs, log: DayLog) -> Frames:
         fr = fr_all.take(known)
         fr.files = [e.name]
         log.files.append(e.name)
+        far = _outside(e, fr.ts_us)
+        if far.any():
+            log.issues.append(_outside_warning(e.name, [int(x) for x in fr.line[far][:5]], int(far.sum())))
+            log.dropped["outside_span"] += int(far.sum())
+            fr = fr.take(~far)
         behind, jumps = clock_jumps_back(fr.ts_us)
         if len(jumps):
             log.issues.append(_clock_warning(e.name, [int(fr.line[j]) for j in jumps[:5]], int(behind.sum())))
@@ -298,7 +326,7 @@ def _stream_files(logs: _BusLogs, log: DayLog, stream: CanDayStream) -> None:
     spans: list[tuple[int, int, str]] = []
     for e in logs.in_order():
         stream.start_file()
-        st = _FileState(len(spans))
+        st = _FileState(len(spans), e)
         tally = FileTally()
         for fr in logs.fmt.chunks(logs.vehicle_dir / e.name, e.name, logs.wanted, tally):
             _stream_chunk(fr, st, spans, stream)
@@ -311,6 +339,9 @@ def _stream_files(logs: _BusLogs, log: DayLog, stream: CanDayStream) -> None:
                 log.issues.append(_wrong_car(e.name, tally.id_counts, logs.dbc_name))
             continue
         log.files.append(e.name)
+        if st.n_outside:
+            log.issues.append(_outside_warning(e.name, st.outside_lines, st.n_outside))
+            log.dropped["outside_span"] += st.n_outside
         if st.n_behind:
             log.issues.append(_clock_warning(e.name, st.jump_lines, st.n_behind))
             log.dropped["out_of_order"] += st.n_behind
@@ -328,7 +359,10 @@ class _FileState:
     """What the per-file rules carry from chunk to chunk."""
 
     n_spans: int
+    entry: FileEntry
     any_known: bool = False
+    n_outside: int = 0
+    outside_lines: list[int] = field(default_factory=list)
     running: int | None = None  # clock maximum so far
     prev_behind: bool = False
     n_behind: int = 0
@@ -348,6 +382,13 @@ def _stream_chunk(
     if len(fr) == 0:
         return
     st.any_known = True
+    far = _outside(st.entry, fr.ts_us)
+    if far.any():
+        st.outside_lines.extend(int(x) for x in fr.line[far][: max(0, 5 - len(st.outside_lines))])
+        st.n_outside += int(far.sum())
+        fr = fr.take(~far)
+        if len(fr) == 0:
+            return
     run = np.maximum.accumulate(fr.ts_us)
     if st.running is not None:
         run = np.maximum(run, st.running)

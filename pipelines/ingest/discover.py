@@ -19,7 +19,7 @@ from pipelines.ingest.formats import registry
 from pipelines.layout import upload_files
 from pipelines.storage import atomic_write_text
 
-INDEX_VERSION = 1
+INDEX_VERSION = 2  # 2: spans are the bulk of the timestamps (frames.bulk_span)
 
 
 @dataclass

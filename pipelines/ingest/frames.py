@@ -6,7 +6,7 @@ the two ways a format that reads a whole file at once serves the index and the s
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -144,6 +144,29 @@ def whole_file_chunk(read: BusRead, wanted: np.ndarray, tally: FileTally) -> Ite
     yield fr_all.take(np.isin(fr_all.can_id, wanted))
 
 
+BULK_GAP_US = 86_400 * 1_000_000  # timestamps more than a day apart belong to different clocks' runs
+BULK_MIN_SHARE = 0.1
+
+
+def bulk_span(ts_us: Iterable[int] | np.ndarray) -> tuple[int | None, int | None]:
+    """The span of the bulk of a file's timestamps, robust to outliers (a clock jump of days or years, one
+    early timestamp on a garbled line).
+
+    The sorted timestamps are cut where two neighbours are more than a day apart; runs holding at least
+    10 % of them (and always the largest) make the span. A single outlier never stretches a file over
+    days it has no data for; the day build keeps only rows inside the day, so such rows are dropped.
+    """
+    t = np.sort(np.asarray(list(ts_us) if not isinstance(ts_us, np.ndarray) else ts_us, dtype=np.int64))
+    if not len(t):
+        return None, None
+    cuts = np.flatnonzero(np.diff(t) > BULK_GAP_US) + 1
+    runs = np.split(t, cuts)
+    sizes = np.array([len(r) for r in runs])
+    keep = (sizes >= BULK_MIN_SHARE * len(t)) | (sizes == sizes.max())
+    kept = [r for r, k in zip(runs, keep, strict=True) if k]
+    return int(kept[0][0]), int(kept[-1][-1])
+
+
 def whole_file_span(name: str, read: BusRead) -> tuple[int | None, int | None]:
     """UTC span (µs) of a bus log read whole.
 
@@ -154,4 +177,4 @@ def whole_file_span(name: str, read: BusRead) -> tuple[int | None, int | None]:
     errors = [i.message for i in issues if i.severity == "error"]
     if not len(fr) and errors:
         raise IngestError(name, "; ".join(errors))
-    return (int(fr.ts_us.min()), int(fr.ts_us.max())) if len(fr) else (None, None)
+    return bulk_span(fr.ts_us) if len(fr) else (None, None)

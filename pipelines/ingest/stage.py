@@ -13,7 +13,13 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
-from pipelines.ingest import build_index, build_telemetry_day, read_vehicle_config, write_partition
+from pipelines.ingest import (
+    IngestError,
+    build_index,
+    build_telemetry_day,
+    read_vehicle_config,
+    write_partition,
+)
 from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
@@ -33,11 +39,20 @@ class TelemetryStageResult:
     quarantined: dict[str, str] = field(default_factory=dict)  # "vehicle|date" -> reason
     failures: dict[str, list[ExpectationFailure]] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    refused: dict[str, str] = field(default_factory=dict)  # vehicle -> why none of its days was built
+    suite_errors: list[str] = field(default_factory=list)  # table-level failures and raised expectations
+    flagged: dict[str, float] = field(default_factory=dict)  # "vehicle|date" -> share of seconds flagged
 
     @property
-    def any_passed(self) -> bool:
-        """False only when there was data and none of it passed: the blocking check's verdict."""
-        return bool(self.passed) or self.with_data == 0
+    def contract_held(self) -> bool:
+        """The blocking check's verdict: the suite could judge every batch.
+
+        A quarantined day is data, not a failure: a run whose only day was quarantined still holds.
+        The check fails only when the suite itself could not judge the data (an expectation raised, or
+        a table-level expectation such as a contract column failed: a code fault that would quarantine
+        every day for one reason), which must stop the trips from being built on it.
+        """
+        return not self.suite_errors
 
     def failures_markdown(self, max_details: int = 50) -> str:
         """The quarantined partitions with their reasons, then the failed expectations of each."""
@@ -81,8 +96,14 @@ def ingest_vehicle_days(
     logged: set[str] = set()
     for vehicle_id, days in days_by_vehicle.items():
         vehicle_dir = landing_dir / vehicle_id
-        config = read_vehicle_config(vehicle_dir)
-        entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+        try:
+            config = read_vehicle_config(vehicle_dir)
+            entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+        except (IngestError, OSError) as exc:  # one vehicle that cannot be read never stops the others
+            reason = str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
+            result.refused[vehicle_id] = reason
+            log.error(f"{vehicle_id}: refused: {reason}")
+            continue
         for batch in _batches(days, batch_days):
             tables, reports, errors = {}, {}, {}
             for day in batch:
@@ -118,6 +139,14 @@ def ingest_vehicle_days(
             result.with_data += sum(t.num_rows > 0 for t in tables.values())
             result.rows += sum(t.num_rows for t in tables.values())
             result.passed += verdict.passed
+            result.suite_errors += [f.describe() for f in verdict.outcome.failures]
+            result.flagged.update(
+                {
+                    f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
+                    for (v, d), t in tables.items()
+                    if t.num_rows
+                }
+            )
             result.failures.update(verdict.outcome.partition_failures)
             for e in entries_q:
                 key = f"{e.vehicle_id}|{e.date}"

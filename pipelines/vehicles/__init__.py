@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from pipelines.ingest.config import VehicleConfig, read_vehicle_config
+from pipelines.ingest.errors import IngestError
 from pipelines.layout import LandingLayout
 from pipelines.vehicles.profiles import (
     PAPER_MASS_KG,
@@ -44,10 +45,17 @@ __all__ = [
 
 
 def vehicle_configs(landing_root: Path, vehicle_ids: Iterable[str] | None = None) -> dict[str, VehicleConfig]:
-    """``vehicle.toml`` of each vehicle (every vehicle folder when ``vehicle_ids`` is None)."""
+    """``vehicle.toml`` of each vehicle (every readable vehicle folder when ``vehicle_ids`` is None)."""
     landing = LandingLayout(Path(landing_root))
-    ids = landing.vehicle_ids() if vehicle_ids is None else sorted(vehicle_ids)
-    return {v: read_vehicle_config(landing.vehicle_dir(v)) for v in ids}
+    if vehicle_ids is not None:
+        return {v: read_vehicle_config(landing.vehicle_dir(v)) for v in sorted(vehicle_ids)}
+    out = {}
+    for v in landing.vehicle_ids():
+        try:
+            out[v] = read_vehicle_config(landing.vehicle_dir(v))
+        except IngestError:  # refused at ingest (pipelines.landing.days_with_data): it has no data here
+            continue
+    return out
 
 
 def timezones(landing_root: Path, vehicle_ids: Iterable[str]) -> dict[str, str]:

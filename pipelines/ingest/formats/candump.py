@@ -21,7 +21,7 @@ import numpy as np
 from pipelines.ingest.errors import IngestIssue
 from pipelines.ingest.formats import candump_swar as swar
 from pipelines.ingest.formats.textio import iter_text_chunks
-from pipelines.ingest.frames import BusRead, FileTally, Frames
+from pipelines.ingest.frames import BusRead, FileTally, Frames, bulk_span
 
 LINE_RE = re.compile(rb"^\s*\((\d+)\.(\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#(R?)([0-9A-Fa-f]*)\s*$")
 FD_RE = re.compile(rb"^\s*\((\d+)\.(\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})##")
@@ -317,21 +317,18 @@ def chunks(path: Path, name: str, wanted: np.ndarray, tally: FileTally) -> Itera
 
 
 def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
-    """Min and max timestamp (µs) of the first and last frames of each text chunk (inflate only:
-    a day's log is not parsed to be dated)."""
-    lo: int | None = None
-    hi: int | None = None
+    """Span (µs) of the bulk of the first and last frames' timestamps of each text chunk (inflate only:
+    a day's log is not parsed to be dated; ``frames.bulk_span`` leaves outliers out)."""
+    seen: list[int] = []
     for chunk, _ in iter_text_chunks(path):
         lines = chunk.split(b"\n", 64)[:64] + chunk[-8192:].split(b"\n")[-64:]
         for ln in lines:
             m = LINE_RE.match(ln)
             if m:
                 ts = int(m.group(1)) * 1_000_000 + int(m.group(2)[:6].ljust(6, b"0"))
-                if ts < MIN_TS_US:
-                    continue
-                lo = ts if lo is None else min(lo, ts)
-                hi = ts if hi is None else max(hi, ts)
-    return lo, hi
+                if ts >= MIN_TS_US:
+                    seen.append(ts)
+    return bulk_span(seen)  # an early timestamp or a clock jump is no day of the file
 
 
 def sniff_candump(head: bytes) -> str | None:

@@ -17,6 +17,7 @@ import polars as pl
 
 from pipelines.ingest.errors import IngestIssue
 from pipelines.ingest.formats.textio import read_bytes
+from pipelines.ingest.frames import bulk_span
 
 _HEAD = (
     "Date/Time,Lat,Long,Elv,Speed,Gids,SOC,AHr,Pack Volts,Pack Amps,Max CP mV,Min CP mV,Avg CP mV,CP mV Diff,"
@@ -200,9 +201,10 @@ def read(
 
 
 def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
-    """UTC span (µs) of the file's rows (read whole: a log is a few thousand rows)."""
+    """UTC span (µs) of the bulk of the file's rows (read whole: a log is a few thousand rows; a phone
+    clock gone wild on a few rows is left out, ``frames.bulk_span``)."""
     df, _, _ = read_leafspy(path, path.relative_to(vehicle_dir).as_posix(), tz)
-    return (int(df["ts_us"].min()), int(df["ts_us"].max())) if df.height else (None, None)  # type: ignore[arg-type]
+    return bulk_span(df["ts_us"].to_numpy()) if df.height else (None, None)
 
 
 def recognise(path: Path, head: bytes, first_line: str) -> bool:

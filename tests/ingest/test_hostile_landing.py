@@ -1,0 +1,139 @@
+"""One good vehicle and a dozen hostile ones: the good one's data arrives once, each bad case is named,
+the raw files are unchanged, and no day outside the real data's days is made."""
+
+from __future__ import annotations
+
+import gzip
+import hashlib
+import shutil
+from datetime import UTC, date, datetime
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipelines.ingest.stage import ingest_vehicle_days
+from pipelines.landing import days_with_data
+from pipelines.simulate import simulate
+from pipelines.simulate.faults import FaultConfig
+
+from .leafgen import candump_lines, make_drive, write_text
+
+START, END = date(2013, 3, 4), date(2013, 3, 5)
+T_DAY = datetime(2013, 3, 6, 9, 0, tzinfo=UTC).timestamp()  # the hostile logs' one real day
+
+
+class _Log:
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def error(self, text: str) -> None:
+        self.lines.append(text)
+
+    warning = info = error
+
+
+def _candump(folder: Path, name: str, extra: list[str] | None = None, at: int | None = None) -> None:
+    lines = candump_lines(make_drive(T_DAY, n=120))
+    if extra:
+        pos = len(lines) // 2 if at is None else at
+        lines[pos:pos] = extra
+    write_text(folder / name, lines, gz=name.endswith(".gz"))
+
+
+def _hash_tree(root: Path) -> dict[str, str]:
+    return {
+        p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def landing(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    root = tmp_path_factory.mktemp("hostile")
+    land = root / "landing"
+    simulate(land, root / "truth", start=START, end=END, seed=3, faults=FaultConfig.none(), progress=False)
+    good = next(p for p in land.iterdir())
+    good_log = sorted(good.glob("*.log.gz"))[0]
+    rng = np.random.default_rng(0)
+
+    def folder(name: str, toml: str | None = 'format = "candump"\nmodel = "nissan_leaf_2012"\n') -> Path:
+        (land / name).mkdir()
+        if toml is not None:
+            (land / name / "vehicle.toml").write_text(toml)
+        return land / name
+
+    raw = good_log.read_bytes()
+    (folder("trunc_gzip") / "day.log.gz").write_bytes(raw[: len(raw) // 2])
+    (folder("random_bytes", None) / "blob.log").write_bytes(rng.bytes(200_000))
+    (folder("nul_bytes", None) / "zeros.log").write_bytes(b"\0" * 100_000)
+    (folder("empty_file", None) / "empty.log").write_bytes(b"")
+    t_early = T_DAY - 3 * 86_400
+    _candump(folder("early_2mb"), "day.log", [f"({t_early:.6f}) can0 1DB#" + "AB" * 1_000_000])
+    _candump(
+        folder("clock_jump"),
+        "day.log",
+        [f"({datetime(2022, 5, 1, tzinfo=UTC).timestamp():.6f}) can0 1DB#0000000000000000"],
+    )
+    other = [
+        f"({T_DAY + i * 0.01:.6f}) can0 {0x3A0 + i % 7:03X}#{rng.bytes(8).hex().upper()}" for i in range(5000)
+    ]
+    write_text(folder("other_bus") / "bus.log", other)
+    folder("bad_toml", "format = [unclosed\n")
+    shutil.copy(good_log, folder("bad name!") / good_log.name)
+    shutil.copy(good_log, folder("ünïcode") / good_log.name)
+    # data from before the first daily partition (2010-12-01): refused per day, not for the landing
+    old = datetime(2009, 6, 1, 9, 0, tzinfo=UTC).timestamp()
+    write_text(folder("too_early") / "old.log", candump_lines(make_drive(old, n=60)))
+    _candump(land / "too_early", "new.log")
+    with gzip.open(land / "gz_text_plain.log.gz", "wb") as f:  # a stray file at the root: no vehicle
+        f.write(b"not a vehicle")
+    return land, good.name
+
+
+def test_hostile_landing(landing: tuple[Path, str], tmp_path: Path) -> None:
+    landing, good = landing
+    before = _hash_tree(landing)
+    home = tmp_path / "home"
+    found = days_with_data(landing, home)
+    refused = {r.vehicle_id: r for r in found.refused}
+    # each bad folder name or config is named, with its reason, and did not stop the others
+    assert {"bad name!", "ünïcode", "bad_toml"} <= set(refused)
+    assert "vehicle id" in refused["bad name!"].reason and "TOML" in refused["bad_toml"].reason
+    assert (
+        refused["too_early"].day == date(2009, 6, 1)
+        and "first daily partition" in refused["too_early"].reason
+    )
+    # no day outside the real data's days: an early timestamp on a 2 MB line, a clock jump of years
+    real = date(2013, 3, 6)
+    assert found["early_2mb"] == [real] and found["clock_jump"] == [real] and found["too_early"] == [real]
+    assert found[good] == [START, END]
+    for v in ("trunc_gzip", "random_bytes", "nul_bytes", "empty_file", "other_bus"):
+        assert all(d.year == 2013 for d in found.get(v, [])), v
+
+    log = _Log()
+    result = ingest_vehicle_days(landing, home, dict(found), run_id="t", log=log)
+    named = " ".join([*log.lines, *result.quarantined, *result.warnings, *map(str, found.refused)])
+    for v in (
+        "trunc_gzip",
+        "random_bytes",
+        "nul_bytes",
+        "empty_file",
+        "other_bus",
+        "early_2mb",
+        "clock_jump",
+    ):
+        assert v in named, v
+    jump = next(w for w in result.warnings if w.startswith("clock_jump"))
+    assert "far outside the file's own time span" in jump and "day.log:" in jump  # file and line
+    assert "clock jumps back" not in " ".join(result.warnings)  # the real frames after it are kept
+    # the good vehicle's data present once, every day passing
+    parts = sorted((home / "lake" / "telemetry_1hz" / f"vehicle={good}").rglob("*.parquet"))
+    tel = pl.concat([pl.read_parquet(p) for p in parts])
+    assert len(parts) == 2 and tel["ts"].is_unique().all()
+    assert not [k for k in result.quarantined if k.startswith(good + "|")]
+    assert result.contract_held
+    # raw files unchanged
+    assert _hash_tree(landing) == before
