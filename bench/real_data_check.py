@@ -16,6 +16,7 @@ import argparse
 import importlib.util
 import json
 import logging
+import sys
 import tempfile
 from pathlib import Path
 
@@ -99,6 +100,7 @@ def leafspy(days: int, work: Path) -> dict:
     spec = importlib.util.spec_from_file_location("leafgen", ROOT / "tests" / "ingest" / "leafgen.py")
     assert spec is not None and spec.loader is not None
     leafgen = importlib.util.module_from_spec(spec)
+    sys.modules["leafgen"] = leafgen  # its dataclasses look their module up
     spec.loader.exec_module(leafgen)
     leafspy_corpus = leafgen.leafspy_corpus
 

@@ -155,3 +155,91 @@ def frames_of(lines: list[str]) -> list[tuple[float, int, bytes]]:
         cid, data = frame.split("#")
         out.append((float(ts[1:-1]), int(cid, 16), bytes.fromhex(data)))
     return out
+
+
+# ------------------------------------------------------------------------------------ Leaf Spy
+def _degmin(x: float) -> str:
+    deg = int(abs(x))
+    s = f"{deg} {(abs(x) - deg) * 60:.5f}"
+    return "-" + s if x < 0 else s
+
+
+def leafspy_corpus(vehicle_dir: Path, days: int = 30, seed: int = 0, tz: str = "Europe/Brussels") -> dict:
+    """A realistic owner's Leaf Spy Pro corpus (a 2013 Leaf, 24 kWh, SOH 85 %), one file per day, with the
+    traits real logs have: rows every 5 s with 5-20 s gaps, a reversing start (signed −3.6 km/h), a 95 °C
+    ambient sentinel row on some days, a field-count change mid-file (155-field header, 158-field rows
+    after an app update), and both date orders (European files, some without the epoch column's value).
+
+    Writes ``vehicle.toml`` (format and zone only: the car is recognised from its ``AHr``) and returns
+    the truth: ``data_lines`` (rows written) and ``distance_km`` (trapezoids of |speed| over each
+    drive's real steps), ``days`` (local dates).
+    """
+    from zoneinfo import ZoneInfo
+
+    from pipelines.ingest.formats.leafspy import EXTRA, HEADER_155
+
+    zone = ZoneInfo(tz)
+    rng = np.random.default_rng(seed)
+    vehicle_dir.mkdir(parents=True, exist_ok=True)
+    (vehicle_dir / "vehicle.toml").write_text(f'format = "leafspy"\ntimezone = "{tz}"\n')
+    names = HEADER_155 + EXTRA[:3]
+    data_lines = 0
+    distance_km = 0.0
+    dates = []
+    day0 = datetime(2013, 4, 1, tzinfo=zone)
+    for k in range(days):
+        day = day0.date().fromordinal(day0.date().toordinal() + k)
+        dates.append(day)
+        european = k % 2 == 1
+        no_epoch = european and day.day > 12 and k % 4 == 3  # the date itself must then tell its order
+        widen_at = rng.integers(20, 200) if k % 3 == 0 else None  # rows grow to 158 fields part-way
+        sentinel = k % 5 == 2
+        lines = [",".join(HEADER_155)]
+        row_no = 0
+        for start_h in sorted(rng.choice([7, 8, 12, 17, 18], size=int(rng.integers(1, 4)), replace=False)):
+            t = datetime(
+                day.year, day.month, day.day, int(start_h), int(rng.integers(0, 50)), tzinfo=zone
+            ).timestamp()
+            n = int(rng.integers(150, 400))
+            prev: tuple[float, float] | None = None
+            for i in range(n):
+                envelope = min(1.0, i / 12, (n - 1 - i) / 12)
+                speed = max(0.0, (45 + 30 * math.sin(i / 25)) * envelope + rng.normal(0, 0.5))
+                if 1 <= i <= 4:
+                    speed = -3.6  # backing out of the drive
+                amps = 12 + 0.6 * abs(speed) + rng.normal(0, 1)
+                ambient_f = 203.0 if sentinel and i == n // 2 else 59.0 + rng.normal(0, 1)
+                local = datetime.fromtimestamp(t, zone)
+                v = {c: "0" for c in names}
+                v.update(
+                    {
+                        "Date/Time": local.strftime("%d/%m/%Y %H:%M:%S" if european else "%m/%d/%Y %H:%M:%S"),
+                        "Lat": _degmin(50.85 + row_no * 1e-4),  # drives continue from where they parked
+                        "Long": _degmin(4.35),
+                        "Elv": "55",
+                        "Speed": f"{speed:.2f}",
+                        "Gids": "180",
+                        "SOC": "652086",
+                        "AHr": "561000",  # 56.1 Ah at SOH 85 %: a 66 Ah (24 kWh) pack when new
+                        "SOH": "85.00",
+                        "Pack Volts": "371.5",
+                        "Pack Amps": f"{amps:.2f}",
+                        "VIN": "SJNFAAZE0U6012345",
+                        "Ambient": f"{ambient_f:.1f}",
+                        "epoch time": "" if no_epoch else f"{t:.0f}",
+                        "Est Pwr Htr(250w)": "0",
+                        "Plug State": "0",
+                        "Pack T4 F": "none",
+                    }
+                )
+                width = 158 if widen_at is not None and row_no >= widen_at else 155
+                lines.append(",".join(v[c] for c in names[:width]))
+                row_no += 1
+                if prev is not None:
+                    distance_km += (abs(prev[1]) + abs(speed)) / 2 * (t - prev[0]) / 3600
+                prev = (t, speed)
+                t += 5 if rng.random() > 0.05 else float(rng.integers(6, 21))  # 5-20 s gaps
+        data_lines += row_no
+        name = f"Log_U6012345_{day:%y%m%d}_{k:04X}.csv"
+        (vehicle_dir / name).write_text("\n".join(lines) + "\n")
+    return {"data_lines": data_lines, "distance_km": distance_km, "days": dates}

@@ -124,3 +124,34 @@ def test_all_layouts_headerless_switch_and_corrupt_line(tmp_path: Path) -> None:
     path = write_partition(tmp_path / "lake", "leafspy01", date(2014, 7, 1), r.table, r.report)
     assert b"U6012345" not in path.read_bytes() and VIN.encode() not in path.read_bytes()
     assert "U6012345" not in str(pq.read_schema(path).metadata)
+
+
+def test_a_realistic_owner_corpus_keeps_its_rows_and_days(tmp_path: Path) -> None:
+    """leafgen's owner corpus: reversing, a 95 degC sentinel, 155 -> 158 fields mid-file, both date orders
+    (European files without the epoch), 5-20 s gaps: every line read, no day lost, >= 98 % of the distance."""
+    from pipelines.ingest.stage import ingest_vehicle_days
+
+    from .leafgen import leafspy_corpus
+
+    landing = tmp_path / "landing"
+    truth = leafspy_corpus(landing / "leaf2013", days=8)
+    cfg = read_vehicle_config(landing / "leaf2013")
+    days = discover_days(landing / "leaf2013", cfg)
+    assert days == truth["days"]  # European dates are not read as other days
+    log = type("L", (), {"error": print, "warning": print, "info": print})()
+    result = ingest_vehicle_days(landing, tmp_path / "home", {"leaf2013": days}, None, log)
+    assert result.quarantined == {} and result.contract_held
+    assert not [w for w in result.warnings if "skipped" in w]
+    assert any("158 fields under a header of 155" in w for w in result.warnings)
+    tel = pl.concat(
+        [
+            pl.read_parquet(p)
+            for p in sorted((tmp_path / "home" / "lake" / "telemetry_1hz").rglob("*.parquet"))
+        ]
+    )
+    assert tel.height == truth["data_lines"]
+    assert (tel["speed_kmh"] < 0).sum() > 0  # reversing kept, signed
+    assert tel["ambient_c"].null_count() >= 1 and tel["ambient_c"].max() < 60
+    assert tel["step_distance_km"].sum() >= 0.98 * truth["distance_km"]
+    reports = [p.read_text() for p in (tmp_path / "home" / "lake" / "ingest_reports").rglob("report.json")]
+    assert all('"profile": "leaf_aze0_24"' in r for r in reports)

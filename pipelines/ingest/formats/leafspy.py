@@ -63,13 +63,39 @@ def _degmin(s: str | None) -> float | None:
         return None
 
 
+# A row with more fields than its header carries the app's newer columns at the end (a 155-field header
+# with 158-field rows); far more than that is a corrupt line. Fewer fields are read by the columns they
+# have, down to the battery's (Date/Time ... Pack Amps, the first 10).
+MAX_EXTRA_FIELDS = 10
+MIN_FIELDS = 10
+
+
+def _layout_for(header: tuple[str, ...], n: int) -> tuple[str, ...] | None:
+    """The column names of a row of ``n`` fields under ``header``; None for a corrupt line."""
+    if n == len(header):
+        return header
+    if n < len(header):
+        return header[:n] if n >= MIN_FIELDS else None
+    if n - len(header) > MAX_EXTRA_FIELDS:
+        return None
+    known = LAYOUTS.get(n)
+    if known is not None and known[: len(header)] == header:
+        return known
+    return (*header, *(f"extra{k}" for k in range(len(header) + 1, n + 1)))
+
+
 def _split_rows(
     text: str, name: str, issues: list[IngestIssue]
 ) -> list[tuple[int, tuple[str, ...], list[str]]]:
-    """(line number, header in force, fields) per data row; headers switch the layout."""
+    """(line number, column names, fields) per data row; headers switch the layout.
+
+    Rows whose field count differs from the header are read by the columns they have (named in a
+    warning); only lines with far too many or too few fields are skipped, each named by line.
+    """
     header: tuple[str, ...] | None = None
     out = []
     bad: list[int] = []
+    other: dict[int, list[int]] = {}  # field count -> lines read with it
     for no, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
@@ -79,13 +105,15 @@ def _split_rows(
                 fields.pop()
             header = tuple(fields)
             continue
-        layout = header
-        if layout is None:
-            n = len(fields) - (1 if fields[-1] == "" else 0)
-            layout = LAYOUTS.get(n, HEADER_155)
-        if fields and fields[-1] == "" and len(fields) == len(layout) + 1:
+        if fields and fields[-1] == "":
             fields = fields[:-1]  # trailing comma
-        if len(fields) != len(layout):
+        if header is None:
+            layout = _layout_for(LAYOUTS.get(len(fields), HEADER_155), len(fields))
+        else:
+            layout = _layout_for(header, len(fields))
+            if layout is not None and len(fields) != len(header):
+                other.setdefault(len(fields), []).append(no)
+        if layout is None:
             bad.append(no)
             continue
         out.append((no, layout, fields))
@@ -99,7 +127,45 @@ def _split_rows(
                 f"{len(bad)} line(s) with a wrong number of fields were skipped (lines {shown})",
             )
         )
+    for n, lines in sorted(other.items()):
+        issues.append(
+            IngestIssue(
+                name,
+                lines[0],
+                "warning",
+                f"{len(lines)} row(s) of {n} fields under a header of {len(header or ())} were read by the "
+                f"columns they have (from line {lines[0]})",
+            )
+        )
     return out
+
+
+_DATE_ORDERS = ("%m/%d/%Y %H:%M:%S", "%d/%m/%Y %H:%M:%S")  # Leaf Spy's US order first, then European
+
+
+def _date_order(rows: list[tuple[int, tuple[str, ...], list[str]]], tz: ZoneInfo) -> str:
+    """The file's date order: the one its epoch column agrees with, else the one a day > 12 proves, else US."""
+    firsts, seconds = [], []
+    for _, layout, f in rows:
+        get = dict(zip(layout, f, strict=False)).get
+        stamp = str(get("Date/Time") or "").strip()
+        parts = stamp.split(" ")[0].split("/")
+        if len(parts) != 3 or not (parts[0].isdigit() and parts[1].isdigit()):
+            continue
+        epoch = _num(get("epoch time"))
+        if epoch is not None and epoch > 946_684_800 and parts[0] != parts[1]:
+            for fmt in _DATE_ORDERS:
+                try:
+                    t = datetime.strptime(stamp, fmt).replace(tzinfo=tz).timestamp()
+                except ValueError:
+                    continue
+                if abs(t - epoch) < 86_400:
+                    return fmt
+        firsts.append(int(parts[0]))
+        seconds.append(int(parts[1]))
+    if any(x > 12 for x in firsts) and not any(x > 12 for x in seconds):
+        return _DATE_ORDERS[1]
+    return _DATE_ORDERS[0]
 
 
 def _num(v: str | None) -> float | None:
@@ -121,6 +187,7 @@ def read_leafspy(
     except (OSError, EOFError) as exc:
         return pl.DataFrame(), {}, [IngestIssue(name, None, "error", f"cannot read the file ({exc})")]
     rows = _split_rows(text, name, issues)
+    order = _date_order(rows, tz)
     recs = []
     bad_time: list[int] = []
     for no, layout, f in rows:
@@ -132,9 +199,7 @@ def read_leafspy(
         else:
             try:
                 ts = int(
-                    datetime.strptime(str(get("Date/Time")).strip(), "%m/%d/%Y %H:%M:%S")
-                    .replace(tzinfo=tz)
-                    .timestamp()
+                    datetime.strptime(str(get("Date/Time")).strip(), order).replace(tzinfo=tz).timestamp()
                     * 1e6
                 )
             except ValueError:
@@ -146,6 +211,7 @@ def read_leafspy(
         ac = _num(get("A/C Pwr(250w)"))
         plug = _num(get("Plug State"))
         lat, lon = _degmin(get("Lat")), _degmin(get("Long"))
+        ahr, soh = _num(get("AHr")), _num(get("SOH"))
         recs.append(
             {
                 "ts_us": ts,
@@ -162,6 +228,8 @@ def read_leafspy(
                 "lat": lat,
                 "lon": lon,
                 "alt_m": _num(get("Elv")),
+                # the pack's capacity when new (Ah), the evidence of which Leaf this is
+                "pack_ah": None if not ahr else ahr / 1e4 / (soh / 100 if soh and soh > 1.5 else 1.0),
             }
         )
     if bad_time:
@@ -174,7 +242,7 @@ def read_leafspy(
         "ts_us": pl.Int64, "line": pl.Int64, "battery_voltage_v": pl.Float64, "battery_current_a": pl.Float64,
         "speed_can_kmh": pl.Float64, "gids": pl.Float64, "soc_pct": pl.Float64, "ambient_c": pl.Float64,
         "heater_power_w": pl.Float64, "hvac_on": pl.Boolean, "plugged": pl.Boolean, "lat": pl.Float64,
-        "lon": pl.Float64, "alt_m": pl.Float64,
+        "lon": pl.Float64, "alt_m": pl.Float64, "pack_ah": pl.Float64,
     }  # fmt: skip
     df = pl.DataFrame(recs, schema=schema)
     fix = (
@@ -188,9 +256,14 @@ def read_leafspy(
     )
     return (
         df,
-        {"frames_read": len(rows), "corrupt_line": sum(1 for i in issues if "wrong number" in i.message)},
+        {"frames_read": len(rows), "corrupt_line": _skipped_lines(issues)},
         issues,
     )
+
+
+def _skipped_lines(issues: list[IngestIssue]) -> int:
+    """Lines skipped for their field count (the number each such warning states)."""
+    return sum(int(i.message.split(" ", 1)[0]) for i in issues if "wrong number of fields" in i.message)
 
 
 def read(
