@@ -196,10 +196,12 @@ def leafspy_corpus(vehicle_dir: Path, days: int = 30, seed: int = 0, tz: str = "
         sentinel = k % 5 == 2
         lines = [",".join(HEADER_155)]
         row_no = 0
+        parked_until = 0.0
         for start_h in sorted(rng.choice([7, 8, 12, 17, 18], size=int(rng.integers(1, 4)), replace=False)):
             t = datetime(
                 day.year, day.month, day.day, int(start_h), int(rng.integers(0, 50)), tzinfo=zone
             ).timestamp()
+            t = max(t, parked_until)  # drives never overlap: parked at least 20 min between them
             n = int(rng.integers(150, 400))
             prev: tuple[float, float] | None = None
             for i in range(n):
@@ -239,6 +241,7 @@ def leafspy_corpus(vehicle_dir: Path, days: int = 30, seed: int = 0, tz: str = "
                     distance_km += (abs(prev[1]) + abs(speed)) / 2 * (t - prev[0]) / 3600
                 prev = (t, speed)
                 t += 5 if rng.random() > 0.05 else float(rng.integers(6, 21))  # 5-20 s gaps
+            parked_until = t + 1200
         data_lines += row_no
         name = f"Log_U6012345_{day:%y%m%d}_{k:04X}.csv"
         (vehicle_dir / name).write_text("\n".join(lines) + "\n")
