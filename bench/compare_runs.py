@@ -1,6 +1,6 @@
 """Compare the outputs of two runs of the pipeline, table by table, value by value.
 
-    .venv/bin/python bench/compare_runs.py HOME_A HOME_B [--rtol 1e-9] [--table trips ...]
+    .venv/bin/python bench/compare_runs.py HOME_A HOME_B [--rtol 1e-9] [--table trips ...] [--common-columns]
 
 Opens both published warehouses read-only and compares every output table (trips, segments, screening,
 fits, coefficients, predictions, accuracy), leaving out the columns that name a run or a time of writing
@@ -59,19 +59,32 @@ def _close(a: Any, b: Any, rtol: float) -> bool:
 
 def _frame(con: duckdb.DuckDBPyConnection, db: str, table: str, rtol: float) -> pd.DataFrame:
     frame = con.execute(f"SELECT * FROM {db}.{table}").df()
-    frame = frame[[c for c in frame.columns if not _volatile(c, rtol)]]
+    return _resorted(frame[[c for c in frame.columns if not _volatile(c, rtol)]])
+
+
+def _resorted(frame: pd.DataFrame) -> pd.DataFrame:
     keys = [c for c in frame.columns if not pd.api.types.is_float_dtype(frame[c]) and not c.endswith("_json")]
     return frame.sort_values(keys, na_position="first", kind="stable").reset_index(drop=True)
 
 
-def compare(home_a: Path, home_b: Path, tables: tuple[str, ...] = TABLES, rtol: float = 0.0) -> dict:
-    """Per table: (rows in A, rows in B, rows that differ)."""
+def compare(
+    home_a: Path, home_b: Path, tables: tuple[str, ...] = TABLES, rtol: float = 0.0, common: bool = False
+) -> dict:
+    """Per table: (rows in A, rows in B, rows that differ). ``common``: compare the columns both have (a
+    run that added a column against one without it); the others are named on stderr."""
     con = duckdb.connect()
     con.execute("ATTACH $p AS a (READ_ONLY)", {"p": str(HomeLayout(home_a).warehouse)})
     con.execute("ATTACH $p AS b (READ_ONLY)", {"p": str(HomeLayout(home_b).warehouse)})
     out = {}
     for table in tables:
         a, b = _frame(con, "a", table, rtol), _frame(con, "b", table, rtol)
+        if common and list(a.columns) != list(b.columns):
+            only = sorted(set(a.columns) ^ set(b.columns))
+            print(
+                f"{table}: compared without the columns only one run has: {', '.join(only)}", file=sys.stderr
+            )
+            shared = [c for c in a.columns if c in set(b.columns)]
+            a, b = _resorted(a[shared]), _resorted(b[shared])
         if list(a.columns) != list(b.columns):
             raise SystemExit(f"{table}: the two warehouses have different columns")
         if len(a) != len(b):
@@ -91,8 +104,9 @@ def main() -> int:
     ap.add_argument("home_b", type=Path)
     ap.add_argument("--rtol", type=float, default=0.0, help="relative tolerance of floats (default 0: bits)")
     ap.add_argument("--table", action="append", choices=TABLES, help="only these tables (repeatable)")
+    ap.add_argument("--common-columns", action="store_true", help="compare only the columns both runs have")
     args = ap.parse_args()
-    result = compare(args.home_a, args.home_b, tuple(args.table or TABLES), args.rtol)
+    result = compare(args.home_a, args.home_b, tuple(args.table or TABLES), args.rtol, args.common_columns)
     for table, (n_a, n_b, differ) in result.items():
         verdict = "identical" if differ == 0 else f"{differ} rows differ"
         print(f"{table:<13} {n_a:>8} rows | {n_b:>8} rows | {verdict} (rtol {args.rtol:g})")

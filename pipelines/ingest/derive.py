@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from pipelines.ingest.quality import ACCEL_LIMIT_MPS2, apply_bounds, flag_derived
+from pipelines.ingest.quality import ACCEL_LIMIT_MPS2, FLAG, apply_bounds, flag_derived
 from pipelines.vehicles.profiles import VehicleProfile
 
 EARTH_RADIUS_M = 6_371_008.8
@@ -122,6 +122,12 @@ def derive(
 
     p = df["battery_power_kw"].cast(pl.Float64).to_numpy()
     pz = np.nan_to_num(p, nan=0.0)
+    nulled = (flags & (FLAG["voltage"] | FLAG["current"] | FLAG["power"])) != 0
+    known = ~np.isnan(p)
+    if nulled.any() and known.any():
+        # a value nulled as impossible is a second of driving all the same: its energy is the trapezoid of
+        # its neighbours (a missing sample stays 0, as before)
+        pz = np.where(nulled, np.interp(t, t[known], p[known]), pz)
     step_kwh = np.zeros(n)
     step_kwh[1:] = (pz[1:] + pz[:-1]) / 2 * lapse[1:] / 3600
     step_kwh = np.where(integrable, step_kwh, 0.0)

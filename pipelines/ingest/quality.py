@@ -24,7 +24,7 @@ from pipelines.vehicles.profiles import VehicleProfile, resolve
 FLAG_BITS: dict[int, tuple[str, str]] = {
     0: ("voltage", "battery_voltage_v outside the profile's pack range: nulled, and the power with it"),
     1: ("current", "battery_current_a outside the profile's current limits: nulled, and the power"),
-    2: ("power", "battery_power_kw outside the profile's motor/charge limits (x1.5): nulled"),
+    2: ("power", "battery_power_kw outside the profile's motor/charge limits (x2): nulled"),
     3: ("speed", "CAN speed outside -reverse..1.15 x top speed: nulled (signed reversing speeds are valid)"),
     4: ("ambient", "ambient_c outside -40..60 degC (a sensor sentinel, e.g. 95 degC): nulled"),
     5: ("soc", "soc_pct outside 0..100: clipped within 2 points, nulled beyond"),

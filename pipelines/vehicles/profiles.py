@@ -20,9 +20,11 @@ from dataclasses import dataclass
 
 # The paper's 2012 Nissan Leaf as driven (kerb weight plus driver and logger; docs/models.md).
 PAPER_MASS_KG = 1700.0
-# Bounds are the physical limits with this much headroom: a bound flags an impossible value, not a
-# hard acceleration (a pack gives ~10 % above its rating for a second; sensors round).
-HEADROOM = 1.5
+# Bounds are the physical limits with this much headroom: a bound flags an impossible value (a sensor
+# glitch, a sentinel), not a hard acceleration or a rating exceeded for a second. 2x: the simulator's
+# 2012 Leaf peaks at 166 kW / 512 A (bench: its two years), above the 80 kW motor's ~90 kW, and the
+# real TUM i3 at 139 kW / 404 A against its 125 kW motor's ~147 kW; neither is a glitch to null.
+HEADROOM = 2.0
 
 
 @dataclass(frozen=True)
@@ -42,7 +44,7 @@ class VehicleProfile:
 
     @property
     def voltage_bounds(self) -> tuple[float, float]:
-        return (self.pack_v_min * 0.8, self.pack_v_max * 1.06)
+        return (self.pack_v_min * 0.7, self.pack_v_max * 1.06)  # a sag under load reaches ~0.75 x empty
 
     @property
     def power_bounds_kw(self) -> tuple[float, float]:

@@ -6,6 +6,7 @@ from datetime import date
 
 import numpy as np
 import polars as pl
+import pytest
 
 from pipelines.ingest.derive import derive
 from pipelines.ingest.lake import to_table
@@ -80,9 +81,12 @@ def test_eplus_power_is_valid_for_its_profile_and_a_sentinel_row_costs_one_secon
     assert abs(df["step_distance_km"].sum() - float(((v[1:] + v[:-1]) / 2).sum()) / 3600) < 1e-9
     quarantined, shares = _judge(df, "leaf_ze1_62")
     assert quarantined == [] and shares["by_reason"] == {"ambient": round(1 / n, 6)}
-    # the same day under the 2012 Leaf's profile: 60 s of impossible power nulled, the day still usable
+    # 200 kW under the 2012 Leaf's profile: 60 s of impossible power nulled, the day still usable, and
+    # the nulled seconds' energy taken from their neighbours (40 kW), not lost
+    power[100:160] = 200.0
     ze0 = derive(_day(power, speed, ambient), 1.0, True, PROFILES["leaf_ze0_24"])
     assert ze0["battery_power_kw"].null_count() == 60
+    assert ze0["step_energy_kwh"].sum() == pytest.approx(40.0 * (n - 1) / 3600)
     assert _judge(ze0, "leaf_ze0_24")[0] == []
 
 
