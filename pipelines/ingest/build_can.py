@@ -113,25 +113,26 @@ def _wrong_car(name: str, counts: dict[int, int], dbc_name: str) -> IngestIssue:
     )
 
 
+def _lines_warning(name: str, lines: list[int], what: str) -> IngestIssue:
+    """A warning about some lines of a file: ``what`` says what, then the first five line numbers."""
+    return IngestIssue(name, lines[0], "warning", what.format(shown=", ".join(str(x) for x in lines[:5])))
+
+
 def _clock_warning(name: str, lines: list[int], n_behind: int) -> IngestIssue:
-    shown = ", ".join(str(x) for x in lines[:5])
-    return IngestIssue(
+    return _lines_warning(
         name,
-        lines[0],
-        "warning",
-        f"clock jumps back at line(s) {shown}: dropped {n_behind} frames until it "
+        lines,
+        f"clock jumps back at line(s) {{shown}}: dropped {n_behind} frames until it "
         "caught up with the time already logged",
     )
 
 
 def _outside_warning(name: str, lines: list[int], n: int) -> IngestIssue:
-    shown = ", ".join(str(x) for x in lines[:5])
-    return IngestIssue(
+    return _lines_warning(
         name,
-        lines[0],
-        "warning",
+        lines,
         f"{n} frame(s) far outside the file's own time span (a clock jump or a garbled timestamp) were "
-        f"dropped, at line(s) {shown}",
+        "dropped, at line(s) {shown}",
     )
 
 

@@ -60,33 +60,31 @@ class VehicleProfile:
         return (-self.reverse_kmh, self.top_speed_kmh * 1.15)
 
 
-_LEAF_96S = {"pack_v_min": 300.0, "pack_v_max": 395.0}
-_I3_96S = {"pack_v_min": 259.0, "pack_v_max": 398.0}
-PROFILES: dict[str, VehicleProfile] = {
-    p.name: p
-    for p in (
-        VehicleProfile("leaf_ze0_24", "Nissan Leaf 2011-12 (ZE0) 24 kWh, 80 kW", PAPER_MASS_KG, 21.3,
-                       max_discharge_kw=90.0, max_charge_kw=50.0, top_speed_kmh=145.0, **_LEAF_96S),
-        VehicleProfile("leaf_aze0_24", "Nissan Leaf 2013-17 (AZE0) 24 kWh, 80 kW", 1575.0, 21.3,
-                       max_discharge_kw=90.0, max_charge_kw=50.0, top_speed_kmh=145.0, **_LEAF_96S),
-        VehicleProfile("leaf_aze0_30", "Nissan Leaf 2016-17 (AZE0) 30 kWh, 80 kW", 1595.0, 27.0,
-                       max_discharge_kw=90.0, max_charge_kw=50.0, top_speed_kmh=145.0, **_LEAF_96S),
-        VehicleProfile("leaf_ze1_40", "Nissan Leaf 2018+ (ZE1) 40 kWh, 110 kW", 1660.0, 37.0,
-                       max_discharge_kw=125.0, max_charge_kw=50.0, top_speed_kmh=150.0, **_LEAF_96S),
-        VehicleProfile("leaf_ze1_62", "Nissan Leaf e+ 2019+ (ZE1) 62 kWh, 160 kW", 1830.0, 59.0,
-                       max_discharge_kw=178.0, max_charge_kw=100.0, top_speed_kmh=157.0, **_LEAF_96S),
-        VehicleProfile("i3_60ah", "BMW i3 2013-16 60 Ah (22 kWh), 125 kW", 1275.0, 18.8,
-                       max_discharge_kw=147.0, max_charge_kw=50.0, top_speed_kmh=150.0, **_I3_96S),
-        VehicleProfile("i3_94ah", "BMW i3 2016-18 94 Ah (33 kWh), 125 kW", 1325.0, 27.2,
-                       max_discharge_kw=147.0, max_charge_kw=50.0, top_speed_kmh=150.0, **_I3_96S),
-        VehicleProfile("i3_120ah", "BMW i3 2019+ 120 Ah (42 kWh), 125-135 kW", 1425.0, 37.9,
-                       max_discharge_kw=158.0, max_charge_kw=50.0, top_speed_kmh=160.0, **_I3_96S),
-        # Any road car, 800 V platforms and 500 kW motors included: only the impossible is flagged.
-        VehicleProfile("unknown", "an unrecognised car: generous physical bounds", PAPER_MASS_KG, 0.0,
-                       pack_v_min=100.0, pack_v_max=950.0, max_discharge_kw=600.0, max_charge_kw=400.0,
-                       top_speed_kmh=300.0),
-    )
-}  # fmt: skip
+# name | description | mass kg as driven | usable kWh | pack V empty, full | max discharge kW | max charge kW | top km/h
+_TABLE = """
+leaf_ze0_24  | Nissan Leaf 2011-12 (ZE0) 24 kWh, 80 kW      | 1700 | 21.3 | 300 395 |  90 |  50 | 145
+leaf_aze0_24 | Nissan Leaf 2013-17 (AZE0) 24 kWh, 80 kW     | 1575 | 21.3 | 300 395 |  90 |  50 | 145
+leaf_aze0_30 | Nissan Leaf 2016-17 (AZE0) 30 kWh, 80 kW     | 1595 | 27.0 | 300 395 |  90 |  50 | 145
+leaf_ze1_40  | Nissan Leaf 2018+ (ZE1) 40 kWh, 110 kW       | 1660 | 37.0 | 300 395 | 125 |  50 | 150
+leaf_ze1_62  | Nissan Leaf e+ 2019+ (ZE1) 62 kWh, 160 kW    | 1830 | 59.0 | 300 395 | 178 | 100 | 157
+i3_60ah      | BMW i3 2013-16 60 Ah (22 kWh), 125 kW        | 1275 | 18.8 | 259 398 | 147 |  50 | 150
+i3_94ah      | BMW i3 2016-18 94 Ah (33 kWh), 125 kW        | 1325 | 27.2 | 259 398 | 147 |  50 | 150
+i3_120ah     | BMW i3 2019+ 120 Ah (42 kWh), 125-135 kW     | 1425 | 37.9 | 259 398 | 158 |  50 | 160
+unknown      | an unrecognised car: generous physical bounds | 1700 |  0.0 | 100 950 | 600 | 400 | 300
+"""
+# ``unknown``: any road car, 800 V platforms and 500 kW motors included; only the impossible is flagged.
+# Its mass (and the 2012 Leaf's) is the paper's as driven, PAPER_MASS_KG.
+
+
+def _profile(row: str) -> VehicleProfile:
+    name, description, mass, kwh, volts, discharge, charge, top = (c.strip() for c in row.split("|"))
+    v_min, v_max = (float(x) for x in volts.split())
+    return VehicleProfile(name, description, float(mass), float(kwh), v_min, v_max, float(discharge),
+                          float(charge), float(top))  # fmt: skip
+
+
+PROFILES: dict[str, VehicleProfile] = {p.name: p for p in (_profile(r) for r in _TABLE.strip().splitlines())}
+assert PROFILES["leaf_ze0_24"].mass_kg == PAPER_MASS_KG == PROFILES["unknown"].mass_kg
 UNKNOWN = PROFILES["unknown"]
 
 # vehicle.toml ``model`` spellings: the first pattern that matches names the profile.
