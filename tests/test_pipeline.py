@@ -17,6 +17,7 @@ from assets.partitions import VEHICLE, vehicle_day_key
 from assets.resources import build_resources
 from assets.telemetry import EXPECTATIONS_CHECK, telemetry_1hz
 from assets.trips import segments, trips
+from pipelines.quality import telemetry as telemetry_quality
 
 VEHICLE_ID = "leaf01"
 
@@ -84,14 +85,33 @@ def two_days(sim_week: tuple[Path, Path], tmp_path: Path) -> tuple[Path, date, d
     return copy, good, bad
 
 
-def test_check_blocks_a_bad_partition(two_days: tuple[Path, date, date], tmp_path: Path) -> None:
+def test_a_run_whose_only_day_is_quarantined_succeeds(
+    two_days: tuple[Path, date, date], tmp_path: Path
+) -> None:
+    # A quarantine is data, not a failure: the check holds, trips run, the quarantined day gives none.
     landing, _, bad = two_days
     result = _materialize(landing, tmp_path / "home", [str(vehicle_day_key(VEHICLE_ID, bad))])
+    assert result.success
+    [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
+    assert check.passed
+    assert _trip_days(tmp_path / "home") == set()
+
+
+def test_check_blocks_when_the_suite_cannot_judge(
+    two_days: tuple[Path, date, date], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A table-level failure (a contract column missing) would quarantine every day for a code reason:
+    # the blocking check fails and the trips are not built on it.
+    landing, good, _ = two_days
+    whole = telemetry_quality.validation_frame
+    monkeypatch.setattr(
+        telemetry_quality, "validation_frame", lambda *a: whole(*a).drop(columns=["speed_kmh"])
+    )
+    result = _materialize(landing, tmp_path / "home", [str(vehicle_day_key(VEHICLE_ID, good))])
     [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
     assert not check.passed
     planned_trips = [e for e in result.get_step_success_events() if e.step_key in ("trips", "segments")]
     assert planned_trips == [], "a blocking check failure must stop trips and segments"
-    assert _trip_days(tmp_path / "home") == set()
 
 
 def test_check_lets_a_good_partition_through(two_days: tuple[Path, date, date], tmp_path: Path) -> None:
