@@ -22,6 +22,7 @@ from pipelines.ingest.derive import derive
 from pipelines.ingest.discover import FileEntry, build_index, day_bounds_us
 from pipelines.ingest.errors import DayLog, IngestError, IngestIssue
 from pipelines.ingest.formats import registry
+from pipelines.ingest.frames import BULK_GAP_US
 from pipelines.ingest.lake import empty_table, to_table
 from pipelines.ingest.quality import day_profile, flag_shares
 from pipelines.ingest.resample import ANY, MEAN, last, resample
@@ -233,6 +234,23 @@ def _leafspy_day(
         log.issues.extend(issues)
         log.frames_read += counts.get("frames_read", 0)
         log.dropped["corrupt_line"] += counts.get("corrupt_line", 0)
+        if df.height and e.start_us is not None and e.end_us is not None:
+            # a phone clock gone wild on a few rows: outside the file's bulk span, dropped and named
+            far = (pl.col("ts_us") < e.start_us - BULK_GAP_US) | (pl.col("ts_us") > e.end_us + BULK_GAP_US)
+            lines = df.filter(far)["line"].to_list()
+            if lines:
+                shown = ", ".join(str(x) for x in lines[:5])
+                log.issues.append(
+                    IngestIssue(
+                        report_name(e.name),
+                        lines[0],
+                        "warning",
+                        f"{len(lines)} row(s) far outside the file's own time span (a clock jump) were "
+                        f"dropped, at line(s) {shown}",
+                    )
+                )
+                log.dropped["outside_span"] += len(lines)
+                df = df.filter(~far)
         if df.height:
             log.files.append(report_name(e.name))
             parts.append(df)

@@ -155,3 +155,20 @@ def test_a_realistic_owner_corpus_keeps_its_rows_and_days(tmp_path: Path) -> Non
     assert tel["step_distance_km"].sum() >= 0.98 * truth["distance_km"]
     reports = [p.read_text() for p in (tmp_path / "home" / "lake" / "ingest_reports").rglob("report.json")]
     assert all('"profile": "leaf_aze0_24"' in r for r in reports)
+
+
+def test_a_clock_jump_row_is_dropped_and_named_not_a_day(tmp_path: Path) -> None:
+    vd = tmp_path / "leafspy02"
+    vd.mkdir()
+    lines = [",".join(HEADER_155)]
+    for i in range(60):
+        lines.append(",".join(_row(i, T0 + 5 * i, 155)))
+    jump = int(datetime(2022, 5, 1, 12, tzinfo=UTC).timestamp())
+    lines.insert(30, ",".join(_row(99, jump, 155)))  # line 31: the phone's clock in 2022
+    (vd / "Log_U6012345_140701_3A7D.csv").write_text("\n".join(lines) + "\n")
+    cfg = read_vehicle_config(vd)
+    assert discover_days(vd, cfg) == [date(2014, 7, 1)]
+    r = build_telemetry_day(vd, cfg, date(2014, 7, 1))
+    [far] = [i for i in r.issues if "far outside the file's own time span" in i.message]
+    assert far.line == 31 and "<vin>" in far.file and r.report["frames_dropped"]["outside_span"] == 1
+    assert r.table.num_rows == 60
