@@ -87,8 +87,8 @@ def _inputs(model: str, trips: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def test_reproduces_the_predictions_table_exactly(run: dict) -> None:
-    """Every in-sample and year-ahead prediction, from the published fits.parquet and the trips' aggregates."""
+def test_reproduces_the_predictions_table(run: dict) -> None:
+    """Every in-sample and year-ahead prediction, from the published fits.parquet and the trips' aggregates (to 1e-12)."""
     fits, _ = read_fits(coefficients=run["fits_parquet"])
     preds = run["predictions"]
     preds = preds[preds["method"].isin(["in_sample", "year_ahead"])]
@@ -108,7 +108,15 @@ def test_reproduces_the_predictions_table_exactly(run: dict) -> None:
             m = table.merge(ours, on="trip_id", suffixes=("", "_ours"), validate="one_to_one")
             assert len(m) == len(table)
             for c in COMPARE:
-                assert (m[c].to_numpy() == m[f"{c}_ours"].to_numpy()).all(), (fit.model, year, vehicle, c)
+                # To 1e-12, not to the bit: DuckDB sums a micro trip's segments in whatever order its
+                # threads finish, so the same sum can differ in the last bit between two evaluations.
+                ours_c = m[f"{c}_ours"].to_numpy(dtype=float)
+                assert np.allclose(m[c].to_numpy(dtype=float), ours_c, rtol=1e-12, atol=0, equal_nan=True), (
+                    fit.model,
+                    year,
+                    vehicle,
+                    c,
+                )
             checked += len(m)
     assert checked > 500
 
