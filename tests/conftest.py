@@ -1,4 +1,4 @@
-"""Shared fixtures: isolated paths for every test, and small simulated landing zones with known truth."""
+"""Shared fixtures: isolated paths for every test, small simulated landing zones with known truth, real data."""
 
 from __future__ import annotations
 
@@ -8,7 +8,17 @@ from pathlib import Path
 
 import pytest
 
+from pipelines import settings
+
 os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
+
+VENDORED = Path(__file__).resolve().parent / "data"  # tests/data/SOURCE.md: a subset, with attribution
+
+
+def real_data(name: str) -> Path:
+    """``../shared/data/<name>`` (``EV_ENERGY_SHARED``) when present, else the subset vendored in tests/data."""
+    shared = settings.shared_dir() / "data" / name
+    return shared if shared.is_dir() else VENDORED / name
 
 
 @pytest.fixture(autouse=True)
@@ -31,3 +41,15 @@ def sim_week(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
         landing, truth, vehicles=1, start=date(2013, 1, 7), end=date(2013, 1, 13), seed=7, progress=False
     )
     return landing, truth
+
+
+@pytest.fixture(scope="session")
+def tum_dir() -> Path:
+    """The TUM i3 trips: the team's 20 in ../shared when present, else the 5 vendored ones."""
+    return real_data("tum_i3")
+
+
+@pytest.fixture(scope="session")
+def can_samples_dir() -> Path:
+    """The real (non-Leaf) Vector ASC capture."""
+    return real_data("can_samples")

@@ -9,21 +9,17 @@ from pathlib import Path
 
 import pytest
 
-from pipelines import settings
 from pipelines.ingest.stage import ingest_vehicle_days
 from pipelines.quality import quarantine
 
-TUM = settings.shared_dir() / "data" / "tum_i3"
 
-
-@pytest.mark.skipif(not TUM.is_dir(), reason=f"no TUM data at {TUM}")
 def test_stray_file_is_reported_once_and_quarantines_no_day(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, tum_dir: Path
 ) -> None:
     folder = tmp_path / "landing" / "tum01"
     folder.mkdir(parents=True)
     for name in ("TripA01.csv.gz", "TripA03.csv.gz", "overview.csv"):
-        shutil.copy(TUM / name, folder / name)
+        shutil.copy(tum_dir / name, folder / name)
     (folder / "notes.bin").write_bytes(b"\x00\x01not a log")
     (folder / "vehicle.toml").write_text('format = "tum_i3"\ntimezone = "Europe/Berlin"\n')
     days = [date(2019, 6, 25) + timedelta(days=i) for i in range(5)]  # trips on the 25th and the 28th

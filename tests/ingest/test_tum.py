@@ -25,9 +25,9 @@ def test_read_tum_trip_sign_and_shape(tum_dir: Path) -> None:
 
 
 def test_read_tum_trip_b_header_duplicate_column(tum_dir: Path) -> None:
-    df = read_tum_trip(tum_dir / "TripB02.csv.gz")
+    df = read_tum_trip(tum_dir / "TripB03.csv.gz")  # 48 columns, "Temperature Vent right" twice
     assert df.height > 10_000
-    assert df["ambient_c"][0] == 6.5  # not "Ambient Temperature Sensor"
+    assert df["ambient_c"][0] == 3.5  # not "Ambient Temperature Sensor" (3.63)
 
 
 def test_read_tum_trip_plain_csv(tum_dir: Path, tmp_path: Path) -> None:

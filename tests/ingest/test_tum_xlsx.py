@@ -15,19 +15,10 @@ from polars.testing import assert_frame_equal
 from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
 from pipelines.ingest.formats.registry import sniff
 from pipelines.ingest.formats.tum import find_overview, parse_overview_date, read_overview, trip_start
-from pipelines.settings import shared_dir
 
 # A03 and A04 follow each other on 2019-06-28 (hyphen dates); B03 is dated 2019_12_08_09-38-26.
 TRIPS = ["TripA03", "TripA04", "TripB03"]
 DAYS = [date(2019, 6, 28), date(2019, 12, 8)]
-
-
-@pytest.fixture(scope="module")
-def tum_src() -> Path:
-    path = shared_dir() / "data" / "tum_i3"
-    if not (path / "overview.csv").is_file():
-        pytest.skip(f"shared TUM data not found at {path}")
-    return path
 
 
 def _cell(column: str, value: str) -> object:
@@ -58,11 +49,11 @@ def write_overview_xlsx(csv_path: Path, xlsx_path: Path, real_datetime_trip: str
     wb.save(xlsx_path)
 
 
-def _vehicle(root: Path, tum_src: Path, trips: list[str]) -> Path:
+def _vehicle(root: Path, tum_dir: Path, trips: list[str]) -> Path:
     vd = root / "i3"
     vd.mkdir(parents=True)
     for t in trips:
-        shutil.copyfile(tum_src / f"{t}.csv.gz", vd / f"{t}.csv.gz")
+        shutil.copyfile(tum_dir / f"{t}.csv.gz", vd / f"{t}.csv.gz")
     (vd / "vehicle.toml").write_text('timezone = "Europe/Berlin"\n')
     return vd
 
@@ -79,11 +70,11 @@ def _telemetry(vd: Path) -> pl.DataFrame:
 
 
 @pytest.mark.parametrize("real_datetime_trip", [None, "TripA04"])
-def test_xlsx_overview_equals_csv(tmp_path: Path, tum_src: Path, real_datetime_trip: str | None) -> None:
-    ref = _vehicle(tmp_path / "csv", tum_src, TRIPS)
-    shutil.copyfile(tum_src / "overview.csv", ref / "overview.csv")
-    vd = _vehicle(tmp_path / "xlsx", tum_src, TRIPS)
-    write_overview_xlsx(tum_src / "overview.csv", vd / "Overview.xlsx", real_datetime_trip)
+def test_xlsx_overview_equals_csv(tmp_path: Path, tum_dir: Path, real_datetime_trip: str | None) -> None:
+    ref = _vehicle(tmp_path / "csv", tum_dir, TRIPS)
+    shutil.copyfile(tum_dir / "overview.csv", ref / "overview.csv")
+    vd = _vehicle(tmp_path / "xlsx", tum_dir, TRIPS)
+    write_overview_xlsx(tum_dir / "overview.csv", vd / "Overview.xlsx", real_datetime_trip)
 
     assert sniff(vd / "Overview.xlsx") == ("tum_overview", None)
     assert find_overview(vd) == vd / "Overview.xlsx"

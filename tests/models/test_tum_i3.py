@@ -1,13 +1,13 @@
 """The real TUM i3 trips go through ingest and the warehouse and every model fits and reports honestly.
 
-Twenty trips cannot support a sound fit (five trips per parameter): the fits must say so, not fail.
+Twenty trips (../shared) or the five vendored ones (tests/data) cannot support a sound fit (five trips per
+parameter): the fits must say so, not fail. With fewer rows than parameters a fit is ``not_estimable``.
 """
 
 from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -15,15 +15,13 @@ from pipelines.models import MODEL_TERMS, fit_all
 from pipelines.models.tables import render_year
 
 duckdb = pytest.importorskip("duckdb")
-TUM = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "tum_i3"
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not TUM.is_dir(), reason="TUM i3 sample not available")
-def test_tum_trips_fit_and_report(tmp_path):
+def test_tum_trips_fit_and_report(tmp_path, tum_dir):
     vehicle = tmp_path / "landing" / "i3"
     vehicle.mkdir(parents=True)
-    for f in TUM.iterdir():
+    for f in tum_dir.iterdir():
         (vehicle / f.name).symlink_to(f)
     (vehicle / "vehicle.toml").write_text('format = "tum_i3"\ntimezone = "Europe/Berlin"\nmass_kg = 1365.0\n')
     cmd = [sys.executable, "-m", "pipelines.cli", "run", "--landing", str(tmp_path / "landing")]
@@ -31,11 +29,21 @@ def test_tum_trips_fit_and_report(tmp_path):
     con = duckdb.connect(str(tmp_path / "home" / "warehouse.duckdb"), read_only=True)
     trips, segments = con.sql("select * from trips").df(), con.sql("select * from segments").df()
     con.close()
-    assert len(trips) >= 15
+    files = len(list(tum_dir.glob("Trip*.csv.gz")))  # each file is one trip; a few may not qualify
+    assert 0.75 * files <= len(trips) <= files
     out = fit_all(trips, segments, None, run_id="tum", code_version="test", kfolds=0)
     every = out.fits[out.fits["vehicle_id"].isna() & out.fits["year"].isna()].set_index("model")
-    for model in MODEL_TERMS:
-        assert every.loc[model, "status"] == "too_few_trips", every.loc[model, ["status", "why"]]
-        assert 0 < every.loc[model, "adj_r2"] <= 1
+    for model, terms in MODEL_TERMS.items():
+        fit = every.loc[model]
+        if fit["n"] > len(terms):
+            assert fit["status"] == "too_few_trips", fit[["status", "why"]]
+            assert 0 < fit["adj_r2"] <= 1
+        else:  # the vendored five trips: five rows for the macro and hybrid models' 6 and 7 parameters
+            assert (
+                fit["status"] == "not_estimable"
+                and fit["why"] == f"{fit['n']} rows for {len(terms)} parameters"
+            )
+    if files >= 20:
+        assert (every["status"] == "too_few_trips").all()
     text = render_year(out.coefficients, None)
     assert "too_few_trips" in text and "Model 2 hybrid" in text
