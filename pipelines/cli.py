@@ -1,4 +1,4 @@
-"""The ``ev-energy`` command line: simulate a fleet, run the pipeline, predict a trip.
+"""The ``ev-energy`` command line: simulate a fleet, run the pipeline, predict a trip, query the warehouse.
 
 Each command imports the code it runs inside its own function, on purpose: ``ev-energy --help`` and a
 mistyped option answer at once instead of after loading polars, statsmodels and Dagster.
@@ -38,6 +38,14 @@ examples:
   ev-energy predict --home data/home --model micro_2min --trace trip.parquet --level 90 --level 95
 trace columns: time (ISO or seconds), speed_kmh, altitude_m (raw) or alt_smooth_m; optional ambient_c, hvac_on
 """
+
+EXAMPLES_SQL = """\
+examples:
+  ev-energy sql --home data/home "SELECT model, year, adj_r2 FROM fits WHERE vehicle_id IS NULL"
+  ev-energy sql --home data/home --csv "SELECT * FROM trips" > trips.csv
+  ev-energy sql --home data/home "SHOW TABLES"
+"""
+SQL_MAX_ROWS = 100  # the table view; --csv prints every row
 
 
 def _date(text: str) -> date:
@@ -94,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--start", type=_date, help="first day to (re)build (default: first day with data)")
     run.add_argument("--end", type=_date, help="last day to (re)build (default: last day with data)")
     _add_predict_parser(sub)
+    _add_sql_parser(sub)
     return parser
 
 
@@ -144,6 +153,20 @@ def _add_predict_parser(sub: argparse._SubParsersAction) -> None:
     pred.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
+def _add_sql_parser(sub: argparse._SubParsersAction) -> None:
+    q = sub.add_parser(
+        "sql",
+        help="run one SQL query on the published warehouse, read-only",
+        description="Run one SQL query on HOME/warehouse.duckdb, opened read-only (the pipeline's file is "
+        f"never touched), and print the result as a table (first {SQL_MAX_ROWS} rows) or as CSV.",
+        epilog=EXAMPLES_SQL,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    q.add_argument("query", help='the query, e.g. "SELECT * FROM fits"')
+    q.add_argument("--home", type=Path, help="HOME of a run (default: EV_ENERGY_HOME, else data/home)")
+    q.add_argument("--csv", action="store_true", help="print every row as CSV instead of a table")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     # Dagster flags its beta APIs on every import; they are pinned and tested here, so say it once, in docs.
@@ -155,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command == "predict":
             return _predict(args)
+        if args.command == "sql":
+            return _sql(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
@@ -248,6 +273,56 @@ def _predict(args: argparse.Namespace) -> int:
     else:
         print(result.to_text())  # warnings are its last lines
     return 0
+
+
+def _sql(args: argparse.Namespace) -> int:
+    import csv
+
+    import duckdb  # late: see the module docstring
+
+    from pipelines import settings
+    from pipelines.layout import HomeLayout
+
+    warehouse = HomeLayout(args.home if args.home is not None else settings.home_dir()).warehouse
+    if not warehouse.is_file():
+        raise ValueError(f"no warehouse at {warehouse} (run `ev-energy run` first, or give --home)")
+    try:
+        with duckdb.connect(str(warehouse), read_only=True) as con:
+            cursor = con.execute(args.query)
+            columns = [d[0] for d in cursor.description or []]
+            rows = cursor.fetchall() if columns else []
+    except duckdb.Error as exc:  # bad SQL, a missing table, a write: DuckDB's first line names it
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(first) from None
+    if not columns:
+        return 0
+    if args.csv:
+        out = csv.writer(sys.stdout, lineterminator="\n")
+        out.writerow(columns)
+        out.writerows(rows)
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(
+        *columns,
+        caption=f"{len(rows)} row(s)"
+        if len(rows) <= SQL_MAX_ROWS
+        else (f"first {SQL_MAX_ROWS} of {len(rows)} rows (--csv prints all)"),
+    )
+    for row in rows[:SQL_MAX_ROWS]:
+        table.add_row(*(_cell(v) for v in row))
+    Console().print(table)
+    return 0
+
+
+def _cell(value: object) -> str:
+    """A value for the table view: NULL spelled out, floats to 6 significant digits."""
+    if value is None:
+        return "NULL"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
 
 
 if __name__ == "__main__":

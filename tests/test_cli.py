@@ -1,4 +1,4 @@
-"""The command line answers bad input with a message naming what was wrong, and exit status 2."""
+"""The command line answers bad input with a message naming what was wrong (exit status 2); `sql` reads only."""
 
 from __future__ import annotations
 
@@ -49,3 +49,64 @@ def test_simulate_refuses_an_end_before_the_start(tmp_path: Path, capsys: pytest
     args = ["simulate", "--out", str(tmp_path / "l"), "--truth", str(tmp_path / "t"), "--start", "2014-01-02"]
     assert main([*args, "--end", "2014-01-01", "--no-progress"]) == 2
     assert "before --start" in capsys.readouterr().err
+
+
+@pytest.fixture
+def warehouse_home(tmp_path: Path) -> Path:
+    """A HOME with a tiny published warehouse: two trips."""
+    import duckdb
+
+    home = tmp_path / "home"
+    home.mkdir()
+    with duckdb.connect(str(home / "warehouse.duckdb")) as con:
+        con.execute("CREATE TABLE trips (trip_id VARCHAR, distance_km DOUBLE, energy_kwh DOUBLE)")
+        con.execute("INSERT INTO trips VALUES ('a', 12.345678912, 2.5), ('b', 3.0, NULL)")
+    return home
+
+
+def test_sql_prints_a_table(warehouse_home: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sql", "--home", str(warehouse_home), "SELECT * FROM trips ORDER BY trip_id"]) == 0
+    out = capsys.readouterr().out
+    assert "trip_id" in out and "12.3457" in out and "NULL" in out and "2 row(s)" in out
+
+
+def test_sql_csv_prints_every_value(warehouse_home: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    query = "SELECT trip_id, distance_km, energy_kwh FROM trips ORDER BY trip_id"
+    assert main(["sql", "--home", str(warehouse_home), "--csv", query]) == 0
+    assert capsys.readouterr().out == "trip_id,distance_km,energy_kwh\na,12.345678912,2.5\nb,3.0,\n"
+
+
+def test_sql_home_from_the_environment(
+    warehouse_home: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("EV_ENERGY_HOME", str(warehouse_home))
+    assert main(["sql", "--csv", "SELECT count(*) AS n FROM trips"]) == 0
+    assert capsys.readouterr().out == "n\n2\n"
+
+
+@pytest.mark.parametrize(
+    ("query", "says"),
+    [
+        ("SELEC 1", "syntax error"),
+        ("SELECT * FROM nope", "nope"),
+        ("CREATE TABLE x (a INT)", "read-only"),
+        ("DELETE FROM trips", "read-only"),
+    ],
+)
+def test_sql_names_the_problem_in_one_line(
+    warehouse_home: Path, capsys: pytest.CaptureFixture[str], query: str, says: str
+) -> None:
+    before = (warehouse_home / "warehouse.duckdb").read_bytes()
+    assert main(["sql", "--home", str(warehouse_home), query]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ev-energy sql: ") and says in err and err.count("\n") == 1, err
+    assert (warehouse_home / "warehouse.duckdb").read_bytes() == before
+
+
+def test_sql_names_a_missing_warehouse(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sql", "--home", str(tmp_path), "SELECT 1"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err
+        == f"ev-energy sql: no warehouse at {tmp_path / 'warehouse.duckdb'} (run `ev-energy run` first, or give --home)\n"
+    )
