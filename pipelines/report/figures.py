@@ -34,6 +34,16 @@ def _fleet_in_sample(predictions: pd.DataFrame, model: str, year=None) -> pd.Dat
     return p[~p["excluded"].astype(bool)]
 
 
+def fleet_predictions(predictions: pd.DataFrame, model: str, method: str = "in_sample") -> pd.DataFrame:
+    """The fleet fit's predictions of one model and method, screened-out trips left out.
+
+    In-sample: the all-years fit only (each trip once); year-ahead and k-fold: every year's or fold's.
+    """
+    p = predictions[key_mask(predictions, "model", model) & (predictions["method"] == method)]
+    p = p[key_mask(p, "vehicle_id", None) & ~p["excluded"].astype(bool)]
+    return p[p["year"].isna()] if method == "in_sample" else p
+
+
 def interval_width(predictions: pd.DataFrame, models=("macro", "hybrid", "micro_2min")) -> Figure:
     """Half-width of the 99 % prediction interval relative to the prediction, against the prediction (Fig. 5)."""
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -54,10 +64,7 @@ def interval_width(predictions: pd.DataFrame, models=("macro", "hybrid", "micro_
 
 def relative_error_vs_energy(predictions: pd.DataFrame, model: str, method: str = "in_sample") -> Figure:
     """Relative error (measured − predicted)/measured against consumed energy (Figs. 6, 8, 11)."""
-    p = predictions[key_mask(predictions, "model", model) & (predictions["method"] == method)]
-    p = p[key_mask(p, "vehicle_id", None) & ~p["excluded"].astype(bool)]
-    if method == "in_sample":
-        p = p[p["year"].isna()]
+    p = fleet_predictions(predictions, model, method)
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.scatter(p["measured_kwh"], p["rel_error"] * 100, s=6, alpha=0.5)
     for y in (-25, 25):
@@ -74,10 +81,7 @@ def error_histograms(
     """Distribution of relative errors per model (Figs. 7, 10)."""
     fig, axes = plt.subplots(1, len(models), figsize=(4 * len(models), 3.2), sharey=True)
     for ax, model in zip(np.atleast_1d(axes), models, strict=True):
-        p = predictions[key_mask(predictions, "model", model) & (predictions["method"] == method)]
-        p = p[key_mask(p, "vehicle_id", None) & ~p["excluded"].astype(bool)]
-        if method == "in_sample":
-            p = p[p["year"].isna()]
+        p = fleet_predictions(predictions, model, method)
         e = (p["rel_error"] * 100).clip(-100, 100).dropna()
         ax.hist(e, bins=np.linspace(-100, 100, 41), color="tab:blue", alpha=0.8)
         ax.set(title=model, xlabel="relative error (%)")

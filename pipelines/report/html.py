@@ -1,20 +1,23 @@
 """The model report: one self-contained HTML file (figures inlined as base64 PNG) and Dagster metadata.
 
 ``build_report`` returns the HTML text; ``figures_markdown`` returns Markdown snippets with inlined PNGs
-for ``MetadataValue.md`` in the Dagster UI. Both take the published tables only, so the report can be
-rebuilt from the warehouse without refitting.
+and the same captions for ``MetadataValue.md`` in the Dagster UI. Both take the published tables only,
+so the report can be rebuilt from the warehouse without refitting.
 """
 
 from __future__ import annotations
 
 import html
+import json
 from collections.abc import Mapping
 
+import numpy as np
 import pandas as pd
 
 from pipelines.models.physics import physics_checks
-from pipelines.models.tables import COLUMNS, paper_reference_rows, paper_rows
+from pipelines.models.tables import COLUMNS, MODEL_LABELS, paper_reference_rows, paper_rows
 from pipelines.models.terms import with_year
+from pipelines.models.validation import accuracy
 from pipelines.report import figures as F
 from pipelines.vehicles import PAPER_MASS_KG
 
@@ -23,12 +26,122 @@ body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0
 table{border-collapse:collapse;margin:1em 0;font-size:0.9em}
 td,th{border-bottom:1px solid #ddd;padding:3px 8px;text-align:right}
 td:first-child,th:first-child{text-align:left}
+th{background:#f4f4f4}
 tr.model td{font-weight:bold;background:#f4f4f4}
-.pair{display:flex;gap:2em;flex-wrap:wrap}
+.pair{display:flex;gap:2em;flex-wrap:wrap;align-items:flex-start}
+.summary{background:#f6f8fa;border:1px solid #ddd;border-radius:6px;padding:0.6em 1.2em}
+.summary th{background:none;text-align:left;font-weight:normal;color:#555;border:none}
+.summary td{text-align:left;border:none}
 .warn{color:#a40}
 img{max-width:100%}
+figure{margin:1em 0 2em 0}
+figcaption{color:#444;font-size:0.9em;max-width:800px}
 caption{caption-side:top;text-align:left;font-weight:bold;padding:4px 0}
 """
+
+METHOD_LABELS = {"in_sample": "in-sample", "year_ahead": "year-ahead", "kfold": "k-fold"}
+# The accuracy by trip size: bins of the measured trip energy, kWh (upper edges; the last is open).
+SIZE_BINS = (("< 1 kWh", 1.0), ("1-2.5 kWh", 2.5), ("2.5-5 kWh", 5.0), ("> 5 kWh", np.inf))
+
+# Column → header with its unit, and how its numbers are written.
+_HEADERS = {
+    "model": "model",
+    "year": "year",
+    "vehicle_id": "vehicle",
+    "status": "status",
+    "why": "why",
+    "method": "method",
+    "n": "rows",
+    "n_trips": "trips",
+    "n_excluded": "trips excluded",
+    "adj_r2": "adjusted R²",
+    "sigma2": "residual variance (kWh²)",
+    "within_trip_rho": "within-trip ρ",
+    "mape_pct": "MAPE (%)",
+    "median_ape_pct": "median APE (%)",
+    "bias_pct": "bias (%)",
+    "mae_kwh": "MAE (kWh)",
+    "rmse_kwh": "RMSE (kWh)",
+    "coverage_90": "inside 90 % interval (%)",
+    "coverage_95": "inside 95 % interval (%)",
+    "coverage_99": "inside 99 % interval (%)",
+    "check": "check",
+    "value": "value",
+    "detail": "detail",
+    "seconds": "seconds",
+    "energy_kwh": "energy (kWh)",
+    "meaning": "meaning",
+    "quadrant": "quadrant",
+    "trip_energy": "measured trip energy",
+}
+_FORMATS = {
+    "adj_r2": "{:.3f}",
+    "sigma2": "{:.3g}",
+    "within_trip_rho": "{:.2f}",
+    "mape_pct": "{:.1f}",
+    "median_ape_pct": "{:.1f}",
+    "bias_pct": "{:+.1f}",
+    "mae_kwh": "{:.2f}",
+    "rmse_kwh": "{:.2f}",
+    "energy_kwh": "{:.1f}",
+    "value": "{:.3g}",
+}
+_PERCENT_OF_ONE = ("coverage_90", "coverage_95", "coverage_99")
+
+# Figure name → (title, caption in words).
+CAPTIONS = {
+    "interval_width": (
+        "How wide the prediction intervals are",
+        "Half-width of each trip's 99 % prediction interval as a share of its prediction, against the "
+        "predicted energy (fleet, all-years fits; the paper's Fig. 5). The dashed line marks 5 %.",
+    ),
+    "error_histograms_in_sample": (
+        "Relative errors, in-sample",
+        "Distribution of (measured − predicted) / measured per trip for each model, on the trips it was "
+        "fitted on (the paper's Figs. 7 and 10).",
+    ),
+    "error_histograms_year_ahead": (
+        "Relative errors, year-ahead",
+        "The same distribution when each year's fit predicts the next year's trips: the honest test of a "
+        "model used for planning.",
+    ),
+    "term_shares_macro": (
+        "What the auxiliaries and the constant weigh (macro model)",
+        "Share of the predicted energy per trip taken by the auxiliary (time × climate) term and by the "
+        "constant term of the macro model (the paper's Figs. 3-4).",
+    ),
+    "regen_share": (
+        "Energy recovered by regenerative braking",
+        "Regenerated energy as a share of the traction energy per trip (the paper's Fig. 12); the dashed "
+        "line is the mean.",
+    ),
+    "four_quadrants": (
+        "Four-quadrant operation",
+        "Acceleration against battery power at 1 Hz (+ = discharge), a sample of the telemetry; quadrants "
+        "I-IV are named in the table below (the paper's Fig. 13).",
+    ),
+    "cmf": (
+        "Kinetic-energy intensity (CMF)",
+        "Distribution of the CMF, the positive kinetic-energy change per metre, for whole trips and for "
+        "2-minute segments (the paper's Figs. 14-15).",
+    ),
+}
+
+
+def figure_caption(name: str) -> tuple[str, str]:
+    """The title and the caption in words of a report figure (``rel_error_<model>`` for every model)."""
+    if name in CAPTIONS:
+        return CAPTIONS[name]
+    if name.startswith("rel_error_"):
+        model = name.removeprefix("rel_error_")
+        label = MODEL_LABELS.get(model, model)
+        return (
+            f"Relative error against trip energy, {label}",
+            f"(measured − predicted) / measured for each trip against its measured energy, {label}, "
+            "in-sample on the all-years fleet fit (the paper's Figs. 6, 8 and 11); dashed lines at ±25 %. "
+            "Short trips carry the largest relative errors.",
+        )
+    return name.replace("_", " "), ""
 
 
 def _paper_html(rows: list[list[str]], caption: str) -> str:
@@ -40,15 +153,122 @@ def _paper_html(rows: list[list[str]], caption: str) -> str:
     return "".join(out) + "</table>"
 
 
-def _img(png_base64: str, alt: str) -> str:
-    return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{png_base64}"/></figure>'
+def _img(png_base64: str, name: str) -> str:
+    title, caption = figure_caption(name)
+    return (
+        f'<figure><img alt="{html.escape(title)}" src="data:image/png;base64,{png_base64}"/>'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+    )
 
 
-def _frame_html(frame: pd.DataFrame, caption: str, floatfmt: str = "{:.3g}") -> str:
+def _cell(column: str, v: object) -> str:
+    if v is None or (not isinstance(v, str) and pd.isna(v)):
+        return {"year": "all years", "vehicle_id": "fleet"}.get(column, "")
+    if column == "model":
+        return MODEL_LABELS.get(str(v), str(v))
+    if column == "method":
+        return METHOD_LABELS.get(str(v), str(v))
+    if column in _PERCENT_OF_ONE:
+        return f"{float(v) * 100:.0f}"
+    if column in _FORMATS and isinstance(v, (int, float, np.number)):
+        return _FORMATS[column].format(float(v))
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.0f}" if float(v).is_integer() else f"{float(v):.3g}"
+    return str(v)
+
+
+def table_html(frame: pd.DataFrame | None, caption: str, headers: Mapping[str, str] | None = None) -> str:
+    """A typeset table: units in the headers, "all years" and "fleet" for the empty keys, rounded numbers."""
     if frame is None or frame.empty:
         return f"<p>{html.escape(caption)}: nothing to show.</p>"
-    body = frame.to_html(index=False, float_format=lambda v: floatfmt.format(v), na_rep="", border=0)
-    return f"<h3>{html.escape(caption)}</h3>{body}"
+    names = {**_HEADERS, **(headers or {})}
+    out = [f"<table><caption>{html.escape(caption)}</caption><tr>"]
+    out += [f"<th>{html.escape(names.get(str(c), str(c)))}</th>" for c in frame.columns] + ["</tr>"]
+    for row in frame.itertuples(index=False):
+        cells = (html.escape(_cell(str(c), v)) for c, v in zip(frame.columns, row, strict=True))
+        out.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    return "".join(out) + "</table>"
+
+
+def vif_table(fits: pd.DataFrame) -> pd.DataFrame:
+    """Variance inflation factors of the fleet fits: one row per model and year, one column per term."""
+    rows = []
+    for fit in fits.itertuples(index=False):
+        vifs = json.loads(fit.vif_json) if isinstance(fit.vif_json, str) and fit.vif_json else {}
+        rows.append(
+            {"model": fit.model, "year": fit.year, **{t: round(float(v), 1) for t, v in vifs.items()}}
+        )
+    return pd.DataFrame(rows)
+
+
+def accuracy_by_trip_size(predictions: pd.DataFrame) -> pd.DataFrame:
+    """MAPE and bias per model, method and bin of measured trip energy (fleet fits, screened trips)."""
+    parts = [
+        F.fleet_predictions(predictions, model, method)
+        for model in predictions["model"].unique()
+        for method in METHOD_LABELS
+    ]
+    p = pd.concat([x for x in parts if len(x)], ignore_index=True) if any(len(x) for x in parts) else None
+    if p is None:
+        return pd.DataFrame()
+    edges = [-np.inf, *(upper for _, upper in SIZE_BINS)]
+    labels = [label for label, _ in SIZE_BINS]
+    p = p.assign(trip_energy=pd.cut(p["measured_kwh"], edges, labels=labels, right=False).astype(str))
+    out = accuracy(p, ["method", "model", "trip_energy"])
+    order = {label: i for i, label in enumerate(labels)}
+    out = out.assign(
+        _m=out["method"].map(list(METHOD_LABELS).index),
+        _b=out["trip_energy"].map(order),
+    ).sort_values(["_m", "model", "_b"])
+    return out[["method", "model", "trip_energy", "n", "mape_pct", "median_ape_pct", "bias_pct"]]
+
+
+def best_model(acc: pd.DataFrame) -> str:
+    """The most accurate model in words: lowest MAPE, out of sample when the run has out-of-sample rows."""
+    if acc is None or acc.empty:
+        return "no accuracy scored (no fits)"
+    for method in ("year_ahead", "kfold", "in_sample"):
+        a = acc[(acc["method"] == method) & acc["mape_pct"].notna()]
+        if len(a):
+            r = a.sort_values("mape_pct").iloc[0]
+            return (
+                f"{MODEL_LABELS.get(r['model'], r['model'])}: {r['mape_pct']:.1f} % mean absolute error, "
+                f"bias {r['bias_pct']:+.1f} %, {METHOD_LABELS[method]} over {int(r['n'])} trips"
+            )
+    return "no accuracy scored"
+
+
+def _summary(trips: pd.DataFrame, acc: pd.DataFrame, quarantined: pd.DataFrame | None, prov) -> str:
+    first, last = trips["date"].min(), trips["date"].max()
+    vehicles = sorted(str(v) for v in trips["vehicle_id"].dropna().unique())
+    named = f" ({', '.join(vehicles)})" if 0 < len(vehicles) <= 5 else ""
+    if quarantined is None or quarantined.empty:
+        quarantine = "none"
+    else:
+        reasons = quarantined["reason"].value_counts()
+        quarantine = f"{len(quarantined)} vehicle-day(s): " + "; ".join(
+            f"{reason} ({n})" for reason, n in reasons.head(3).items()
+        )
+        if len(reasons) > 3:
+            quarantine += f"; {len(reasons) - 3} other reason(s)"
+    rows = [
+        (
+            "Data",
+            f"{first} to {last} ({trips['date'].nunique()} days with trips)" if len(trips) else "no trips",
+        ),
+        ("Vehicles", f"{len(vehicles)}{named}"),
+        (
+            "Trips",
+            f"{len(trips)}, {trips['distance_km'].sum():,.0f} km, {trips['energy_kwh'].sum():,.0f} kWh"
+            if len(trips)
+            else "0",
+        ),
+        ("Quarantined days", quarantine),
+        ("Best model", best_model(acc)),
+        ("Run", f"{prov.get('run_id', '')}, ev-energy {prov.get('code_version', '')}"),
+    ]
+    body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows)
+    return f"<section class='summary'><table>{body}</table></section>"
 
 
 def report_figures(
@@ -85,9 +305,13 @@ def report_pngs(outputs, trips, segments=None, telemetry=None) -> dict[str, str]
 def figures_markdown(
     outputs, trips, segments=None, telemetry=None, *, pngs: dict[str, str] | None = None
 ) -> dict[str, str]:
-    """Figure name → Markdown with the PNG inlined (for Dagster ``MetadataValue.md``)."""
+    """Figure name → Markdown with its title, the PNG inlined and its caption (Dagster ``MetadataValue.md``)."""
     pngs = report_pngs(outputs, trips, segments, telemetry) if pngs is None else pngs
-    return {name: f"![{name}](data:image/png;base64,{png})" for name, png in pngs.items()}
+    out = {}
+    for name, png in pngs.items():
+        title, caption = figure_caption(name)
+        out[name] = f"**{title}**\n\n![{title}](data:image/png;base64,{png})\n\n{caption}"
+    return out
 
 
 def build_report(
@@ -99,6 +323,7 @@ def build_report(
     mass_kg: float | Mapping[str, float] = PAPER_MASS_KG,
     title: str = "EV energy consumption models",
     pngs: dict[str, str] | None = None,
+    quarantined: pd.DataFrame | None = None,
 ) -> str:
     """The report as one self-contained HTML document.
 
@@ -108,6 +333,7 @@ def build_report(
         telemetry: optional 1 Hz rows with ``accel_mps2`` and ``battery_power_kw`` (four quadrants).
         mass_kg: vehicle mass for the climb-efficiency check.
         pngs: the figures from :func:`report_pngs`, when the caller also needs them elsewhere.
+        quarantined: the lake's quarantine (``pipelines.quality.quarantine.load``) for the summary.
     """
     trips = with_year(trips)
     c, fits = outputs.coefficients, outputs.fits
@@ -116,46 +342,59 @@ def build_report(
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"]
     parts += [f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>"]
     parts.append(
-        "<p>Multiple linear regression of battery energy per trip after De Cauwer et al., Energies 2015 "
-        "(macro, hybrid and micro models). "
-        f"Run <code>{html.escape(str(prov.get('run_id', '')))}</code>, code "
-        f"<code>{html.escape(str(prov.get('code_version', '')))}</code>, data "
-        f"{html.escape(str(trips['date'].min()))} to {html.escape(str(trips['date'].max()))}, "
-        f"{len(trips)} trips, {trips['vehicle_id'].nunique()} vehicle(s).</p>"
+        "<p>Multiple linear regression of battery energy per trip after De Cauwer, Van Mierlo and "
+        "Coosemans, <i>Energies</i> 2015: the macro model (trip totals), the hybrid model (trip totals and "
+        "a kinetic-energy intensity) and the micro model (2-minute segments).</p>"
     )
+    parts.append(_summary(trips, outputs.accuracy, quarantined, prov))
     bad = fits[fits["status"] != "ok"] if len(fits) else fits
     if len(bad):
         parts.append(
-            _frame_html(bad[["model", "year", "vehicle_id", "status", "why"]], "Fits not published as sound")
+            table_html(bad[["model", "year", "vehicle_id", "status", "why"]], "Fits not published as sound")
         )
 
-    parts.append("<h2>Coefficients in the paper's layout</h2>")
+    parts.append("<h2>Ours beside the paper's Tables 1 and 2 (all years, fleet)</h2>")
+    for model in ("macro", "hybrid", "micro_2min"):
+        parts.append("<div class='pair'>")
+        parts.append(_paper_html(paper_rows(c, year=None, models=(model,)), "This data"))
+        parts.append(_paper_html(paper_reference_rows((model,)), "De Cauwer et al. 2015"))
+        parts.append("</div>")
+    parts.append(
+        "<p>B in kWh per unit of its regressor; SE B its standard error; β the standardised coefficient; "
+        "P the p-value; contribution the term's average share of the predicted energy. The paper's Table 2 "
+        "acceleration SEs and the negative-acceleration B and contribution are typesetting errors, and its "
+        "hybrid acceleration B is not on the same CMF scale (docs/models.md).</p>"
+    )
+    parts.append("<h2>Coefficients per year and for all years, every model, fleet</h2>")
     for year in [*years, None]:
-        rows = paper_rows(c, year=year)
-        parts.append(_paper_html(rows, f"{'All years' if year is None else year}, fleet"))
-    parts.append("<h2>Ours beside the paper's Tables 1 and 2</h2><div class='pair'>")
+        parts.append(_paper_html(paper_rows(c, year=year), "All years" if year is None else str(year)))
+
+    parts.append("<h2>Accuracy</h2>")
+    acc = outputs.accuracy
+    if len(acc):
+        cols = ["model", "method", "n", "mape_pct", "median_ape_pct", "bias_pct", "mae_kwh", "rmse_kwh"]
+        cols += [c for c in ("coverage_90", "coverage_95", "coverage_99") if c in acc]
+        parts.append(table_html(acc[cols], "Accuracy: in-sample, year-ahead and k-fold", {"n": "trips"}))
     parts.append(
-        _paper_html(
-            paper_rows(c, year=None, models=("macro", "hybrid", "micro_2min")), "This data, all years"
+        table_html(
+            accuracy_by_trip_size(outputs.predictions),
+            "Accuracy by trip size (bins of measured trip energy)",
+            {"n": "trips"},
         )
     )
-    parts.append(_paper_html(paper_reference_rows(), "De Cauwer et al. 2015, Tables 1-2"))
-    parts.append(
-        "</div><p>The paper's Table 2 acceleration SEs and the negative-acceleration B and contribution are "
-        "typesetting errors, and its hybrid acceleration B is not on the same CMF scale (docs/model.md).</p>"
-    )
-
     if len(fits):
-        diag = fits[fits["vehicle_id"].isna()][
-            ["model", "year", "n", "n_trips", "n_excluded", "adj_r2", "sigma2", "within_trip_rho", "vif_json"]
-        ]
-        parts.append(_frame_html(diag, "Fit diagnostics (fleet): n, exclusions, residual variance, VIFs"))
-    parts.append(_frame_html(outputs.accuracy, "Accuracy: in-sample, year-ahead and k-fold"))
+        fleet = fits[fits["vehicle_id"].isna()]
+        diag = fleet[["model", "year", "n", "n_trips", "n_excluded", "adj_r2", "sigma2", "within_trip_rho"]]
+        parts.append("<h2>Fit diagnostics (fleet)</h2>")
+        parts.append(table_html(diag, "Rows, exclusions, fit and residual variance"))
+        parts.append(
+            table_html(vif_table(fleet), "Variance inflation factors per term (above 10: collinear)")
+        )
     checks = physics_checks(c, mass_kg=mass_kg) if len(c) else pd.DataFrame()
     if len(checks):
         failed = checks[~checks["passed"]]
         parts.append(
-            _frame_html(
+            table_html(
                 failed[["model", "year", "vehicle_id", "check", "value", "detail"]],
                 "Physics warnings (checks that failed)",
             )
@@ -169,17 +408,15 @@ def build_report(
             .unstack(fill_value=0)
             .reset_index()
         )
-        parts.append(
-            _frame_html(summary, "Screening: candidates and decisions (fleet fits, all iterations)", "{:.0f}")
-        )
+        parts.append(table_html(summary, "Screening: trips per decision (fleet fits, all iterations)"))
 
     parts.append("<h2>Figures</h2>")
     pngs = report_pngs(outputs, trips, segments, telemetry) if pngs is None else pngs
     for name, png in pngs.items():
-        parts.append(f"<h3>{html.escape(name.replace('_', ' '))}</h3>" + _img(png, name))
-    if telemetry is not None and len(telemetry):
-        parts.append(
-            _frame_html(F.quadrant_table(telemetry).reset_index(), "Four quadrants: seconds and energy")
-        )
+        parts.append(f"<h3>{html.escape(figure_caption(name)[0])}</h3>" + _img(png, name))
+        if name == "four_quadrants" and telemetry is not None and len(telemetry):
+            parts.append(
+                table_html(F.quadrant_table(telemetry).reset_index(), "Four quadrants: time and energy")
+            )
     parts.append("</body></html>")
     return "".join(parts)

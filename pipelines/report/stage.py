@@ -15,6 +15,7 @@ import pandas as pd
 from pipelines.layout import HomeLayout
 from pipelines.models.api import ModelOutputs
 from pipelines.models.stage import OUTPUT_TABLES
+from pipelines.quality import quarantine
 from pipelines.report.html import build_report, figures_markdown, report_pngs
 from pipelines.storage import atomic_write_text
 from pipelines.warehouse import load_sql
@@ -36,8 +37,11 @@ def build_model_report(
         trips = read_table(con, "trips")
         segments = read_table(con, "segments")
         telemetry = telemetry_sample(con, sample_rows)
+    quarantined = quarantine.load(layout.lake.root).to_pandas()
     pngs = report_pngs(outputs, trips, segments, telemetry)
-    html = build_report(outputs, trips, segments, telemetry=telemetry, mass_kg=masses, pngs=pngs)
+    html = build_report(
+        outputs, trips, segments, telemetry=telemetry, mass_kg=masses, pngs=pngs, quarantined=quarantined
+    )
     target = atomic_write_text(layout.published_dir / "report.html", html)
     return target, figures_markdown(outputs, trips, segments, telemetry, pngs=pngs)
 

@@ -28,7 +28,65 @@ def test_report_is_self_contained_html_with_tables_and_figures():
     first = doc.split("data:image/png;base64,")[1].split('"')[0]
     assert base64.b64decode(first)[:8] == b"\x89PNG\r\n\x1a\n"
     md = figures_markdown(out, s.trips, s.segments)
-    assert "cmf" in md and md["cmf"].startswith("![cmf](data:image/png;base64,")
+    assert md["cmf"].startswith(
+        "**Kinetic-energy intensity (CMF)**\n\n![Kinetic-energy intensity (CMF)](data:image/png;base64,"
+    )
+    assert "2-minute segments" in md["cmf"]  # the caption in words, as in the HTML
+
+
+def test_report_reads_as_a_document_not_a_dump():
+    s = make_synthetic(200, seed=5)
+    out = fit_all(s.trips, s.segments, None, run_id="rep", code_version="t", kfolds=3, vehicles=False)
+    quarantined = pd.DataFrame(
+        {
+            "vehicle_id": ["v1", "v1", "v2"],
+            "date": ["2013-01-02", "2013-01-03", "2013-01-02"],
+            "reason": ["gap", "gap", "spike"],
+        }
+    )
+    doc = build_report(out, s.trips, s.segments, quarantined=quarantined)
+    summary = doc.split("<section class='summary'>")[1].split("</section>")[0]
+    assert "Quarantined days</th><td>3 vehicle-day(s): gap (2); spike (1)" in summary
+    assert f"<td>{len(s.trips)}, " in summary and "Best model</th><td>Model " in summary
+    assert "year-ahead over" in summary  # two years: the best model is judged out of sample
+    assert "<NA>" not in doc and "vif_json" not in doc and "{&quot;" not in doc  # no raw JSON
+    assert "all years" in doc and "residual variance (kWh²)" in doc and "MAPE (%)" in doc
+    assert "Variance inflation factors" in doc and "rel error" not in doc and "rel_error" not in doc
+    assert "Relative error against trip energy, Model 1 macro" in doc and "<figcaption>" in doc
+    by_size = doc.split("Accuracy by trip size")[1].split("</table>")[0]
+    assert "&lt; 1 kWh" in by_size or "1-2.5 kWh" in by_size
+    # numbers rounded: no float with more than 6 digits after the point (the raw JSON had 15)
+    import re
+
+    tables = "".join(re.findall(r"<table>.*?</table>", doc))
+    assert not re.search(r"\d\.\d{7,}", tables)
+
+
+def test_accuracy_by_trip_size_bins_and_scores():
+    from pipelines.report.html import accuracy_by_trip_size
+
+    p = pd.DataFrame(
+        {
+            "trip_id": list("abcd"),
+            "model": "macro",
+            "method": "in_sample",
+            "year": pd.array([None] * 4, dtype="Int64"),
+            "vehicle_id": None,
+            "excluded": False,
+            "measured_kwh": [0.5, 2.0, 4.0, 8.0],
+            "predicted": [0.6, 2.0, 3.0, 8.0],
+            "lower": [0.0, 1.0, 2.0, 7.0],
+            "upper": [1.0, 3.0, 5.0, 9.0],
+            "level": 0.99,
+            "df": 50.0,
+            "se_pred": 0.1,
+        }
+    )
+    p["rel_error"] = (p["measured_kwh"] - p["predicted"]) / p["measured_kwh"]
+    t = accuracy_by_trip_size(p)
+    assert t["trip_energy"].tolist() == ["< 1 kWh", "1-2.5 kWh", "2.5-5 kWh", "> 5 kWh"]
+    assert t["n"].tolist() == [1, 1, 1, 1]
+    assert t["mape_pct"].round(6).tolist() == [20.0, 0.0, 25.0, 0.0]
 
 
 def test_quadrants_count_every_second_once():
