@@ -28,7 +28,11 @@ td,th{border-bottom:1px solid #ddd;padding:3px 8px;text-align:right}
 td:first-child,th:first-child{text-align:left}
 th{background:#f4f4f4}
 tr.model td{font-weight:bold;background:#f4f4f4}
-.pair{display:flex;gap:2em;flex-wrap:wrap;align-items:flex-start}
+.pair{display:flex;gap:1.5em;align-items:flex-start}
+.pair table{font-size:0.8em}
+.pair td,.pair th{padding:2px 5px}
+td:not(:first-child){white-space:nowrap}
+details{margin:1em 0}
 .summary{background:#f6f8fa;border:1px solid #ddd;border-radius:6px;padding:0.6em 1.2em}
 .summary th{background:none;text-align:left;font-weight:normal;color:#555;border:none}
 .summary td{text-align:left;border:none}
@@ -172,6 +176,8 @@ def _cell(column: str, v: object) -> str:
         return f"{float(v) * 100:.0f}"
     if column in _FORMATS and isinstance(v, (int, float, np.number)):
         return _FORMATS[column].format(float(v))
+    if isinstance(v, (float, np.floating)) and column.endswith("MAPE (%)"):
+        return f"{float(v):.1f}"
     if isinstance(v, (float, np.floating)):
         return f"{float(v):.0f}" if float(v).is_integer() else f"{float(v):.3g}"
     return str(v)
@@ -219,8 +225,22 @@ def accuracy_by_trip_size(predictions: pd.DataFrame) -> pd.DataFrame:
     out = out.assign(
         _m=out["method"].map(list(METHOD_LABELS).index),
         _b=out["trip_energy"].map(order),
-    ).sort_values(["_m", "model", "_b"])
+        _model=out["model"].map(list(MODEL_LABELS).index),
+    ).sort_values(["_m", "_b", "_model"])
     return out[["method", "model", "trip_energy", "n", "mape_pct", "median_ape_pct", "bias_pct"]]
+
+
+def by_size_wide(by_size: pd.DataFrame) -> pd.DataFrame:
+    """The accuracy by trip size as the report shows it: one row per method and bin, a MAPE column per model."""
+    if by_size.empty:
+        return by_size
+    keys = ["method", "trip_energy"]
+    wide = by_size.pivot(index=keys, columns="model", values="mape_pct")
+    wide = wide[[m for m in MODEL_LABELS if m in wide.columns]]
+    wide.columns = [f"{MODEL_LABELS[m]}: MAPE (%)" for m in wide.columns]
+    trips = by_size.groupby(keys, sort=False)["n"].max().rename("trips")
+    order = by_size[keys].drop_duplicates()
+    return order.merge(trips.reset_index(), on=keys).merge(wide.round(1).reset_index(), on=keys)
 
 
 def best_model(acc: pd.DataFrame) -> str:
@@ -239,7 +259,8 @@ def best_model(acc: pd.DataFrame) -> str:
 
 
 def _summary(trips: pd.DataFrame, acc: pd.DataFrame, quarantined: pd.DataFrame | None, prov) -> str:
-    first, last = trips["date"].min(), trips["date"].max()
+    days = pd.to_datetime(trips["date"]).dt.date
+    first, last = days.min(), days.max()
     vehicles = sorted(str(v) for v in trips["vehicle_id"].dropna().unique())
     named = f" ({', '.join(vehicles)})" if 0 < len(vehicles) <= 5 else ""
     if quarantined is None or quarantined.empty:
@@ -254,7 +275,7 @@ def _summary(trips: pd.DataFrame, acc: pd.DataFrame, quarantined: pd.DataFrame |
     rows = [
         (
             "Data",
-            f"{first} to {last} ({trips['date'].nunique()} days with trips)" if len(trips) else "no trips",
+            f"{first} to {last} ({days.nunique()} days with trips)" if len(trips) else "no trips",
         ),
         ("Vehicles", f"{len(vehicles)}{named}"),
         (
@@ -349,8 +370,12 @@ def build_report(
     parts.append(_summary(trips, outputs.accuracy, quarantined, prov))
     bad = fits[fits["status"] != "ok"] if len(fits) else fits
     if len(bad):
+        kinds = ", ".join(f"{n} {status}" for status, n in bad["status"].value_counts().items())
         parts.append(
-            table_html(bad[["model", "year", "vehicle_id", "status", "why"]], "Fits not published as sound")
+            f"<details><summary>{len(bad)} of {len(fits)} fits are not published as sound ({kinds})"
+            "</summary>"
+            + table_html(bad[["model", "year", "vehicle_id", "status", "why"]], "Fits not published as sound")
+            + "</details>"
         )
 
     parts.append("<h2>Ours beside the paper's Tables 1 and 2 (all years, fleet)</h2>")
@@ -377,9 +402,9 @@ def build_report(
         parts.append(table_html(acc[cols], "Accuracy: in-sample, year-ahead and k-fold", {"n": "trips"}))
     parts.append(
         table_html(
-            accuracy_by_trip_size(outputs.predictions),
-            "Accuracy by trip size (bins of measured trip energy)",
-            {"n": "trips"},
+            by_size_wide(accuracy_by_trip_size(outputs.predictions)),
+            "Accuracy by trip size: mean absolute percentage error per bin of measured trip energy "
+            "(fleet fits, screened trips; trips: the most any model scored in the bin)",
         )
     )
     if len(fits):

@@ -54,6 +54,7 @@ def test_report_reads_as_a_document_not_a_dump():
     assert "Variance inflation factors" in doc and "rel error" not in doc and "rel_error" not in doc
     assert "Relative error against trip energy, Model 1 macro" in doc and "<figcaption>" in doc
     by_size = doc.split("Accuracy by trip size")[1].split("</table>")[0]
+    assert "Model 1 macro: MAPE (%)" in by_size and "year-ahead" in by_size
     assert "&lt; 1 kWh" in by_size or "1-2.5 kWh" in by_size
     # numbers rounded: no float with more than 6 digits after the point (the raw JSON had 15)
     import re
