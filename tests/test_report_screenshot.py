@@ -29,7 +29,8 @@ def report_html(sim_week: tuple[Path, Path], tmp_path_factory: pytest.TempPathFa
 
     landing, _ = sim_week
     home = tmp_path_factory.mktemp("report_run") / "home"
-    assert run_pipeline(landing, home, instance=dagster.DagsterInstance.ephemeral()).success
+    with dagster.DagsterInstance.ephemeral() as instance:  # held: a temporary one can be collected mid-run
+        assert run_pipeline(landing, home, instance=instance).success
     return home / "published" / "report.html"
 
 
