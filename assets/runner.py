@@ -7,39 +7,121 @@ then the model stage runs once over the warehouse. ``ev-energy run`` calls :func
 
 from __future__ import annotations
 
-import os
+import logging
 import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from datetime import date
+from datetime import UTC, date, datetime
 from pathlib import Path
+from typing import IO
 
 import dagster as dg
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from assets.definitions import build_definitions
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
 from assets.partitions import VEHICLE, daily_partitions, partition_range_tags
 from pipelines import settings
-from pipelines.landing import days_with_data
+from pipelines.landing import days_with_data, fingerprint_landing, ingested_files, record_ingested
 from pipelines.layout import HomeLayout
-from pipelines.models.stage import print_coefficient_tables
+from pipelines.models.stage import MODEL_OUTPUTS, print_coefficient_tables
+from pipelines.runlog import RunSummary, compact_tables
 
 console = Console(stderr=False, highlight=False, soft_wrap=True)
+
+# The progress bars: which asset's materializations advance which bar.
+INGEST, TRIPS, MODELS = "ingest", "trips", "models"
+BAR_OF_ASSET = {
+    "telemetry_1hz": INGEST,
+    "segments": TRIPS,
+    **{k: MODELS for k in MODEL_OUTPUTS},
+    "report": MODELS,
+}
+BAR_LABELS = {INGEST: "vehicle-days ingested", TRIPS: "trips built (vehicle-days)", MODELS: "models fitted"}
+# What the UI shows of a command-line run: an observation of the report asset, and tags on the models run.
+SUMMARY_ASSET = "report"
+SUMMARY_TAG = "ev_energy/summary"
+LOG_TAG = "ev_energy/log"
 
 
 @dataclass
 class RunOutcome:
-    """What ``ev-energy run`` did: whether every run succeeded, their ids, how much, how long."""
+    """What ``ev-energy run`` did: whether every stage ran, their ids, how much, how long, the summary."""
 
     success: bool
     runs: list[str] = field(default_factory=list)
     vehicle_days: int = 0
     seconds: float = 0.0
+    summary: RunSummary | None = None
 
 
-def instance_for_run() -> dg.DagsterInstance:
-    """The instance under DAGSTER_HOME when set (runs then show in the UI), else an ephemeral one."""
-    return dg.DagsterInstance.get() if os.environ.get("DAGSTER_HOME") else dg.DagsterInstance.ephemeral()
+def instance_for_run(home: Path) -> dg.DagsterInstance:
+    """The instance the UI opens: ``DAGSTER_HOME``, else ``HOME/.dagster`` (seeded from deploy/dagster.yaml)."""
+    return dg.DagsterInstance.from_config(str(settings.prepare_dagster_home(home)))
+
+
+class RunWatcher:
+    """Follows the events of the in-process runs: progress bars, the full log file, the summary's facts."""
+
+    def __init__(self, summary: RunSummary, progress: Progress, log: IO[str]) -> None:
+        self.summary = summary
+        self.progress = progress
+        self.log = log
+        self.bars: dict[str, dg.TaskID] = {}
+        self.seen_data: set[tuple[str, str]] = set()  # (run, asset) whose metadata was counted
+
+    def add_bar(self, name: str, total: int) -> None:
+        self.bars[name] = self.progress.add_task(BAR_LABELS[name], total=total)
+
+    def __call__(self, entry: dg.EventLogEntry) -> None:
+        self._write(entry)
+        event = entry.dagster_event
+        if event is None:
+            if entry.level >= logging.ERROR:
+                self.summary.add_error(entry.user_message)
+            elif entry.level >= logging.WARNING:
+                self.summary.add_warning(entry.user_message)
+            return
+        if event.event_type == dg.DagsterEventType.ASSET_MATERIALIZATION:
+            materialization = event.step_materialization_data.materialization
+            asset = materialization.asset_key.to_user_string()
+            if asset in BAR_OF_ASSET:
+                self.progress.advance(self.bars[BAR_OF_ASSET[asset]])
+            if asset == "telemetry_1hz" and (entry.run_id, asset) not in self.seen_data:
+                # Every partition's event carries the run's metadata: count it once per run.
+                self.seen_data.add((entry.run_id, asset))
+                value = materialization.metadata.get("partitions_with_data")
+                self.summary.days_with_data += int(getattr(value, "value", 0) or 0)
+        elif event.event_type == dg.DagsterEventType.STEP_FAILURE:
+            error = event.step_failure_data.error
+            if error is not None and error.cls_name == "DagsterAssetCheckFailedError":
+                # The blocking expectations check failed: every day of the run was quarantined, which is
+                # data (the summary lists the days), not a failed stage.
+                return
+            # Dagster wraps the asset's own exception: the innermost cause says what went wrong.
+            while error is not None and error.cause is not None:
+                error = error.cause
+            message = error.message.strip().splitlines()[0] if error else "failed"
+            self.summary.failures.append(f"{event.step_key} (run {entry.run_id[:8]}): {message}")
+
+    def _write(self, entry: dg.EventLogEntry) -> None:
+        stamp = datetime.fromtimestamp(entry.timestamp, UTC).strftime("%Y-%m-%d %H:%M:%S")
+        level = logging.getLevelName(entry.level)
+        what = entry.dagster_event.event_type_value if entry.dagster_event else "LOG"
+        where = f"{entry.run_id[:8]} {entry.step_key or '-'}"
+        text = entry.message if entry.dagster_event else entry.user_message
+        self.log.write(f"{stamp} {level:<8} {where} {what}: {text}\n")
+
+
+@contextmanager
+def _progress(verbose: bool) -> Iterator[Progress]:
+    """The bars; with --verbose, Dagster's stream goes to the console too, so the bars stay out of its way."""
+    columns = [TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn()]
+    with Progress(*columns, console=console, disable=verbose, transient=False) as progress:
+        yield progress
 
 
 def run_pipeline(
@@ -49,6 +131,8 @@ def run_pipeline(
     start: date | None = None,
     end: date | None = None,
     instance: dg.DagsterInstance | None = None,
+    verbose: bool = False,
+    full_tables: bool = False,
 ) -> RunOutcome:
     """Materialize every stage for every vehicle-day found (optionally some vehicles, one range)."""
     landing, home = landing.resolve(), home.resolve()
@@ -57,17 +141,39 @@ def run_pipeline(
     if home.exists() and not home.is_dir():
         raise NotADirectoryError(f"--home {home} is a file, not a folder")
     home.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    defs = build_definitions(landing, home)
-    instance = instance or instance_for_run()
     days = days_with_data(landing, home, vehicles)
     if not days:
         raise FileNotFoundError(f"no vehicle folders under {landing} (expected LANDING/<vehicle_id>/)")
     _check_within_partitions(days)
-    instance.add_dynamic_partitions(VEHICLE, list(days))
+    if instance is None:
+        with instance_for_run(home) as own:
+            return _run_all(landing, home, days, start, end, own, verbose, full_tables)
+    return _run_all(landing, home, days, start, end, instance, verbose, full_tables)
 
-    outcome = RunOutcome(success=True)
-    job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
+
+def _run_all(
+    landing: Path,
+    home: Path,
+    days: dict[str, list[date]],
+    start: date | None,
+    end: date | None,
+    instance: dg.DagsterInstance,
+    verbose: bool,
+    full_tables: bool,
+) -> RunOutcome:
+    started = time.perf_counter()
+    layout = HomeLayout(home)
+    name = datetime.now(UTC).strftime("run-%Y%m%dT%H%M%SZ")
+    log_path = layout.run_log(name)
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    summary = RunSummary(name=name, log_path=log_path)
+    defs = build_definitions(landing, home)
+    instance.add_dynamic_partitions(VEHICLE, list(days))
+    # Fingerprints before the runs: a file re-uploaded while they run no longer matches, so the
+    # sensor picks it up again.
+    before = fingerprint_landing(landing, list(days))
+
+    plan = []
     for vehicle_id, vehicle_days in days.items():
         if not vehicle_days and not (start and end):
             console.print(f"[yellow]{vehicle_id}: no data found, skipped[/yellow]")
@@ -78,33 +184,96 @@ def run_pipeline(
         if last < first:
             console.print(f"[yellow]{vehicle_id}: nothing between {first} and {last}, skipped[/yellow]")
             continue
-        with_data = sum(first <= d <= last for d in vehicle_days)
-        console.print(f"{vehicle_id}: {first} to {last}, {with_data} days with data")
-        result = job.execute_in_process(
-            instance=instance,
-            tags=partition_range_tags(vehicle_id, first, last),
-            run_config=_log_config(),
-            raise_on_error=False,
-        )
-        outcome.runs.append(result.run_id)
-        outcome.vehicle_days += (last - first).days + 1
-        outcome.success &= result.success
-        if not result.success:
-            console.print(f"[red]{vehicle_id}: run {result.run_id} failed[/red]")
+        plan.append((vehicle_id, first, last))
+    summary.vehicles = [v for v, _, _ in plan]
 
-    result = defs.resolve_job_def(MODELS_JOB).execute_in_process(
-        instance=instance, run_config=_log_config(), raise_on_error=False
+    with open(log_path, "w", encoding="utf-8") as log, _progress(verbose) as progress:
+        log.write(f"ev-energy run {name}: landing {landing}, home {home}\n")
+        watcher = RunWatcher(summary, progress, log)
+        total_days = sum((last - first).days + 1 for _, first, last in plan)
+        watcher.add_bar(INGEST, total_days)
+        watcher.add_bar(TRIPS, total_days)
+        watcher.add_bar(MODELS, len(MODEL_OUTPUTS) + 1)
+        job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
+        for vehicle_id, first, last in plan:
+            log.write(f"{vehicle_id}: {first} to {last}\n")
+            result = _execute(job, instance, watcher, verbose, partition_range_tags(vehicle_id, first, last))
+            summary.vehicle_days += (last - first).days + 1
+            if result.success:
+                record_ingested(
+                    home,
+                    vehicle_id,
+                    ingested_files(landing, home, vehicle_id, before[vehicle_id], first, last),
+                )
+        models = _execute(defs.resolve_job_def(MODELS_JOB), instance, watcher, verbose, {})
+        summary.seconds = time.perf_counter() - started
+        summary.add_quarantine(layout.lake.root)
+        log.write("\n".join(["", *summary.lines(), ""]))
+    _record_in_ui(instance, summary, models.run_id)
+
+    console.print("\n".join(["", *summary.lines()]))
+    console.print(
+        f"  warehouse:        {layout.warehouse}  (duckdb {layout.warehouse} -readonly)\n"
+        f"  published:        {layout.published_dir}\n"
+        f"  Dagster instance: {instance.root_directory or '(in memory)'}\n"
     )
-    outcome.runs.append(result.run_id)
-    outcome.success &= result.success
-    outcome.seconds = time.perf_counter() - started
-    _print_summary(HomeLayout(home), outcome)
-    return outcome
+    if full_tables:
+        print_coefficient_tables(layout.warehouse, console)
+    else:
+        console.print("\n".join(compact_tables(layout.warehouse)))
+    return RunOutcome(
+        success=summary.success,
+        runs=summary.runs,
+        vehicle_days=summary.vehicle_days,
+        seconds=summary.seconds,
+        summary=summary,
+    )
 
 
-def _log_config() -> dict:
-    """Dagster's console log level for in-process runs (``EV_ENERGY_LOG_LEVEL``)."""
-    return {"loggers": {"console": {"config": {"log_level": settings.log_level()}}}}
+def _execute(
+    job: dg.JobDefinition, instance: dg.DagsterInstance, watcher: RunWatcher, verbose: bool, tags: dict
+) -> dg.ExecuteInProcessResult:
+    run_id = str(uuid.uuid4())  # known before the run starts, so its events can be followed
+    watcher.summary.runs.append(run_id)
+    instance.add_event_listener(run_id, watcher)
+    return job.execute_in_process(
+        instance=instance, run_id=run_id, tags=tags, run_config=_log_config(verbose), raise_on_error=False
+    )
+
+
+def _record_in_ui(instance: dg.DagsterInstance, summary: RunSummary, models_run_id: str) -> None:
+    """The summary where the UI shows it: an observation of the report asset, and tags on the models run."""
+    instance.report_runless_asset_event(
+        dg.AssetObservation(
+            asset_key=SUMMARY_ASSET,
+            description=f"ev-energy run {summary.name}",
+            metadata={
+                "run_summary": dg.MetadataValue.md(summary.markdown()),
+                "vehicles": len(summary.vehicles),
+                "vehicle_days_ok": summary.days_ok,
+                "days_quarantined": len(summary.quarantined),
+                "files_refused": len(summary.refused),
+                "warnings": sum(summary.warnings.values()),
+                "succeeded": summary.success,
+                "log": dg.MetadataValue.path(str(summary.log_path)),
+            },
+        )
+    )
+    instance.add_run_tags(
+        models_run_id,
+        {
+            SUMMARY_TAG: f"{summary.days_ok} days ok, {len(summary.quarantined)} quarantined, "
+            f"{len(summary.refused)} files refused, {sum(summary.warnings.values())} warnings",
+            LOG_TAG: str(summary.log_path),
+        },
+    )
+
+
+def _log_config(verbose: bool) -> dict:
+    """Dagster's console stream: ``EV_ENERGY_LOG_LEVEL`` with --verbose, else only what is critical
+    (the full stream goes to the run's log file and the instance)."""
+    level = settings.log_level() if verbose else "CRITICAL"
+    return {"loggers": {"console": {"config": {"log_level": level}}}}
 
 
 def _check_within_partitions(days: dict[str, list[date]]) -> None:
@@ -116,15 +285,3 @@ def _check_within_partitions(days: dict[str, list[date]]) -> None:
             f"data starts before the first daily partition ({first_allowed}): {detail}; "
             "set EV_ENERGY_START_DATE=YYYY-MM-DD to an earlier day"
         )
-
-
-def _print_summary(layout: HomeLayout, outcome: RunOutcome) -> None:
-    print_coefficient_tables(layout.warehouse, console)
-    status = "[green]succeeded[/green]" if outcome.success else "[red]FAILED (see the log above)[/red]"
-    console.print(
-        f"\nPipeline {status} in {outcome.seconds:.0f} s over {outcome.vehicle_days} vehicle-days "
-        f"({len(outcome.runs)} runs).\n"
-        f"  warehouse: {layout.warehouse}  (duckdb {layout.warehouse} -readonly)\n"
-        f"  lake:      {layout.lake.root}\n"
-        f"  published: {layout.published_dir}"
-    )

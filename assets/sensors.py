@@ -16,6 +16,7 @@ from pipelines.landing import (
     days_touched,
     fingerprint_landing,
     load_cursor,
+    load_ingested,
     plan_landing,
     rebuild_window,
 )
@@ -45,7 +46,8 @@ def run_requests_for(plan: LandingPlan) -> list[dg.RunRequest]:
     minimum_interval_seconds=60,
     default_status=dg.DefaultSensorStatus.RUNNING,
     description="Watches LANDING/<vehicle_id>/: registers new vehicles as partitions and requests one "
-    "run per vehicle for the days that newly arrived or changed files touch, once each.",
+    "run per vehicle for the days that newly arrived or changed files touch, once each (files "
+    "`ev-energy run` already ingested, as recorded under HOME/.state/ingested/, count as seen).",
 )
 def landing_files(
     context: dg.SensorEvaluationContext, landing: LandingZone, home: Home
@@ -60,6 +62,7 @@ def landing_files(
         load_cursor(context.cursor),
         registered,
         days_touched(landing.path, home.layout.root),
+        ingested=load_ingested(home.layout.root, vehicles),
     )
     return dg.SensorResult(
         run_requests=run_requests_for(plan),

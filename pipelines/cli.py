@@ -84,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="run every stage (through Dagster, in-process) over the landing zone",
         description="Register the vehicles under LANDING/<vehicle_id>/, materialize telemetry, trips and "
         "segments for every vehicle-day found, then screening, fits, coefficients, predictions and the "
-        "report; print the coefficient tables.",
+        "report. Shows one progress bar per stage, then a summary (vehicles, days ok, days quarantined and "
+        "why, files refused, warnings by kind, the log file) and the coefficient tables. Runs are recorded "
+        "in the Dagster instance the UI opens (DAGSTER_HOME, default HOME/.dagster). Exit status 0 when "
+        "every stage ran (quarantined days included), 1 when a stage failed.",
         epilog=EXAMPLES_RUN,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -93,6 +96,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--vehicle", action="append", help="only this vehicle (repeatable)")
     run.add_argument("--start", type=_date, help="first day to (re)build (default: first day with data)")
     run.add_argument("--end", type=_date, help="last day to (re)build (default: last day with data)")
+    run.add_argument(
+        "--verbose",
+        action="store_true",
+        help="stream Dagster's log lines (level EV_ENERGY_LOG_LEVEL) instead of progress bars; "
+        "either way the full log is in HOME/logs/<run>.log",
+    )
+    run.add_argument(
+        "--full-tables",
+        action="store_true",
+        help="print the coefficient tables in the paper's layout (B, SE, β, P, contribution) instead of "
+        "the compact B-only tables",
+    )
     _add_predict_parser(sub)
     return parser
 
@@ -199,6 +214,8 @@ def _run(args: argparse.Namespace) -> int:
         vehicles=args.vehicle,
         start=args.start,
         end=args.end,
+        verbose=args.verbose,
+        full_tables=args.full_tables,
     )
     return 0 if outcome.success else 1
 

@@ -3,7 +3,10 @@ and which vehicles stopped uploading. Pure functions; the sensors and checks in 
 
 The landing sensor's cursor remembers every upload it has seen (size and modification time), so a
 file is processed once; a changed file (a re-upload) is processed again. Run keys derive from the
-files' fingerprints, so a tick evaluated twice never launches a run twice.
+files' fingerprints, so a tick evaluated twice never launches a run twice. ``ev-energy run`` does not
+go through the sensor: after a vehicle's run succeeds it records the fingerprints of the files that
+run read (``HOME/.state/ingested/<vehicle_id>.json``), taken before the run started, and the sensor
+counts a file as seen when its fingerprint matches either record; a re-upload matches neither.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 from pipelines import settings
 from pipelines.ingest import build_index, discover_days, local_days, read_vehicle_config
 from pipelines.layout import HomeLayout, LandingLayout, upload_files
+from pipelines.storage import atomic_write_text
 
 Fingerprints = dict[str, dict[str, str]]  # vehicle -> file (relative) -> "size:mtime_ns"
 
@@ -55,13 +59,20 @@ def plan_landing(
     previous: Fingerprints,
     registered: set[str],
     days_of: Callable[[str, list[str]], list[date]],
+    ingested: Fingerprints | None = None,
 ) -> LandingPlan:
-    """Compare the landing zone with the cursor: new vehicles, new or changed files, the days they touch."""
+    """Compare the landing zone with the cursor: new vehicles, new or changed files, the days they touch.
+
+    ``ingested``: what ``ev-energy run`` recorded (:func:`load_ingested`); a file whose fingerprint
+    matches the cursor or that record is done.
+    """
     changed = {}
     days = {}
+    ingested = ingested or {}
     for vehicle_id, files in current.items():
         seen = previous.get(vehicle_id, {})
-        fresh = {name: fp for name, fp in files.items() if seen.get(name) != fp}
+        done = ingested.get(vehicle_id, {})
+        fresh = {name: fp for name, fp in files.items() if fp not in (seen.get(name), done.get(name))}
         if fresh:
             touched = sorted(set(days_of(vehicle_id, sorted(fresh))))
             if touched:
@@ -80,6 +91,48 @@ def load_cursor(raw: str | None) -> Fingerprints:
     except json.JSONDecodeError:
         return {}
     return value if isinstance(value, Mapping) else {}
+
+
+def ingested_files(
+    landing_root: Path, home: Path, vehicle_id: str, before: dict[str, str], first: date, last: date
+) -> dict[str, str]:
+    """The files of ``before`` (fingerprints taken before a run) whose data lies within ``first``..``last``.
+
+    Those are the files a successful run over that range has fully read; a file with no time span
+    (empty, unreadable) holds nothing to rebuild and counts as read too.
+    """
+    landing = LandingLayout(Path(landing_root))
+    layout = HomeLayout(Path(home))
+    vehicle_dir = landing.vehicle_dir(vehicle_id)
+    config = read_vehicle_config(vehicle_dir)
+    spans = {
+        entry.name: local_days(entry.start_us, entry.end_us, config.tz)
+        for entry in build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+        if entry.start_us is not None and entry.end_us is not None
+    }
+    return {name: fp for name, fp in before.items() if all(first <= d <= last for d in spans.get(name, ()))}
+
+
+def record_ingested(home: Path, vehicle_id: str, files: dict[str, str]) -> None:
+    """Add ``files`` (name -> fingerprint) to what ``ev-energy run`` ingested for one vehicle."""
+    path = HomeLayout(Path(home)).ingested(vehicle_id)
+    record = {**load_ingested(home, [vehicle_id]).get(vehicle_id, {}), **files}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(record, indent=1, sort_keys=True))
+
+
+def load_ingested(home: Path, vehicles: list[str]) -> Fingerprints:
+    """What ``ev-energy run`` ingested, per vehicle (vehicles it never ran are absent)."""
+    layout = HomeLayout(Path(home))
+    out: Fingerprints = {}
+    for vehicle_id in vehicles:
+        try:
+            value = json.loads(layout.ingested(vehicle_id).read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(value, Mapping):
+            out[vehicle_id] = {str(k): str(v) for k, v in value.items()}
+    return out
 
 
 def rebuild_window(first_new: date, last_new: date) -> tuple[date, date]:

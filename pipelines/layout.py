@@ -6,10 +6,12 @@ HOME/lake/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet
 HOME/lake/ingest_reports/vehicle=<id>/date=<D>/report.json
 HOME/lake/quarantine/<asset>.parquet
 HOME/.state/file_index/<vehicle_id>.json   the landing zone's file index (format, time span per file)
+HOME/.state/ingested/<vehicle_id>.json     the uploads `ev-energy run` ingested (size:mtime), for the sensor
+HOME/.dagster/                           the Dagster instance (unless DAGSTER_HOME says otherwise)
 HOME/.build/warehouse.duckdb (+ .lock)   the pipeline's private build database
 HOME/warehouse.duckdb                    the published copy analysts open read-only
 HOME/published/                          coefficient tables, fits, predictions, report.html
-HOME/logs/                               run logs
+HOME/logs/<run>.log                      the full log of one `ev-energy run`
 ```
 """
 
@@ -118,6 +120,15 @@ class HomeLayout:
     def file_index(self, vehicle_id: str) -> Path:
         return self.file_index_dir / f"{vehicle_id}.json"
 
+    def ingested(self, vehicle_id: str) -> Path:
+        """The uploads of one vehicle that `ev-energy run` ingested, with their fingerprints."""
+        return self.state_dir / "ingested" / f"{vehicle_id}.json"
+
+    @property
+    def dagster_home(self) -> Path:
+        """The default Dagster instance: the command line and the UI record their runs here."""
+        return Path(self.root) / ".dagster"
+
     @property
     def build_dir(self) -> Path:
         return Path(self.root) / ".build"
@@ -143,3 +154,7 @@ class HomeLayout:
     @property
     def logs_dir(self) -> Path:
         return Path(self.root) / "logs"
+
+    def run_log(self, name: str) -> Path:
+        """The full log of one `ev-energy run` (Dagster's records and the pipeline's warnings)."""
+        return self.logs_dir / f"{name}.log"

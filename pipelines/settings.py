@@ -13,16 +13,22 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_SHARED`` | ``<repo>/../shared`` | the team's shared reference data (tests only) |
 | ``EV_ENERGY_STALE_AFTER_HOURS`` | ``72`` | a vehicle silent this long fails the freshness check |
 | ``EV_ENERGY_EXECUTOR`` | ``multiprocess`` | the UI's executor: multiprocess, in_process, k8s, celery |
-| ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run`` |
+| ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
+| ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 from datetime import date, timedelta
 from pathlib import Path
 
+from pipelines.layout import HomeLayout
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
+# The instance configuration a new DAGSTER_HOME starts from (SQLite, pools, no first-visit dialog).
+DAGSTER_YAML = REPO_ROOT / "deploy" / "dagster.yaml"
 
 
 def _path(name: str, default: Path) -> Path:
@@ -81,5 +87,22 @@ def executor_name() -> str:
 
 
 def log_level() -> str:
-    """``EV_ENERGY_LOG_LEVEL`` (default WARNING): Dagster's console log level for ``ev-energy run``."""
+    """``EV_ENERGY_LOG_LEVEL`` (default WARNING): Dagster's console log level for ``ev-energy run --verbose``."""
     return os.environ.get("EV_ENERGY_LOG_LEVEL", "WARNING").upper()
+
+
+def dagster_home(home: Path | None = None) -> Path:
+    """``DAGSTER_HOME`` if set, else ``<home>/.dagster`` (``home``: else ``EV_ENERGY_HOME``).
+
+    One default for ``ev-energy run`` and ``scripts/ui.sh``, so the UI shows what the command line did.
+    """
+    return _path("DAGSTER_HOME", HomeLayout(Path(home) if home else home_dir()).dagster_home)
+
+
+def prepare_dagster_home(home: Path | None = None) -> Path:
+    """The instance folder of :func:`dagster_home`, created and seeded with ``deploy/dagster.yaml``."""
+    path = dagster_home(home)
+    path.mkdir(parents=True, exist_ok=True)
+    if not (path / "dagster.yaml").exists():
+        shutil.copy(DAGSTER_YAML, path / "dagster.yaml")
+    return path

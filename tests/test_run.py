@@ -1,0 +1,153 @@
+"""`ev-energy run`: its summary, its exit status (issue 12), its log, and what the landing sensor makes
+of the files it ingested (issue 15)."""
+
+from __future__ import annotations
+
+import gzip
+import os
+import shutil
+from collections import Counter
+from datetime import date
+from pathlib import Path
+from zoneinfo import ZoneInfo
+
+import dagster as dg
+import pyarrow.parquet as pq
+import pytest
+
+from pipelines.cli import main
+from pipelines.runlog import RunSummary, refused_file, warning_kind
+
+VEHICLE_ID = "leaf01"
+
+
+def test_warning_kinds_group_the_same_problem_on_other_days_and_lines() -> None:
+    a = "leaf01 2013-01-05: warning: leaf01_2013-01-05.log.gz:812: CRC mismatch on 0x1DB (got 3A)"
+    b = "leaf01 2013-02-11: warning: leaf01_2013-02-11.log.gz:17: CRC mismatch on 0x1DB (got 07)"
+    assert warning_kind(a) == warning_kind(b) == "CRC mismatch on N (got N)"
+    assert refused_file(a) is None
+    err = "leaf01 2013-04-14: error: leaf01_2013-04-14.nmea: not NMEA: no $GP sentence"
+    assert refused_file(err) == "leaf01/leaf01_2013-04-14.nmea: not NMEA: no $GP sentence"
+
+
+def test_summary_is_short_however_many_warnings(tmp_path: Path) -> None:
+    summary = RunSummary(name="run-x", log_path=tmp_path / "run-x.log", vehicles=["leaf01"], runs=["r1"])
+    summary.days_with_data = 3
+    for day in range(1, 29):
+        summary.add_warning(f"leaf01 2013-01-{day:02d}: warning: f_{day}.log:{day}: kind {day % 3} here")
+        summary.add_error(f"leaf01 2013-01-{day:02d}: error: bad_{day}.log: truncated gzip")
+    lines = summary.lines()
+    assert summary.success and summary.days_ok == 3
+    assert summary.warnings == Counter({"kind N here": 28})
+    assert len(summary.refused) == 28 and any("28 files" not in ln and "more files" in ln for ln in lines)
+    assert len(lines) < 25
+    assert str(tmp_path / "run-x.log") in lines[-1]
+    summary.failures.append("trips (run r1): boom")
+    assert not summary.success and "FAILED" in summary.lines()[0] and "boom" in summary.markdown()
+
+
+def _corrupt_crc(log: Path) -> None:
+    """Flip the CRC byte of every other 0x1DB frame: over the share the suite allows, so the day fails."""
+    with gzip.open(log, "rt") as fh:
+        lines = fh.read().splitlines()
+    out, seen = [], 0
+    for line in lines:
+        if " 1DB#" in line and (seen := seen + 1) % 2 == 0:
+            line = f"{line[:-2]}{int(line[-2:], 16) ^ 0xFF:02X}"
+        out.append(line)
+    with gzip.open(log, "wt") as fh:
+        fh.write("\n".join(out) + "\n")
+
+
+def small_landing(sim_week: tuple[Path, Path], dst: Path, n_days: int = 2) -> tuple[Path, list[date]]:
+    """The first ``n_days`` driving days of the simulated week (copies, mtimes kept)."""
+    landing, truth = sim_week
+    starts = pq.read_table(truth / "trips.parquet", columns=["start_ts"]).column("start_ts").to_pylist()
+    days = sorted({ts.astimezone(ZoneInfo("Europe/Brussels")).date() for ts in starts})[:n_days]
+    (dst / VEHICLE_ID).mkdir(parents=True)
+    for path in (landing / VEHICLE_ID).iterdir():
+        if path.name == "vehicle.toml" or any(d.isoformat() in path.name for d in days):
+            shutil.copy2(path, dst / VEHICLE_ID / path.name)
+    return dst, days
+
+
+def _evaluate_sensor(instance: dg.DagsterInstance, landing: Path, home: Path, cursor: str | None = None):
+    from assets.definitions import defs
+    from assets.resources import build_resources
+
+    sensor = defs.get_sensor_def("landing_files")
+    context = dg.build_sensor_context(
+        instance=instance, cursor=cursor, resources=build_resources(landing, home)
+    )
+    return sensor.evaluate_tick(context)
+
+
+@pytest.fixture
+def start_2013(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("EV_ENERGY_START_DATE", "2013-01-01")
+
+
+def test_a_quarantined_day_exits_0_with_a_summary_and_the_sensor_requests_nothing(
+    sim_week: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], start_2013: None
+) -> None:
+    landing, (_good, bad) = small_landing(sim_week, tmp_path / "landing")
+    _corrupt_crc(landing / VEHICLE_ID / f"{VEHICLE_ID}_{bad.isoformat()}.log.gz")
+    home = tmp_path / "home"
+
+    assert main(["run", "--landing", str(landing), "--home", str(home)]) == 0
+    out = capsys.readouterr().out
+    assert "vehicle-days ingested" in out and "succeeded" in out
+    assert "vehicle-days ok:  1 of 2 with data" in out
+    assert f"{VEHICLE_ID} {bad}: " in out and "crc_pass_rate" in out
+    assert out.rstrip().splitlines()[-1].startswith("Fleet fits;")  # the tables come last
+    assert "dagster - WARNING" not in out  # Dagster's stream only with --verbose
+    [log] = (home / "logs").glob("run-*.log")
+    assert str(log) in out
+    text = log.read_text()
+    assert "STEP_SUCCESS" in text and "crc_pass_rate" in text
+
+    # The run went to the instance the UI opens (HOME/.dagster without DAGSTER_HOME), summary included.
+    with dg.DagsterInstance.from_config(str(home / ".dagster")) as instance:
+        runs = instance.get_runs()
+        assert len(runs) == 2 and all(r.status == dg.DagsterRunStatus.SUCCESS for r in runs)
+        models_run = next(r for r in runs if r.job_name == "models")
+        assert "1 quarantined" in models_run.tags["ev_energy/summary"]
+        assert instance.get_latest_materialization_event(dg.AssetKey("coefficients")) is not None
+        records = instance.fetch_observations(dg.AssetKey("report"), limit=1).records
+        metadata = records[0].asset_observation.metadata
+        assert metadata["days_quarantined"].value == 1
+        assert bad.isoformat() in metadata["run_summary"].value
+
+        # The sensor knows those files are done: no run for them, not even with an empty cursor.
+        first = _evaluate_sensor(instance, landing, home)
+        assert not first.run_requests and not first.dynamic_partitions_requests
+        # A re-upload of the bad day (a fixed file) is a new file: one run for that day.
+        fixed = sim_week[0] / VEHICLE_ID / f"{VEHICLE_ID}_{bad.isoformat()}.log.gz"
+        target = landing / VEHICLE_ID / fixed.name
+        shutil.copyfile(fixed, target)
+        os.utime(target, (target.stat().st_mtime + 10, target.stat().st_mtime + 10))
+        again = _evaluate_sensor(instance, landing, home, first.cursor)
+        [request] = again.run_requests
+        assert request.tags["dagster/asset_partition_range_end"].startswith(bad.isoformat())
+
+
+def test_a_failing_stage_exits_non_zero(
+    sim_week: tuple[Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    start_2013: None,
+) -> None:
+    import assets.trips
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("the trips stage broke")
+
+    monkeypatch.setattr(assets.trips, "build_trips_stage", broken)
+    landing, _ = small_landing(sim_week, tmp_path / "landing", n_days=1)
+    home = tmp_path / "home"
+    assert main(["run", "--landing", str(landing), "--home", str(home)]) == 1
+    out = capsys.readouterr().out
+    assert "FAILED" in out and "the trips stage broke" in out
+    # Nothing recorded as ingested: the sensor still offers those files.
+    assert not (home / ".state" / "ingested").exists()
