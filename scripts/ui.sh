@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Open the Dagster UI (and run its daemon: schedules, sensors, backfills) on this project.
-# DAGSTER_HOME defaults to .dagster_home/; the landing zone and outputs to data/ (see README).
+# The landing zone and outputs default to data/; DAGSTER_HOME to HOME/.dagster, the instance
+# `ev-energy run` and scripts/demo.sh record in (pipelines/settings.py), so the UI shows their runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-export DAGSTER_HOME="${DAGSTER_HOME:-$PWD/.dagster_home}"
-mkdir -p "$DAGSTER_HOME"
-[ -f "$DAGSTER_HOME/dagster.yaml" ] || cp deploy/dagster.yaml "$DAGSTER_HOME/dagster.yaml"
 export EV_ENERGY_LANDING="${EV_ENERGY_LANDING:-$PWD/data/landing}"
 export EV_ENERGY_HOME="${EV_ENERGY_HOME:-$PWD/data/home}"
+# Created and seeded with deploy/dagster.yaml when new.
+DAGSTER_HOME="$(.venv/bin/python -c 'from pipelines import settings; print(settings.prepare_dagster_home())')"
+export DAGSTER_HOME
 exec .venv/bin/dagster dev -w workspace.yaml "$@"
