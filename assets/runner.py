@@ -8,18 +8,19 @@ then the model stage runs once over the warehouse. ``ev-energy run`` calls :func
 from __future__ import annotations
 
 import logging
+import threading
 import time
 import uuid
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
-from datetime import UTC, date, datetime
+from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 from typing import IO
 
 import dagster as dg
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
 from assets.definitions import build_definitions
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
@@ -32,7 +33,8 @@ from pipelines.runlog import RunSummary, compact_tables
 
 console = Console(stderr=False, highlight=False, soft_wrap=True)
 
-# The progress bars: which asset's materializations advance which bar.
+# The progress bars: which asset's materializations advance which bar. The ingest bar follows the
+# ingest reports the telemetry stage writes day by day (IngestWatch), so it moves during the step.
 INGEST, TRIPS, MODELS = "ingest", "trips", "models"
 BAR_OF_ASSET = {
     "telemetry_1hz": INGEST,
@@ -70,7 +72,7 @@ class RunWatcher:
         self.summary = summary
         self.progress = progress
         self.log = log
-        self.bars: dict[str, dg.TaskID] = {}
+        self.bars: dict[str, TaskID] = {}
         self.seen_data: set[tuple[str, str]] = set()  # (run, asset) whose metadata was counted
 
     def add_bar(self, name: str, total: int) -> None:
@@ -114,6 +116,38 @@ class RunWatcher:
         where = f"{entry.run_id[:8]} {entry.step_key or '-'}"
         text = entry.message if entry.dagster_event else entry.user_message
         self.log.write(f"{stamp} {level:<8} {where} {what}: {text}\n")
+
+
+class IngestWatch:
+    """Moves the ingest bar while a vehicle's telemetry step runs: counts the days whose ingest report
+    (written for every day, with data or not) is newer than the run's start."""
+
+    def __init__(self, progress: Progress, task: TaskID, reports: list[Path]) -> None:
+        self.progress, self.task, self.reports = progress, task, reports
+        self.base = progress.tasks[task].completed if task in progress.task_ids else 0
+        self.since = time.time() - 1
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+
+    def count(self) -> int:
+        n = 0
+        for path in self.reports:
+            with suppress(OSError):
+                n += path.stat().st_mtime >= self.since
+        return n
+
+    def _loop(self) -> None:
+        while not self.stop.wait(1.0):
+            self.progress.update(self.task, completed=self.base + self.count())
+
+    def __enter__(self) -> IngestWatch:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self.thread.join()
+        self.progress.update(self.task, completed=self.base + self.count())
 
 
 @contextmanager
@@ -197,7 +231,14 @@ def _run_all(
         job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
         for vehicle_id, first, last in plan:
             log.write(f"{vehicle_id}: {first} to {last}\n")
-            result = _execute(job, instance, watcher, verbose, partition_range_tags(vehicle_id, first, last))
+            reports = [
+                layout.lake.report(vehicle_id, first + timedelta(days=i))
+                for i in range((last - first).days + 1)
+            ]
+            with IngestWatch(progress, watcher.bars[INGEST], reports):
+                result = _execute(
+                    job, instance, watcher, verbose, partition_range_tags(vehicle_id, first, last)
+                )
             summary.vehicle_days += (last - first).days + 1
             if result.success:
                 record_ingested(
