@@ -240,7 +240,9 @@ def _run_all(
                     job, instance, watcher, verbose, partition_range_tags(vehicle_id, first, last)
                 )
             summary.vehicle_days += (last - first).days + 1
-            if result.success:
+            # Recorded when every stage ran, also when all the days were quarantined (the blocking
+            # check stops the run, but the files were read and judged): the sensor need not redo them.
+            if not any(f"(run {result.run_id[:8]})" in f for f in summary.failures):
                 record_ingested(
                     home,
                     vehicle_id,
@@ -256,7 +258,7 @@ def _run_all(
     console.print(
         f"  warehouse:        {layout.warehouse}  (duckdb {layout.warehouse} -readonly)\n"
         f"  published:        {layout.published_dir}\n"
-        f"  Dagster instance: {instance.root_directory or '(in memory)'}\n"
+        f"  Dagster instance: {'(ephemeral)' if instance.is_ephemeral else instance.root_directory}\n"
     )
     if full_tables:
         print_coefficient_tables(layout.warehouse, console)

@@ -151,3 +151,16 @@ def test_a_failing_stage_exits_non_zero(
     assert "FAILED" in out and "the trips stage broke" in out
     # Nothing recorded as ingested: the sensor still offers those files.
     assert not (home / ".state" / "ingested").exists()
+
+
+def test_a_vehicle_whose_only_day_is_quarantined_exits_0(
+    sim_week: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], start_2013: None
+) -> None:
+    """Issue 12: the blocking check stops that vehicle's run, but the pipeline ran: exit 0."""
+    landing, [day] = small_landing(sim_week, tmp_path / "landing", n_days=1)
+    _corrupt_crc(landing / VEHICLE_ID / f"{VEHICLE_ID}_{day.isoformat()}.log.gz")
+    home = tmp_path / "home"
+    assert main(["run", "--landing", str(landing), "--home", str(home)]) == 0
+    out = capsys.readouterr().out
+    assert "succeeded" in out and "vehicle-days ok:  0 of 1" in out and "quarantined:      1 days" in out
+    assert (home / ".state" / "ingested" / f"{VEHICLE_ID}.json").exists()
