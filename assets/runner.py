@@ -74,6 +74,7 @@ class RunWatcher:
         self.log = log
         self.bars: dict[str, TaskID] = {}
         self.seen_data: set[tuple[str, str]] = set()  # (run, asset) whose metadata was counted
+        self.blocked: set[str] = set()  # runs stopped by the blocking expectations check
 
     def add_bar(self, name: str, total: int) -> None:
         self.bars[name] = self.progress.add_task(BAR_LABELS[name], total=total)
@@ -102,6 +103,7 @@ class RunWatcher:
             if error is not None and error.cls_name == "DagsterAssetCheckFailedError":
                 # The blocking expectations check failed: every day of the run was quarantined, which is
                 # data (the summary lists the days), not a failed stage.
+                self.blocked.add(entry.run_id)
                 return
             # Dagster wraps the asset's own exception: the innermost cause says what went wrong.
             while error is not None and error.cause is not None:
@@ -279,9 +281,13 @@ def _execute(
     run_id = str(uuid.uuid4())  # known before the run starts, so its events can be followed
     watcher.summary.runs.append(run_id)
     instance.add_event_listener(run_id, watcher)
-    return job.execute_in_process(
+    result = job.execute_in_process(
         instance=instance, run_id=run_id, tags=tags, run_config=_log_config(verbose), raise_on_error=False
     )
+    failed_steps = any(f"(run {run_id[:8]})" in f for f in watcher.summary.failures)
+    if not result.success and not failed_steps and run_id not in watcher.blocked:
+        watcher.summary.failures.append(f"{job.name} (run {run_id[:8]}): the run failed (see the log)")
+    return result
 
 
 def _record_in_ui(instance: dg.DagsterInstance, summary: RunSummary, models_run_id: str) -> None:

@@ -25,7 +25,8 @@ ISSUE_RE = re.compile(
     re.DOTALL,
 )
 NUMBER_RE = re.compile(r"\b(0x[0-9A-Fa-f]+|[0-9A-Fa-f]*\d[0-9A-Fa-f]*(\.\d+)?)\b")
-MAX_LISTED = 10
+NUMBERS_RE = re.compile(r"N(, N)+")  # "lines 3, 17, 80" and "lines 3" are one kind
+MAX_LISTED = 6
 
 
 def warning_kind(text: str) -> str:
@@ -37,8 +38,8 @@ def warning_kind(text: str) -> str:
     match = ISSUE_RE.match(text.strip())
     message = match["message"] if match else text.strip()
     message = message.splitlines()[0] if message else ""
-    kind = NUMBER_RE.sub("N", message).strip()
-    return kind[:80] or "(empty)"
+    kind = NUMBERS_RE.sub("N", NUMBER_RE.sub("N", message)).strip()
+    return kind[:90] or "(empty)"
 
 
 def refused_file(text: str) -> str | None:
@@ -116,7 +117,17 @@ class RunSummary:
         reasons = [f"    {q.vehicle_id} {q.day}: {_short(q.reason)}" for q in self.quarantined]
         out += _capped(reasons, "days")
         out.append(f"  files refused:    {len(self.refused)}")
-        out += _capped([f"    {r}" for r in self.refused], "files")
+        by_reason: dict[str, list[str]] = {}
+        for refused in self.refused:
+            name, _, why = refused.partition(": ")
+            by_reason.setdefault(why, []).append(name)
+        out += _capped(
+            [
+                f"    {len(names):6d}  {_short(why, 60)} ({names[0]}{', …' if len(names) > 1 else ''})"
+                for why, names in sorted(by_reason.items(), key=lambda item: -len(item[1]))
+            ],
+            "reasons",
+        )
         out.append(f"  warnings:         {sum(self.warnings.values())}")
         out += _capped([f"    {n:6d}  {kind}" for kind, n in self.warnings.most_common()], "kinds")
         for failure in self.failures:

@@ -39,7 +39,11 @@ def test_summary_is_short_however_many_warnings(tmp_path: Path) -> None:
     lines = summary.lines()
     assert summary.success and summary.days_ok == 3
     assert summary.warnings == Counter({"kind N here": 28})
-    assert len(summary.refused) == 28 and any("28 files" not in ln and "more files" in ln for ln in lines)
+    # Refused files are grouped by reason: one line for 28 files that failed the same way.
+    assert len(summary.refused) == 28
+    assert [ln for ln in lines if "truncated gzip" in ln] == [
+        "        28  truncated gzip (leaf01/bad_1.log, …)"
+    ]
     assert len(lines) < 25
     assert str(tmp_path / "run-x.log") in lines[-1]
     summary.failures.append("trips (run r1): boom")
