@@ -75,6 +75,7 @@ class RunWatcher:
         self.bars: dict[str, TaskID] = {}
         self.seen_data: set[tuple[str, str]] = set()  # (run, asset) whose metadata was counted
         self.blocked: set[str] = set()  # runs stopped by the blocking expectations check
+        self.failed: set[str] = set()  # runs with a failed stage (their messages are in the summary)
 
     def add_bar(self, name: str, total: int) -> None:
         self.bars[name] = self.progress.add_task(BAR_LABELS[name], total=total)
@@ -109,6 +110,7 @@ class RunWatcher:
             while error is not None and error.cause is not None:
                 error = error.cause
             message = error.message.strip().splitlines()[0] if error else "failed"
+            self.failed.add(entry.run_id)
             self.summary.failures.append(f"{event.step_key} (run {entry.run_id[:8]}): {message}")
 
     def _write(self, entry: dg.EventLogEntry) -> None:
@@ -243,7 +245,7 @@ def _run_all(
             summary.vehicle_days += (last - first).days + 1
             # Recorded when every stage ran, also when all the days were quarantined (the blocking
             # check stops the run, but the files were read and judged): the sensor need not redo them.
-            if not any(f"(run {result.run_id[:8]})" in f for f in summary.failures):
+            if result.run_id not in watcher.failed:
                 record_ingested(
                     home,
                     vehicle_id,
@@ -283,8 +285,8 @@ def _execute(
     result = job.execute_in_process(
         instance=instance, run_id=run_id, tags=tags, run_config=_log_config(verbose), raise_on_error=False
     )
-    failed_steps = any(f"(run {run_id[:8]})" in f for f in watcher.summary.failures)
-    if not result.success and not failed_steps and run_id not in watcher.blocked:
+    if not result.success and run_id not in watcher.failed and run_id not in watcher.blocked:
+        watcher.failed.add(run_id)
         watcher.summary.failures.append(f"{job.name} (run {run_id[:8]}): the run failed (see the log)")
     return result
 
