@@ -101,15 +101,7 @@ def ingested_files(
     Those are the files a successful run over that range has fully read; a file with no time span
     (empty, unreadable) holds nothing to rebuild and counts as read too.
     """
-    landing = LandingLayout(Path(landing_root))
-    layout = HomeLayout(Path(home))
-    vehicle_dir = landing.vehicle_dir(vehicle_id)
-    config = read_vehicle_config(vehicle_dir)
-    spans = {
-        entry.name: local_days(entry.start_us, entry.end_us, config.tz)
-        for entry in build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-        if entry.start_us is not None and entry.end_us is not None
-    }
+    spans = file_days(landing_root, home, vehicle_id)
     return {name: fp for name, fp in before.items() if all(first <= d <= last for d in spans.get(name, ()))}
 
 
@@ -146,22 +138,25 @@ def rebuild_window(first_new: date, last_new: date) -> tuple[date, date]:
 
 def days_touched(landing_root: Path, home: Path) -> Callable[[str, list[str]], list[date]]:
     """The local days each vehicle's named files hold data for, through the ingest file index."""
-    landing = LandingLayout(Path(landing_root))
-    layout = HomeLayout(Path(home))
 
     def days_of(vehicle_id: str, files: list[str]) -> list[date]:
-        vehicle_dir = landing.vehicle_dir(vehicle_id)
-        config = read_vehicle_config(vehicle_dir)
-        index = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-        wanted = set(files)
-        days: set[date] = set()
+        spans = file_days(landing_root, home, vehicle_id)
         # Side files (GPS) count too: a late NMEA upload changes the day's telemetry.
-        for entry in index:
-            if entry.name in wanted and entry.start_us is not None and entry.end_us is not None:
-                days.update(local_days(entry.start_us, entry.end_us, config.tz))
-        return sorted(days)
+        return sorted({d for name in files for d in spans.get(name, ())})
 
     return days_of
+
+
+def file_days(landing_root: Path, home: Path, vehicle_id: str) -> dict[str, list[date]]:
+    """The local days each upload of a vehicle holds data for, through the ingest file index
+    (files without a time span, empty or unreadable, are absent)."""
+    vehicle_dir = LandingLayout(Path(landing_root)).vehicle_dir(vehicle_id)
+    config = read_vehicle_config(vehicle_dir)
+    return {
+        entry.name: local_days(entry.start_us, entry.end_us, config.tz)
+        for entry in build_index(vehicle_dir, config, HomeLayout(Path(home)).file_index(vehicle_id))
+        if entry.start_us is not None and entry.end_us is not None
+    }
 
 
 @dataclass(frozen=True)
