@@ -3,11 +3,13 @@
 - Signs: positive for distance, aero, aux, kinetic (and kinetic_pos) and climb; negative for descent
   (and kinetic_neg, where braking regenerates).
 - |B_descent| < B_climb: regeneration recovers less than climbing costs.
-- Drivetrain efficiency implied by the climb coefficient. Lifting m kg by 1 m costs m·g/3.6e6 kWh at the
-  wheels, so at the battery B_climb ≈ m·g/(3.6e6·η), η = m·g/(3.6e6·B_climb). the paper's review (docs/models.md) quotes the
-  paper's 3.08E-3 as "η ≈ 0.66", which is the inverse ratio B_climb·3.6e6/(m·g); both are reported
-  (``value`` = η by the formula, ``detail`` also gives the ratio) and the check uses the formula.
-  Plausible: 0.5 ≤ η ≤ 1 (η > 1 would mean climbing costs less than its potential energy).
+- The climb, as physics: lifting m kg by 1 m costs m·g/3.6e6 kWh at the wheels. The check tests the
+  *net* slope (B_climb − B_descent)/2, the energy per metre of net elevation gain, against m·g/3.6e6:
+  its ratio must lie in ``net_range`` (0.8-1.3: above 1 the drivetrain's losses, below it what a
+  recovered descent returns of a climb). B_climb alone fails even on the truth, because climb and
+  descent trade off in the fit (the simulator's true grade energy gives B_climb 4.42E-3 with
+  B_descent −4.03E-3: η = m·g/(3.6e6·B_climb) = 1.05 > 1), while the net slope of the truth is 0.91×.
+  The old η is kept in ``detail``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def physics_checks(
     coefficients: pd.DataFrame,
     *,
     mass_kg: float | Mapping[str, float] = PAPER_MASS_KG,
-    eta_range: tuple[float, float] = (0.5, 1.0),
+    net_range: tuple[float, float] = (0.8, 1.3),
 ) -> pd.DataFrame:
     """One row per (fit key, check): ``check``, ``passed``, ``value``, ``detail``, ``severity`` = warn.
 
@@ -70,19 +72,21 @@ def physics_checks(
                     "detail": "|B_descent| / B_climb, expected < 1",
                 }
             )
-        if "climb" in b:
+        if "climb" in b and "descent" in b:
             m = mass_of(mass_kg, base["vehicle_id"])
             potential = m * G / 3.6e6
+            net = (b["climb"] - b["descent"]) / 2.0
+            ratio = net / potential
             eta = potential / b["climb"] if b["climb"] > 0 else float("nan")
-            ratio = b["climb"] / potential
             rows.append(
                 base
                 | {
                     "check": "climb_efficiency",
-                    "passed": bool(eta_range[0] <= eta <= eta_range[1]),
-                    "value": float(eta),
-                    "detail": f"η = m·g/(3.6e6·B_climb) with m = {m:.0f} kg, expected in {eta_range}; "
-                    f"B_climb·3.6e6/(m·g) = {ratio:.2f}",
+                    "passed": bool(net_range[0] <= ratio <= net_range[1]),
+                    "value": float(ratio),
+                    "detail": f"net slope (B_climb − B_descent)/2 = {net:.2E} kWh/m over m·g/3.6e6 = "
+                    f"{potential:.2E} (m = {m:.0f} kg), expected in {net_range}; "
+                    f"η = m·g/(3.6e6·B_climb) = {eta:.2f}",
                 }
             )
     return pd.DataFrame(rows)

@@ -35,9 +35,13 @@ def test_physics_checks_pass_on_physical_truth_and_fail_on_flipped_sign(synth):
     assert set(checks["severity"]) == {"warn"}
     signs = checks[checks["check"].str.startswith("sign_") | (checks["check"] == "descent_below_climb")]
     assert signs["passed"].all(), signs[~signs["passed"]]
-    # Truth B_climb = 5e-3 kWh/m with 1700 kg: η = 1700·9.81/(3.6e6·5e-3) ≈ 0.93.
-    eta = checks[checks["check"] == "climb_efficiency"]["value"]
-    assert eta.between(0.8, 1.0).all(), eta
+    # Truth: net slope (5e-3 + 3e-3)/2 = 4e-3 kWh/m over 1700·9.81/3.6e6 = 4.63e-3: 0.86.
+    net = checks[checks["check"] == "climb_efficiency"]
+    assert net["value"].between(0.8, 0.95).all() and net["passed"].all(), net
+    flat = out.coefficients.copy()
+    flat.loc[flat["term"].isin(["climb", "descent"]), "b"] /= 2  # the attenuated slope of noisy altitude
+    halved = physics_checks(flat, mass_kg=1700)
+    assert not halved.loc[halved["check"] == "climb_efficiency", "passed"].any()
     bad = out.coefficients.copy()
     bad.loc[bad["term"] == "descent", "b"] *= -1
     flipped = physics_checks(bad)
