@@ -21,7 +21,14 @@ from pipelines.models.screening import (
     trip_evidence,
 )
 from pipelines.models.terms import FIT_KEY, MODEL_TERMS, MODELS, fit_key_mask, to_pandas, units, with_year
-from pipelines.models.validation import accuracy, kfold_predictions
+from pipelines.models.validation import (
+    LOTO_MAX_TRIPS,
+    accuracy_by_subset,
+    blind_test_trips,
+    cross_validated,
+    predict_test,
+    week_folds,
+)
 
 KEY = list(FIT_KEY)
 
@@ -94,8 +101,12 @@ def fit_all(
 
     Returns:
         :class:`ModelOutputs`. Predictions: ``method`` is ``in_sample`` (the key's own fit, for all its
-        trips, ``excluded`` marking those screened out), ``year_ahead`` (fleet fit of year y predicting
-        the screened trips of y+1) or ``kfold`` (all-years fleet, screened trips).
+        trips, ``excluded`` marking those screened out), ``year_ahead`` / ``year_back`` (fleet fit of
+        year y predicting y+1 / y−1), ``kfold`` (all-years fleet, folds blocked by week) or ``loto``
+        (leave one trip out, instead of k-fold below ``LOTO_MAX_TRIPS`` trips). Out-of-sample methods
+        score one residual-blind test set per method, the same for every model, and screen each
+        training set on its own (``pipelines.models.validation``). ``accuracy`` has one row per model,
+        method and subset (all, energy bins, temperature bands).
     """
     rules = rules or ScreeningRules()
     trips_pd = with_year(trips)
@@ -109,7 +120,6 @@ def fit_all(
     prev_fits = previous.fits.set_index(KEY) if previous is not None and len(previous.fits) else None
     fits, coefs, screens, preds = [], [], [], []
     published: dict[tuple, dict] = {}
-    included: dict[tuple, pd.DataFrame] = {}
     reused: list[tuple] = []
     for model in models:
         for year, vehicle in scopes:
@@ -144,15 +154,18 @@ def fit_all(
             screens.append(s_rows)
             preds.append(p_rows)
             published[ktuple] = f_row
-            included[ktuple] = t[~t["trip_id"].isin(excluded)]
 
-    preds += _out_of_sample(models, ys, published, included, seg_pd, kfolds, level, prov)
-    predictions = _concat(preds)
+    blind = blind_test_trips(trips_pd[trips_pd["year"].isin(ys)], evidence, dec)
+    screening = {"evidence": evidence, "decisions": dec, "rules": rules}
+    oos, tests = _out_of_sample(
+        models, ys, published, trips_pd, blind, seg_pd, kfolds, level, prov, screening
+    )
+    predictions = _concat(preds + oos)
     acc = pd.DataFrame()
     if len(predictions):
         scored = predictions[~predictions["excluded"].fillna(False).astype(bool)]
         fleet_all = scored["vehicle_id"].isna() & ((scored["method"] != "in_sample") | scored["year"].isna())
-        acc = accuracy(scored[fleet_all], ["model", "method"])
+        acc = accuracy_by_subset(scored[fleet_all], trips_pd, tests, ["model", "method"])
         start, end = _window(trips_pd[trips_pd["year"].isin(ys)])
         acc = acc.assign(data_start=start, data_end=end, **prov)
     coefficients = _concat(coefs)
@@ -170,27 +183,44 @@ def fit_all(
     )
 
 
-def _out_of_sample(models, ys, published, included, seg_pd, kfolds, level, prov) -> list[pd.DataFrame]:
-    out = []
+def _out_of_sample(
+    models, ys, published, trips, blind, seg_pd, kfolds, level, prov, screening
+) -> tuple[list[pd.DataFrame], dict[str, set]]:
+    """Year-ahead, year-back and k-fold (or leave-one-trip-out) predictions of the fleet fits.
+
+    Every model predicts the same residual-blind trips (``blind``) per method; returns the prediction
+    frames and, per method, the trip ids of its test set (for ``accuracy.n_test``).
+    """
+    out: list[pd.DataFrame] = []
+    tests: dict[str, set] = {}
+    pairs = [(y0, y1, "year_ahead") for y0, y1 in itertools.pairwise(ys)]
+    pairs += [(y1, y0, "year_back") for y0, y1 in itertools.pairwise(ys)]
+    everything = trips[trips["year"].isin(ys)]
+    cv = "loto" if len(everything) < LOTO_MAX_TRIPS else "kfold"
     for model in models:
-        for y0, y1 in itertools.pairwise(ys):
-            train = published.get((model, y0, None))
-            test = included.get((model, y1, None))
-            if train is None or test is None or test.empty or train["status"] == "not_estimable":
+        for train_year, test_year, method in pairs:
+            train = published.get((model, train_year, None))
+            test = blind[blind["year"] == test_year]
+            if test.empty:
                 continue
-            p = PublishedFit.from_row(train).predict(test, seg_pd, level=level)
+            tests.setdefault(method, set()).update(test["trip_id"])
+            if train is None or train["status"] == "not_estimable":
+                continue
+            p = predict_test(PublishedFit.from_row(train), test, seg_pd, level)
             window = (train["data_start"], train["data_end"])
-            labels = {"fold": None, "level": level, "df": train["df"]}
-            out.append(_fleet_rows(p, model, y0, "year_ahead", train["fingerprint"], window, prov, **labels))
-        everything = included.get((model, None, None))
-        if kfolds and everything is not None and len(everything) >= 2 * kfolds:
-            p = kfold_predictions(model, everything, seg_pd, k=kfolds, level=level)
+            labels = {"fold": None, "level": level, "df": p.pop("df")}
+            out.append(
+                _fleet_rows(p, model, train_year, method, train["fingerprint"], window, prov, **labels)
+            )
+        if kfolds and len(everything) >= 2 * kfolds and (model, None, None) in published:
+            folds = np.arange(len(everything)) if cv == "loto" else week_folds(everything, kfolds)
+            p = cross_validated(model, everything, seg_pd, blind, folds, level=level, **screening)
+            tests.setdefault(cv, set()).update(blind["trip_id"])
             if len(p):  # fold and df come with the rows: each fold has its own fit
                 fingerprint = published[(model, None, None)]["fingerprint"]
-                out.append(
-                    _fleet_rows(p, model, None, "kfold", fingerprint, _window(everything), prov, level=level)
-                )
-    return out
+                window = _window(everything)
+                out.append(_fleet_rows(p, model, None, cv, fingerprint, window, prov, level=level))
+    return out, tests
 
 
 def _fleet_rows(

@@ -4,6 +4,11 @@ Classical standard errors are the paper's (Tables 1-2); HC3 (heteroskedasticity-
 them because trip energy errors grow with trip size. Micro models are fitted on segments whose errors are
 correlated within a trip, so they also get trip-clustered errors, and the within-trip residual correlation
 is estimated for the prediction intervals of whole trips (see ``predict.py``).
+
+Trip errors grow with the trip: a constant residual variance makes intervals too wide for short trips
+and too narrow for long ones. Every fit therefore also publishes a variance model of a whole trip's
+error, Var = a + b·distance + c·duration + d·aux (:func:`trip_error_variance`), fitted on its own
+training residuals only, which the prediction intervals use. It changes no coefficient.
 """
 
 from __future__ import annotations
@@ -16,7 +21,14 @@ import statsmodels.api as sm
 from scipy.optimize import nnls
 from statsmodels.stats.outliers_influence import variance_inflation_factor
 
-from pipelines.models.terms import MODEL_TERMS, design_matrix, is_micro, range_inputs
+from pipelines.models.terms import (
+    MODEL_TERMS,
+    VARIANCE_INPUTS,
+    design_matrix,
+    is_micro,
+    range_inputs,
+    variance_inputs,
+)
 
 # "say fewer than five per parameter": below this many trips per estimated coefficient a fit is not sound.
 MIN_TRIPS_PER_PARAMETER = 5
@@ -37,6 +49,7 @@ class FitResult:
     se_hc3: np.ndarray
     se_cluster: np.ndarray | None
     pvalues: np.ndarray
+    pvalues_cluster: np.ndarray | None  # from the trip-clustered SE, t with n_trips − 1 df (micro)
     beta: np.ndarray
     contribution_pct: np.ndarray
     vif: dict[str, float]
@@ -47,6 +60,8 @@ class FitResult:
     within_trip_rho: float
     # Micro models: Var(trip sum of residuals) = tau2 + per_segment·k + pair·k(k−1); None for trip models.
     trip_var: dict[str, float] | None
+    # Var(trip error) = Σ coefficient·input over :data:`VARIANCE_INPUTS` ("constant" = 1); None: σ² only.
+    var_model: dict[str, float] | None
     nobs: int
     n_trips: int
     r2: float
@@ -97,6 +112,32 @@ def _trip_variance(resid: np.ndarray, trip_ids: np.ndarray) -> dict[str, float]:
     return {"tau2": float(coef[0]), "per_segment": float(coef[1]), "pair": float(coef[2])}
 
 
+def trip_error_variance(
+    resid: np.ndarray, leverage: np.ndarray | None, trip_ids: np.ndarray, rows: pd.DataFrame
+) -> dict[str, float] | None:
+    """Variance of a whole trip's error as a non-negative linear function of the trip's size.
+
+    Var(e) = a + b·distance_km + c·duration_h + d·aux (:data:`VARIANCE_INPUTS`): per-km and per-hour
+    error (integration, traffic, wind), and climate use, whose warm-up transients are the largest
+    single error of a cold trip. Fitted by non-negative least squares of the squared trip residuals
+    on those inputs. Trip models scale each squared residual by 1/(1 − leverage), which makes it
+    unbiased for the trip's error variance (a fitted row's residual is smaller than a new trip's
+    error); a micro trip's residual is the sum of its segments'. None when nothing can be fitted.
+    """
+    e = pd.Series(resid, index=trip_ids)
+    if leverage is not None:
+        e = e / np.sqrt(np.clip(1.0 - leverage, 1e-6, None))
+    sums = e.groupby(level=0, sort=False).sum()
+    x = variance_inputs(rows.assign(trip_id=trip_ids)).reindex(sums.index)
+    ok = x.notna().all(axis=1).to_numpy()
+    if ok.sum() <= len(VARIANCE_INPUTS):
+        return None
+    coef, _ = nnls(x.to_numpy(float)[ok], sums.to_numpy(float)[ok] ** 2)
+    if not np.any(coef > 0):
+        return None
+    return dict(zip(VARIANCE_INPUTS, map(float, coef), strict=True))
+
+
 def _vifs(x: pd.DataFrame) -> dict[str, float]:
     """Variance inflation factor of every non-constant term (computed with the intercept in the design)."""
     values = x.to_numpy(float)
@@ -145,6 +186,7 @@ def empty_fit(model: str, rows: pd.DataFrame, status: str, why: str) -> FitResul
         se_hc3=nan,
         se_cluster=None,
         pvalues=nan,
+        pvalues_cluster=None,
         beta=nan,
         contribution_pct=nan,
         vif={},
@@ -154,6 +196,7 @@ def empty_fit(model: str, rows: pd.DataFrame, status: str, why: str) -> FitResul
         df_pred=float("nan"),
         within_trip_rho=float("nan"),
         trip_var=None,
+        var_model=None,
         nobs=len(rows),
         n_trips=n_trips,
         r2=float("nan"),
@@ -202,7 +245,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     res = sm.OLS(y.to_numpy(float), x.to_numpy(float)).fit()
     hc3 = res.get_robustcov_results(cov_type="HC3")
     micro = is_micro(model)
-    se_cluster = None
+    se_cluster = p_cluster = None
     cov_pred, cov_pred_type, df_pred = res.cov_params(), "nonrobust", float(res.df_resid)
     rho = 0.0
     if micro:
@@ -210,6 +253,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         if n_trips > p:
             cl = res.get_robustcov_results(cov_type="cluster", groups=codes)
             se_cluster = np.asarray(cl.bse)
+            p_cluster = np.asarray(cl.pvalues)
             cov_pred, cov_pred_type = np.asarray(cl.cov_params()), "cluster_trip"
             df_pred = float(n_trips - 1)
         rho = _within_trip_correlation(np.asarray(res.resid), trip_ids, float(res.mse_resid))
@@ -218,6 +262,8 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         trip_var = None
 
     infl = res.get_influence()
+    leverage = None if micro else np.asarray(infl.hat_matrix_diag)
+    var_model = trip_error_variance(np.asarray(res.resid), leverage, trip_ids, rows.loc[ok])
     sd_y = float(np.std(y, ddof=1))
     sd_x = x.std(ddof=1).to_numpy()
     beta = np.where(np.array(terms) == "constant", np.nan, res.params * sd_x / sd_y)
@@ -243,6 +289,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         se_hc3=np.asarray(hc3.bse),
         se_cluster=se_cluster,
         pvalues=np.asarray(res.pvalues),
+        pvalues_cluster=p_cluster,
         beta=beta,
         contribution_pct=np.asarray(contribution),
         vif=_vifs(x),
@@ -252,6 +299,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         df_pred=df_pred,
         within_trip_rho=rho,
         trip_var=trip_var,
+        var_model=var_model,
         nobs=len(x),
         n_trips=n_trips,
         r2=float(res.rsquared),

@@ -28,6 +28,7 @@ def predict_energy(
     n_segments: np.ndarray | float = 1.0,
     rho: float = 0.0,
     trip_var: Mapping[str, float] | None = None,
+    var_resid: np.ndarray | None = None,
     level: float = 0.99,
 ) -> pd.DataFrame:
     """Predicted energy and its ``level`` prediction interval for rows of a (summed) design matrix.
@@ -39,6 +40,8 @@ def predict_energy(
         sigma2: residual variance of one fitted row (trip or segment); df: degrees of freedom for t.
         n_segments: segments per trip (1 for macro/hybrid); rho: within-trip error correlation.
         trip_var: ``{"tau2", "per_segment", "pair"}`` of a micro fit; when given it replaces σ² and ρ.
+        var_resid: per row, the residual variance of a variance model (``PublishedFit.var_model``);
+            where given and finite it replaces both of the above.
         level: two-sided coverage of the interval.
 
     Returns:
@@ -49,9 +52,14 @@ def predict_energy(
     mean = x @ np.asarray(params, float)
     var_mean = np.einsum("ij,jk,ik->i", x, np.asarray(cov, float), x)
     if trip_var is not None:
-        var_resid = trip_var["tau2"] + trip_var["per_segment"] * k + trip_var["pair"] * k * (k - 1.0)
+        fallback = trip_var["tau2"] + trip_var["per_segment"] * k + trip_var["pair"] * k * (k - 1.0)
     else:
-        var_resid = sigma2 * (k + k * (k - 1.0) * rho)
+        fallback = sigma2 * (k + k * (k - 1.0) * rho)
+    if var_resid is None:
+        var_resid = fallback
+    else:
+        given = np.asarray(var_resid, float)
+        var_resid = np.where(np.isfinite(given), given, fallback)
     se_pred = np.sqrt(var_mean + var_resid)
     t = float(stats.t.ppf(0.5 + level / 2.0, df))
     return pd.DataFrame(

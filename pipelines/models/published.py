@@ -21,7 +21,16 @@ import pandas as pd
 
 from pipelines.models.fit import FitResult
 from pipelines.models.predict import predict_energy
-from pipelines.models.terms import FIT_KEY, MODEL_TERMS, design_matrix, range_inputs, trip_design, units
+from pipelines.models.terms import (
+    FIT_KEY,
+    MODEL_TERMS,
+    VARIANCE_INPUTS,
+    design_matrix,
+    range_inputs,
+    trip_design,
+    units,
+    variance_inputs,
+)
 
 __all__ = ["PublishedFit", "coefficient_rows", "finite_or_none", "predict_from_fit"]
 
@@ -30,7 +39,7 @@ __all__ = ["PublishedFit", "coefficient_rows", "finite_or_none", "predict_from_f
 _COLUMNS = (
     *FIT_KEY,
     "status", "why", "n", "n_trips", "adj_r2", "r2", "sigma2", "df", "df_resid", "within_trip_rho",
-    "trip_var_json", "cov_type", "params_json", "cov_json", "cov_classical_json", "se_json", "se_hc3_json",
+    "trip_var_json", "var_model_json", "cov_type", "params_json", "cov_json", "cov_classical_json", "se_json", "se_hc3_json",
     "se_cluster_json", "vif_json", "input_ranges_json", "dropped_terms",
 )  # fmt: skip
 
@@ -80,6 +89,7 @@ class PublishedFit:
     df_resid: float
     within_trip_rho: float
     trip_var: dict[str, float] | None  # micro: Var(trip sum) = tau2 + per_segment·k + pair·k(k−1)
+    var_model: dict[str, float] | None  # Var(trip error) = Σ coefficient·input (terms.VARIANCE_INPUTS)
     cov_type: str | None
     terms: tuple[str, ...]
     params: np.ndarray
@@ -115,6 +125,7 @@ class PublishedFit:
             df_resid=float(fit.df_resid),
             within_trip_rho=float(fit.within_trip_rho),
             trip_var=fit.trip_var,
+            var_model=fit.var_model if estimable else None,
             cov_type=fit.cov_pred_type,
             terms=terms,
             params=np.asarray(fit.params[:n], float),
@@ -154,6 +165,7 @@ class PublishedFit:
             df_resid=_float(row.get("df_resid")),
             within_trip_rho=_float(row.get("within_trip_rho")),
             trip_var=_json(row.get("trip_var_json"), None),
+            var_model=_json(row.get("var_model_json"), None),
             cov_type=None if _missing(row.get("cov_type")) else str(row["cov_type"]),
             terms=terms,
             params=np.array([params[t] for t in terms], float),
@@ -190,6 +202,7 @@ class PublishedFit:
             "df_resid": finite_or_none(self.df_resid),
             "within_trip_rho": finite_or_none(self.within_trip_rho),
             "trip_var_json": None if self.trip_var is None else json.dumps(self.trip_var),
+            "var_model_json": None if self.var_model is None else json.dumps(self.var_model),
             "cov_type": self.cov_type,
             "params_json": json.dumps(_terms_json(self.terms, self.params)),
             "cov_json": json.dumps({"terms": list(self.terms), "matrix": self.cov.tolist()}),
@@ -230,6 +243,7 @@ class PublishedFit:
             n_segments=design["n_segments"].to_numpy(float),
             rho=self.within_trip_rho,
             trip_var=self.trip_var,
+            var_resid=self.residual_variance(trips, segments, design.index),
             level=level,
         )
         out.insert(0, "trip_id", design.index.to_numpy())
@@ -241,6 +255,15 @@ class PublishedFit:
             with np.errstate(divide="ignore", invalid="ignore"):
                 out["rel_error"] = (measured - out["predicted"].to_numpy()) / measured
         return out
+
+    def residual_variance(self, trips: pd.DataFrame, segments, trip_ids: pd.Index) -> np.ndarray | None:
+        """Per trip (in ``trip_ids`` order) the variance model's error variance, NaN where an input is
+        missing; None for a fit without a variance model."""
+        if not self.var_model:
+            return None
+        x = variance_inputs(units(self.model, trips, segments)).reindex(trip_ids)
+        coef = np.array([self.var_model.get(name, 0.0) for name in VARIANCE_INPUTS], float)
+        return x.to_numpy(float) @ coef
 
     def predict_units(self, rows: pd.DataFrame, *, level: float = 0.99) -> pd.DataFrame:
         """Each fitted unit of ``rows`` (a trip; a segment for micro models) predicted on its own.
@@ -307,6 +330,7 @@ def coefficient_rows(fit: FitResult, key: dict[str, Any]) -> list[dict[str, Any]
                 "se_cluster": at(fit.se_cluster),
                 "beta": at(fit.beta),
                 "p_value": at(fit.pvalues),
+                "p_value_cluster": at(fit.pvalues_cluster),
                 "contribution_pct": at(fit.contribution_pct),
                 "vif": finite_or_none(fit.vif.get(term, np.nan)) if estimated else None,
                 "adj_r2": finite_or_none(fit.adj_r2),

@@ -13,7 +13,7 @@ import pandas as pd
 from rich.console import Console
 from rich.table import Table
 
-from pipelines.models.terms import MODEL_TERMS, TERM_LABELS, key_mask
+from pipelines.models.terms import MODEL_TERMS, TERM_LABELS, is_micro, key_mask
 
 MODEL_LABELS = {
     "macro": "Model 1 macro",
@@ -93,7 +93,9 @@ def paper_rows(
     """Rows (strings) of the paper-layout table for one year (None = all years) and vehicle (None = fleet).
 
     A fit whose status is not ``ok`` shows its status and reason in the header row instead of passing as
-    sound; a term that could not be estimated shows "not estimable".
+    sound; a term that could not be estimated shows "not estimable". Micro fits show the trip-clustered
+    SE and P (segments of one trip share their errors, so the classical ones are too small), marked
+    in the header row; the classical ones stay in the ``coefficients`` table.
     """
     c = coefficients[key_mask(coefficients, "year", year) & key_mask(coefficients, "vehicle_id", vehicle_id)]
     rows: list[list[str]] = []
@@ -103,6 +105,13 @@ def paper_rows(
             continue
         first = m.iloc[0]
         header = MODEL_LABELS[model]
+        clustered = (
+            is_micro(model)
+            and {"se_cluster", "p_value_cluster"} <= set(m.columns)
+            and bool(m["se_cluster"].notna().any())
+        )
+        if clustered:
+            header += " (SE, P clustered by trip)"
         if first["status"] != "ok":
             header += f"  [{first['status']}: {first['why']}]"
         rows.append([header, str(int(first["n"])), _f(first["adj_r2"], ".3f"), "", "", "", "", ""])
@@ -119,9 +128,9 @@ def paper_rows(
                     "",
                     "",
                     _e(r["b"]),
-                    _e(r["se"]),
+                    _e(r["se_cluster"] if clustered else r["se"]),
                     _f(r["beta"], ".2f"),
-                    _p(r["p_value"]),
+                    _p(r["p_value_cluster"] if clustered else r["p_value"]),
                     _f(r["contribution_pct"], ".0f") + ("%" if pd.notna(r["contribution_pct"]) else ""),
                 ]
             )

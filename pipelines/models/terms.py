@@ -74,6 +74,9 @@ TERM_LABELS: dict[str, str] = {
 # models see temperature only through aux and duration only through aero/aux, so a -25 °C trip with the
 # climate off, or a 2-minute one, is outside what the fit saw without any term showing it.
 RAW_INPUTS: tuple[str, ...] = ("distance_km", "duration_h", "mean_speed_kmh", "mean_ambient_c", "hvac_share")
+# Inputs of the variance model of a trip's error (``fit.trip_error_variance``): "constant" is 1 per
+# trip, the others are the trip's totals (a micro trip's: the sums over its segments).
+VARIANCE_INPUTS: tuple[str, ...] = ("constant", "distance_km", "duration_h", "aux")
 # Trip columns attached to a micro model's segment rows (mean speed is derived from distance/duration).
 TRIP_RAW_COLUMNS: tuple[str, ...] = ("distance_km", "duration_h", "mean_ambient_c", "hvac_share")
 
@@ -198,6 +201,25 @@ def trip_design(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) 
     summed = grouped.sum()
     summed["n_segments"] = grouped.size()
     return summed
+
+
+def variance_inputs(rows: pd.DataFrame) -> pd.DataFrame:
+    """:data:`VARIANCE_INPUTS` per trip from a model's units (trips, or segments summed per trip).
+
+    Indexed by ``trip_id`` in first-seen order; NaN where a unit lacks an input (a NaN in any of a
+    trip's segments makes the trip's total NaN: its variance is then unknown, not smaller).
+    """
+    cols = {"trip_id": rows["trip_id"].to_numpy()}
+    for name in VARIANCE_INPUTS[1:]:
+        v = rows[name] if name in rows.columns else pd.Series(np.nan, index=rows.index)
+        cols[name] = pd.to_numeric(v, errors="coerce").to_numpy(float)
+    frame = pd.DataFrame(cols)
+    names = list(VARIANCE_INPUTS[1:])
+    out = frame.groupby("trip_id", sort=False)[names].sum()
+    missing = frame[names].isna().groupby(frame["trip_id"], sort=False).any()
+    out = out.mask(missing.reindex(out.index))
+    out.insert(0, "constant", 1.0)
+    return out[list(VARIANCE_INPUTS)]
 
 
 def key_mask(frame: pd.DataFrame, column: str, value: Any) -> pd.Series:

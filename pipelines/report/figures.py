@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from scipy import stats
 
 from pipelines.models.published import PublishedFit
 from pipelines.models.terms import fit_key_mask, key_mask, trip_design
@@ -45,20 +46,33 @@ def fleet_predictions(predictions: pd.DataFrame, model: str, method: str = "in_s
 
 
 def interval_width(predictions: pd.DataFrame, models=("macro", "hybrid", "micro_2min")) -> Figure:
-    """Half-width of the 99 % prediction interval relative to the prediction, against the prediction (Fig. 5)."""
-    fig, ax = plt.subplots(figsize=(7, 4))
+    """Half-widths of the confidence and of the prediction interval relative to the prediction (Fig. 5).
+
+    Two labelled panels at the predictions' level: the confidence interval of the mean prediction
+    (t·se_mean, what the paper's Fig. 5 and its "within 5 % above 5 kWh" describe: how well the
+    coefficients are known) and the prediction interval of one trip (t·se_pred, where a new trip's
+    measured energy falls). The dashed line marks the paper's 5 %.
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
+    level = None
     for model in models:
         p = _fleet_in_sample(predictions, model)
         if p.empty:
             continue
-        rel = (p["upper"] - p["predicted"]) / p["predicted"].abs() * 100
-        ax.scatter(p["predicted"], rel, s=6, alpha=0.5, label=model)
-    ax.set(
-        xlabel="predicted energy (kWh)", ylabel="99 % interval half-width (% of prediction)", ylim=(0, 100)
-    )
-    ax.axhline(5, color="grey", lw=0.8, ls="--")
-    ax.legend()
-    ax.set_title("Prediction interval relative to the prediction (all years, fleet)")
+        level = float(p["level"].iloc[0]) if "level" in p else 0.99
+        t = stats.t.ppf(0.5 + level / 2.0, p["df"].to_numpy(float))
+        scale = p["predicted"].abs().to_numpy()
+        for ax, se in ((axes[0], p["se_mean"]), (axes[1], p["se_pred"])):
+            ax.scatter(p["predicted"], t * se.to_numpy() / scale * 100, s=6, alpha=0.5, label=model)
+    pct = f"{round((level or 0.99) * 100)} %"
+    titles = (f"Confidence interval of the mean, {pct}", f"Prediction interval of a trip, {pct}")
+    for ax, title, top in zip(axes, titles, (10, 100), strict=True):
+        ax.axhline(5, color="grey", lw=0.8, ls="--")
+        ax.set(xlabel="predicted energy (kWh)", ylabel="half-width (% of prediction)", ylim=(0, top))
+        ax.set_title(title)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend()
+    fig.suptitle("Interval half-widths relative to the prediction (all years, fleet)")
     return fig
 
 

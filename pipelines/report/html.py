@@ -17,7 +17,7 @@ import pandas as pd
 from pipelines.models.physics import physics_checks
 from pipelines.models.tables import COLUMNS, MODEL_LABELS, paper_reference_rows, paper_rows
 from pipelines.models.terms import with_year
-from pipelines.models.validation import accuracy
+from pipelines.models.validation import SUBSETS
 from pipelines.report import figures as F
 from pipelines.vehicles import PAPER_MASS_KG
 
@@ -43,9 +43,15 @@ figcaption{color:#444;font-size:0.9em;max-width:800px}
 caption{caption-side:top;text-align:left;font-weight:bold;padding:4px 0}
 """
 
-METHOD_LABELS = {"in_sample": "in-sample", "year_ahead": "year-ahead", "kfold": "k-fold"}
-# The accuracy by trip size: bins of the measured trip energy, kWh (upper edges; the last is open).
-SIZE_BINS = (("< 1 kWh", 1.0), ("1-2.5 kWh", 2.5), ("2.5-5 kWh", 5.0), ("> 5 kWh", np.inf))
+METHOD_LABELS = {
+    "in_sample": "in-sample",
+    "year_ahead": "year-ahead",
+    "year_back": "year-back",
+    "kfold": "k-fold (weeks)",
+    "loto": "leave-one-trip-out",
+}
+# The out-of-sample methods in the order the summary prefers them for "the best model".
+OUT_OF_SAMPLE = ("year_ahead", "year_back", "kfold", "loto")
 
 # Column → header with its unit, and how its numbers are written.
 _HEADERS = {
@@ -62,6 +68,9 @@ _HEADERS = {
     "sigma2": "residual variance (kWh²)",
     "within_trip_rho": "within-trip ρ",
     "mape_pct": "MAPE (%)",
+    "wape_pct": "WAPE (%)",
+    "subset": "trips",
+    "n_test": "test trips",
     "median_ape_pct": "median APE (%)",
     "bias_pct": "bias (%)",
     "mae_kwh": "MAE (kWh)",
@@ -83,6 +92,7 @@ _FORMATS = {
     "sigma2": "{:.3g}",
     "within_trip_rho": "{:.2f}",
     "mape_pct": "{:.1f}",
+    "wape_pct": "{:.1f}",
     "median_ape_pct": "{:.1f}",
     "bias_pct": "{:+.1f}",
     "mae_kwh": "{:.2f}",
@@ -95,9 +105,13 @@ _PERCENT_OF_ONE = ("coverage_90", "coverage_95", "coverage_99")
 # Figure name → (title, caption in words).
 CAPTIONS = {
     "interval_width": (
-        "How wide the prediction intervals are",
-        "Half-width of each trip's 99 % prediction interval as a share of its prediction, against the "
-        "predicted energy (fleet, all-years fits; the paper's Fig. 5). The dashed line marks 5 %.",
+        "How wide the intervals are: confidence and prediction",
+        "Left: half-width of the 99 % confidence interval of the mean prediction, as a share of the "
+        "prediction (the paper's Fig. 5, whose trips above 5 kWh stay within the dashed 5 %: the "
+        "coefficients are well known). Right: half-width of the 99 % prediction interval of one trip, "
+        "where its measured energy falls (fleet, all-years fits). The prediction interval follows each "
+        "fit's variance model of the trip error (distance, duration, climate use), so it is wider for "
+        "long trips and narrower for short ones than a constant variance would make it.",
     ),
     "error_histograms_in_sample": (
         "Relative errors, in-sample",
@@ -173,10 +187,10 @@ def _cell(column: str, v: object) -> str:
     if column == "method":
         return METHOD_LABELS.get(str(v), str(v))
     if column in _PERCENT_OF_ONE:
-        return f"{float(v) * 100:.0f}"
+        return f"{float(v) * 100:.1f}"
     if column in _FORMATS and isinstance(v, (int, float, np.number)):
         return _FORMATS[column].format(float(v))
-    if isinstance(v, (float, np.floating)) and column.endswith("MAPE (%)"):
+    if isinstance(v, (float, np.floating)) and column.endswith("(%)"):
         return f"{float(v):.1f}"
     if isinstance(v, (float, np.floating)):
         return f"{float(v):.0f}" if float(v).is_integer() else f"{float(v):.3g}"
@@ -207,53 +221,48 @@ def vif_table(fits: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def accuracy_by_trip_size(predictions: pd.DataFrame) -> pd.DataFrame:
-    """MAPE and bias per model, method and bin of measured trip energy (fleet fits, screened trips)."""
-    parts = [
-        F.fleet_predictions(predictions, model, method)
-        for model in predictions["model"].unique()
-        for method in METHOD_LABELS
-    ]
-    p = pd.concat([x for x in parts if len(x)], ignore_index=True) if any(len(x) for x in parts) else None
-    if p is None:
+# The by-subset tables: accuracy column → what its header says after the model's name.
+SUBSET_SCORES = {"mape_pct": "MAPE (%)", "wape_pct": "WAPE (%)", "coverage_99": "inside 99 % (%)"}
+
+
+def accuracy_by_subset_wide(acc: pd.DataFrame, score: str) -> pd.DataFrame:
+    """One score of the ``accuracy`` table by subset, as the report shows it.
+
+    One row per method and subset (energy bins and temperature bands; ``all`` is the main table's), one
+    column per model, and the method's test trips in the subset (the same for every model).
+    """
+    if acc is None or acc.empty or "subset" not in acc:
         return pd.DataFrame()
-    edges = [-np.inf, *(upper for _, upper in SIZE_BINS)]
-    labels = [label for label, _ in SIZE_BINS]
-    p = p.assign(trip_energy=pd.cut(p["measured_kwh"], edges, labels=labels, right=False).astype(str))
-    out = accuracy(p, ["method", "model", "trip_energy"])
-    order = {label: i for i, label in enumerate(labels)}
-    out = out.assign(
-        _m=out["method"].map(list(METHOD_LABELS).index),
-        _b=out["trip_energy"].map(order),
-        _model=out["model"].map(list(MODEL_LABELS).index),
-    ).sort_values(["_m", "_b", "_model"])
-    return out[["method", "model", "trip_energy", "n", "mape_pct", "median_ape_pct", "bias_pct"]]
-
-
-def by_size_wide(by_size: pd.DataFrame) -> pd.DataFrame:
-    """The accuracy by trip size as the report shows it: one row per method and bin, a MAPE column per model."""
-    if by_size.empty:
-        return by_size
-    keys = ["method", "trip_energy"]
-    wide = by_size.pivot(index=keys, columns="model", values="mape_pct")
+    a = acc[acc["subset"] != "all"]
+    keys = ["method", "subset"]
+    wide = a.pivot_table(index=keys, columns="model", values=score, dropna=False)
     wide = wide[[m for m in MODEL_LABELS if m in wide.columns]]
-    wide.columns = [f"{MODEL_LABELS[m]}: MAPE (%)" for m in wide.columns]
-    trips = by_size.groupby(keys, sort=False)["n"].max().rename("trips")
-    order = by_size[keys].drop_duplicates()
-    return order.merge(trips.reset_index(), on=keys).merge(wide.round(1).reset_index(), on=keys)
+    percent = 100.0 if score.startswith("coverage") else 1.0
+    wide = (wide * percent).round(1)
+    wide.columns = [f"{MODEL_LABELS[m]}: {SUBSET_SCORES[score]}" for m in wide.columns]
+    n_test = a.groupby(keys)["n_test"].max()
+    out = pd.concat([n_test, wide], axis=1).reset_index()
+    out = out.assign(
+        _m=out["method"].map({m: i for i, m in enumerate(METHOD_LABELS)}),
+        _s=out["subset"].map({s: i for i, s in enumerate(SUBSETS)}),
+    )
+    return out.sort_values(["_m", "_s"]).drop(columns=["_m", "_s"]).reset_index(drop=True)
 
 
 def best_model(acc: pd.DataFrame) -> str:
     """The most accurate model in words: lowest MAPE, out of sample when the run has out-of-sample rows."""
     if acc is None or acc.empty:
         return "no accuracy scored (no fits)"
-    for method in ("year_ahead", "kfold", "in_sample"):
+    if "subset" in acc:
+        acc = acc[acc["subset"] == "all"]
+    for method in (*OUT_OF_SAMPLE, "in_sample"):
         a = acc[(acc["method"] == method) & acc["mape_pct"].notna()]
         if len(a):
             r = a.sort_values("mape_pct").iloc[0]
+            wape = f", WAPE {r['wape_pct']:.1f} %" if "wape_pct" in r and pd.notna(r["wape_pct"]) else ""
             return (
-                f"{MODEL_LABELS.get(r['model'], r['model'])}: {r['mape_pct']:.1f} % mean absolute error, "
-                f"bias {r['bias_pct']:+.1f} %, {METHOD_LABELS[method]} over {int(r['n'])} trips"
+                f"{MODEL_LABELS.get(r['model'], r['model'])}: {r['mape_pct']:.1f} % mean absolute error"
+                f"{wape}, bias {r['bias_pct']:+.1f} %, {METHOD_LABELS[method]} over {int(r['n'])} trips"
             )
     return "no accuracy scored"
 
@@ -398,16 +407,30 @@ def build_report(
     parts.append("<h2>Accuracy</h2>")
     acc = outputs.accuracy
     if len(acc):
-        cols = ["model", "method", "n", "mape_pct", "median_ape_pct", "bias_pct", "mae_kwh", "rmse_kwh"]
-        cols += [c for c in ("coverage_90", "coverage_95", "coverage_99") if c in acc]
-        parts.append(table_html(acc[cols], "Accuracy: in-sample, year-ahead and k-fold", {"n": "trips"}))
-    parts.append(
-        table_html(
-            by_size_wide(accuracy_by_trip_size(outputs.predictions)),
-            "Accuracy by trip size: mean absolute percentage error per bin of measured trip energy "
-            "(fleet fits, screened trips; trips: the most any model scored in the bin)",
+        overall = acc[acc["subset"] == "all"] if "subset" in acc else acc
+        cols = ["model", "method", "n_test", "n", "mape_pct", "wape_pct", "median_ape_pct", "bias_pct"]
+        cols += ["mae_kwh", "rmse_kwh", "coverage_90", "coverage_95", "coverage_99"]
+        parts.append(
+            table_html(
+                overall[[c for c in cols if c in overall]],
+                "Accuracy: in-sample, year-ahead, year-back and cross-validated (fleet fits)",
+                {"n": "trips scored"},
+            )
         )
-    )
+        parts.append(
+            "<p>Out of sample, every model predicts the same trips: the test period's trips minus only "
+            "those excluded without a residual (a logger lapse of a minute or more, an analyst's "
+            "decision), and each training set is screened on its own. In-sample rows score each "
+            "model's own screened trips. MAPE leaves out trips under 0.05 kWh; WAPE = Σ|error| / "
+            "Σ|measured| weighs trips by their energy.</p>"
+        )
+    for score in SUBSET_SCORES:
+        caption = {
+            "mape_pct": "Accuracy by trip size and temperature: mean absolute percentage error",
+            "wape_pct": "Accuracy by trip size and temperature: weighted absolute percentage error",
+            "coverage_99": "Coverage by trip size and temperature: share of trips inside the 99 % interval",
+        }[score]
+        parts.append(table_html(accuracy_by_subset_wide(acc, score), f"{caption} (fleet fits)"))
     if len(fits):
         fleet = fits[fits["vehicle_id"].isna()]
         diag = fleet[["model", "year", "n", "n_trips", "n_excluded", "adj_r2", "sigma2", "within_trip_rho"]]

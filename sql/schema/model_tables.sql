@@ -65,6 +65,7 @@ CREATE TABLE IF NOT EXISTS fits (
     df_resid            DOUBLE,
     within_trip_rho     DOUBLE,
     trip_var_json       VARCHAR,
+    var_model_json      VARCHAR,
     cov_type            VARCHAR,
     params_json         VARCHAR,
     cov_json            VARCHAR,
@@ -83,6 +84,8 @@ CREATE TABLE IF NOT EXISTS fits (
     code_version        VARCHAR,
     models_version      VARCHAR
 );
+-- A warehouse made before this column existed gets it here (every run rewrites the whole table).
+ALTER TABLE fits ADD COLUMN IF NOT EXISTS var_model_json VARCHAR;
 COMMENT ON TABLE fits IS 'One OLS fit per model, year (NULL = all years) and vehicle (NULL = fleet), after screening, with everything a prediction needs: coefficients, their covariance, residual variance, degrees of freedom, the within-trip error correlation of micro fits, and the range of every input seen.';
 COMMENT ON COLUMN fits.model IS 'macro, hybrid, micro_2min, micro_5min or micro_10min';
 COMMENT ON COLUMN fits.year IS 'Calendar year of the fit; NULL = all years';
@@ -97,7 +100,8 @@ COMMENT ON COLUMN fits.sigma2 IS 'Residual variance, kWh^2';
 COMMENT ON COLUMN fits.df IS 'Degrees of freedom used for prediction intervals (micro: trip clusters - 1)';
 COMMENT ON COLUMN fits.df_resid IS 'Residual degrees of freedom of the OLS fit';
 COMMENT ON COLUMN fits.within_trip_rho IS 'Correlation of segment errors within a trip (micro), used to widen trip intervals; 0 for trip models';
-COMMENT ON COLUMN fits.trip_var_json IS 'JSON: per-trip error variance model of micro fits (sum of segment errors)';
+COMMENT ON COLUMN fits.trip_var_json IS 'JSON: per-trip error variance model of micro fits (sum of segment errors), used by screening';
+COMMENT ON COLUMN fits.var_model_json IS 'JSON: variance of a whole trip''s error, kWh^2 = constant + distance_km*km + duration_h*h + aux*(degC*h), fitted on this fit''s residuals; the prediction intervals use it';
 COMMENT ON COLUMN fits.cov_type IS 'Covariance used for prediction: nonrobust, or cluster (by trip) for micro fits';
 COMMENT ON COLUMN fits.params_json IS 'JSON {term: B}, kWh per unit of the term';
 COMMENT ON COLUMN fits.cov_json IS 'JSON covariance matrix of B used for prediction, terms in params_json order';
@@ -128,6 +132,7 @@ CREATE TABLE IF NOT EXISTS coefficients (
     se_cluster        DOUBLE,
     beta              DOUBLE,
     p_value           DOUBLE,
+    p_value_cluster   DOUBLE,
     contribution_pct  DOUBLE,
     vif               DOUBLE,
     adj_r2            DOUBLE,
@@ -144,6 +149,8 @@ CREATE TABLE IF NOT EXISTS coefficients (
     n_terms           BIGINT,
     n_terms_model     BIGINT
 );
+-- A warehouse made before this column existed gets it here (every run rewrites the whole table).
+ALTER TABLE coefficients ADD COLUMN IF NOT EXISTS p_value_cluster DOUBLE;
 COMMENT ON TABLE coefficients IS 'The published coefficient tables (paper Tables 1 and 2): per model, year and vehicle, n and adjusted R^2, and per term B, SE, standardized beta, p-value and relative average contribution.';
 COMMENT ON COLUMN coefficients.model IS 'macro, hybrid, micro_2min, micro_5min or micro_10min';
 COMMENT ON COLUMN coefficients.year IS 'Calendar year of the fit; NULL = all years';
@@ -156,6 +163,7 @@ COMMENT ON COLUMN coefficients.se_hc3 IS 'Heteroskedasticity-robust (HC3) standa
 COMMENT ON COLUMN coefficients.se_cluster IS 'Trip-clustered standard error of B (micro fits), unit of b';
 COMMENT ON COLUMN coefficients.beta IS 'Standardized beta B*sd(x)/sd(dE), dimensionless';
 COMMENT ON COLUMN coefficients.p_value IS 'Two-sided p-value of B (classical)';
+COMMENT ON COLUMN coefficients.p_value_cluster IS 'Two-sided p-value of B from the trip-clustered SE, t with trips - 1 df (micro fits; the paper-layout tables show it for micro)';
 COMMENT ON COLUMN coefficients.contribution_pct IS 'Relative average contribution sum(B*x)/sum(dE), % (constant: n*B/sum dE)';
 COMMENT ON COLUMN coefficients.vif IS 'Variance inflation factor of the term, dimensionless';
 COMMENT ON COLUMN coefficients.adj_r2 IS 'Adjusted R^2 of the fit';
@@ -212,7 +220,7 @@ COMMENT ON COLUMN predictions.rel_error IS 'Relative error (measured - predicted
 COMMENT ON COLUMN predictions.model IS 'Model of the fit used';
 COMMENT ON COLUMN predictions.year IS 'Year of the fit used; NULL = all years';
 COMMENT ON COLUMN predictions.vehicle_id IS 'Vehicle of the fit used; NULL = fleet';
-COMMENT ON COLUMN predictions.method IS 'in_sample (the trip''s own fit), year_ahead (fit on year y, trip in y+1) or kfold (cross-validation)';
+COMMENT ON COLUMN predictions.method IS 'in_sample (the trip''s own fit), year_ahead (fit on year y, trip in y+1), year_back (fit on y, trip in y-1), kfold (cross-validation, folds blocked by week) or loto (leave one trip out)';
 COMMENT ON COLUMN predictions.fold IS 'Cross-validation fold (kfold only)';
 COMMENT ON COLUMN predictions.level IS 'Coverage of the interval, e.g. 0.99';
 COMMENT ON COLUMN predictions.df IS 'Degrees of freedom of the t quantile used';
@@ -227,8 +235,11 @@ COMMENT ON COLUMN predictions.excluded IS 'True when screening excluded the trip
 CREATE TABLE IF NOT EXISTS accuracy (
     model           VARCHAR NOT NULL,
     method          VARCHAR NOT NULL,
+    subset          VARCHAR NOT NULL,
+    n_test          BIGINT,
     n               BIGINT,
     mape_pct        DOUBLE,
+    wape_pct        DOUBLE,
     median_ape_pct  DOUBLE,
     bias_pct        DOUBLE,
     mae_kwh         DOUBLE,
@@ -242,11 +253,18 @@ CREATE TABLE IF NOT EXISTS accuracy (
     code_version    VARCHAR,
     models_version  VARCHAR
 );
-COMMENT ON TABLE accuracy IS 'Prediction accuracy per model and method (in_sample, year_ahead, kfold), fleet fits, screened trips: beyond the paper, which judged its models on the data it fitted.';
+-- A warehouse made before these columns existed gets them here (every run rewrites the whole table).
+ALTER TABLE accuracy ADD COLUMN IF NOT EXISTS subset VARCHAR;
+ALTER TABLE accuracy ADD COLUMN IF NOT EXISTS n_test BIGINT;
+ALTER TABLE accuracy ADD COLUMN IF NOT EXISTS wape_pct DOUBLE;
+COMMENT ON TABLE accuracy IS 'Prediction accuracy per model, method (in_sample, year_ahead, year_back, kfold, loto) and subset of trips, fleet fits: beyond the paper, which judged its models on the data it fitted. Out-of-sample methods score one residual-blind test set per method, the same for every model; each training set is screened on its own.';
 COMMENT ON COLUMN accuracy.model IS 'Model';
-COMMENT ON COLUMN accuracy.method IS 'in_sample, year_ahead (fit on y, predict y+1) or kfold';
-COMMENT ON COLUMN accuracy.n IS 'Trips scored, count';
-COMMENT ON COLUMN accuracy.mape_pct IS 'Mean absolute percentage error, %';
+COMMENT ON COLUMN accuracy.method IS 'in_sample (each model''s own screened trips), year_ahead (fit on y, predict y+1), year_back (fit on y+1, predict y), kfold (folds blocked by calendar week) or loto (leave one trip out, fits of fewer than 100 trips)';
+COMMENT ON COLUMN accuracy.subset IS 'Trips scored: all, energy < 1 kWh / 1-2.5 / 2.5-5 / > 5 kWh (measured trip energy), or T < 5 / 5-15 / 15-25 / >= 25 degC (mean ambient temperature)';
+COMMENT ON COLUMN accuracy.n_test IS 'Trips in the method''s test set within the subset (the same for every model), count';
+COMMENT ON COLUMN accuracy.n IS 'Trips scored, count (below n_test when the model could not predict some)';
+COMMENT ON COLUMN accuracy.mape_pct IS 'Mean absolute percentage error over trips of at least 0.05 kWh, %';
+COMMENT ON COLUMN accuracy.wape_pct IS 'Weighted absolute percentage error sum(|measured - predicted|)/sum(|measured|), every trip, %';
 COMMENT ON COLUMN accuracy.median_ape_pct IS 'Median absolute percentage error, %';
 COMMENT ON COLUMN accuracy.bias_pct IS 'Mean relative error (measured - predicted)/measured, %';
 COMMENT ON COLUMN accuracy.mae_kwh IS 'Mean absolute error, kWh';

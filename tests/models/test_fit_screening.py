@@ -138,10 +138,10 @@ def test_prediction_from_published_fit_reproduces_table(outputs, synth):
 def test_intervals_contain_prediction_and_out_of_sample_reported(outputs):
     p = outputs.predictions
     assert ((p["lower"] <= p["predicted"]) & (p["predicted"] <= p["upper"])).all()
-    assert set(p["method"]) == {"in_sample", "year_ahead", "kfold"}
-    acc = outputs.accuracy.set_index(["model", "method"])
+    assert set(p["method"]) == {"in_sample", "year_ahead", "year_back", "kfold"}
+    acc = outputs.accuracy.query("subset == 'all'").set_index(["model", "method"])
     for model in MODEL_TERMS:
-        for method in ("year_ahead", "kfold"):
+        for method in ("year_ahead", "year_back", "kfold"):
             row = acc.loc[(model, method)]
             assert np.isfinite(row["mape_pct"]) and row["mape_pct"] < 25
             assert 0 <= row["coverage_90"] <= row["coverage_95"] <= row["coverage_99"] <= 1

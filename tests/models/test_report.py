@@ -53,9 +53,10 @@ def test_report_reads_as_a_document_not_a_dump():
     assert "all years" in doc and "residual variance (kWh²)" in doc and "MAPE (%)" in doc
     assert "Variance inflation factors" in doc and "rel error" not in doc and "rel_error" not in doc
     assert "Relative error against trip energy, Model 1 macro" in doc and "<figcaption>" in doc
-    by_size = doc.split("Accuracy by trip size")[1].split("</table>")[0]
-    assert "Model 1 macro: MAPE (%)" in by_size and "year-ahead" in by_size
-    assert "&lt; 1 kWh" in by_size or "1-2.5 kWh" in by_size
+    by_size = doc.split("Accuracy by trip size and temperature: weighted")[1].split("</table>")[0]
+    assert "Model 1 macro: WAPE (%)" in by_size and "year-ahead" in by_size and "year-back" in by_size
+    assert "energy &lt; 1 kWh" in by_size or "energy 1-2.5 kWh" in by_size
+    assert "Coverage by trip size" in doc and "WAPE (%)" in doc
     # numbers rounded: no float with more than 6 digits after the point (the raw JSON had 15)
     import re
 
@@ -63,31 +64,26 @@ def test_report_reads_as_a_document_not_a_dump():
     assert not re.search(r"\d\.\d{7,}", tables)
 
 
-def test_accuracy_by_trip_size_bins_and_scores():
-    from pipelines.report.html import accuracy_by_trip_size
+def test_accuracy_by_subset_lays_out_the_accuracy_table_per_model():
+    from pipelines.report.html import accuracy_by_subset_wide
 
-    p = pd.DataFrame(
+    acc = pd.DataFrame(
         {
-            "trip_id": list("abcd"),
-            "model": "macro",
-            "method": "in_sample",
-            "year": pd.array([None] * 4, dtype="Int64"),
-            "vehicle_id": None,
-            "excluded": False,
-            "measured_kwh": [0.5, 2.0, 4.0, 8.0],
-            "predicted": [0.6, 2.0, 3.0, 8.0],
-            "lower": [0.0, 1.0, 2.0, 7.0],
-            "upper": [1.0, 3.0, 5.0, 9.0],
-            "level": 0.99,
-            "df": 50.0,
-            "se_pred": 0.1,
+            "model": ["macro", "hybrid", "macro", "hybrid", "macro", "hybrid"],
+            "method": "year_ahead",
+            "subset": ["all", "all", "energy > 5 kWh", "energy > 5 kWh", "T < 5 °C", "T < 5 °C"],
+            "n_test": [10, 10, 3, 3, 4, 4],
+            "wape_pct": [8.0, 6.0, 4.0, 3.0, 7.0, 5.5],
+            "coverage_99": [0.99, 0.98, 0.9, 1.0, 1.0, 0.75],
         }
     )
-    p["rel_error"] = (p["measured_kwh"] - p["predicted"]) / p["measured_kwh"]
-    t = accuracy_by_trip_size(p)
-    assert t["trip_energy"].tolist() == ["< 1 kWh", "1-2.5 kWh", "2.5-5 kWh", "> 5 kWh"]
-    assert t["n"].tolist() == [1, 1, 1, 1]
-    assert t["mape_pct"].round(6).tolist() == [20.0, 0.0, 25.0, 0.0]
+    t = accuracy_by_subset_wide(acc, "wape_pct")
+    assert t["subset"].tolist() == ["energy > 5 kWh", "T < 5 °C"]  # "all" is the main table's
+    assert t["n_test"].tolist() == [3, 4]
+    assert t["Model 1 macro: WAPE (%)"].tolist() == [4.0, 7.0]
+    assert t["Model 2 hybrid: WAPE (%)"].tolist() == [3.0, 5.5]
+    c = accuracy_by_subset_wide(acc, "coverage_99")
+    assert c["Model 2 hybrid: inside 99 % (%)"].tolist() == [100.0, 75.0]
 
 
 def test_quadrants_count_every_second_once():

@@ -16,8 +16,9 @@ import pandas as pd
 import pytest
 
 from pipelines.cli import main
+from pipelines.models.screening import ScreeningRules, decisions_frame, trip_evidence
 from pipelines.models.terms import MODELS, is_micro, key_mask
-from pipelines.models.validation import accuracy
+from pipelines.models.validation import accuracy, blind_test_trips
 from pipelines.predict import (
     FitNotUsableError,
     load_fit,
@@ -91,7 +92,7 @@ def test_reproduces_the_predictions_table(run: dict) -> None:
     """Every in-sample and year-ahead prediction, from the published fits.parquet and the trips' aggregates (to 1e-12)."""
     fits, _ = read_fits(coefficients=run["fits_parquet"])
     preds = run["predictions"]
-    preds = preds[preds["method"].isin(["in_sample", "year_ahead"])]
+    preds = preds[preds["method"].isin(["in_sample", "year_ahead", "year_back"])]
     checked = 0
     for fit in fits[fits["status"] != "not_estimable"].itertuples():
         year = None if pd.isna(fit.year) else int(fit.year)
@@ -122,25 +123,21 @@ def test_reproduces_the_predictions_table(run: dict) -> None:
 
 
 def test_year_ahead_error_and_coverage_match_the_accuracy_table(run: dict) -> None:
-    """2013 fleet fit on the screened 2014 trips: the same MAPE, bias and coverage as `accuracy`."""
+    """2013 fleet fit on the residual-blind 2014 trips: the same MAPE, WAPE, bias and coverage as `accuracy`."""
     fits, _ = read_fits(home=run["home"])
-    trips, scr = run["trips"], run["screening"]
+    trips = run["trips"]
+    evidence = trip_evidence(trips, ScreeningRules())
+    test = blind_test_trips(trips[trips["year"] == 2014], evidence, decisions_frame(None))
     for model in MODELS:
         f = load_fit(model, 2013, None, fits=fits)
-        excluded = scr[
-            (scr["decision"] == "exclude")
-            & key_mask(scr, "model", model)
-            & key_mask(scr, "year", 2014)
-            & key_mask(scr, "vehicle_id", None)
-        ]["trip_id"]
-        test = trips[(trips["year"] == 2014) & ~trips["trip_id"].isin(excluded)]
         ours = predict_trips(f, _inputs(model, test), run["segments"])
         ours["measured_kwh"] = test.set_index("trip_id")["energy_kwh"].reindex(ours["trip_id"]).to_numpy()
         ours["rel_error"] = (ours["measured_kwh"] - ours["predicted"]) / ours["measured_kwh"]
         ours["df"] = f.df
         got = accuracy(ours.assign(model=model), ["model"]).iloc[0]
-        ref = run["accuracy"].query("model == @model and method == 'year_ahead'").iloc[0]
-        for c in ("n", "mape_pct", "bias_pct", "coverage_90", "coverage_95", "coverage_99"):
+        ref = run["accuracy"].query("model == @model and method == 'year_ahead' and subset == 'all'").iloc[0]
+        assert ref["n_test"] == len(test)
+        for c in ("n", "mape_pct", "wape_pct", "bias_pct", "coverage_90", "coverage_95", "coverage_99"):
             assert got[c] == pytest.approx(ref[c], rel=1e-12, abs=1e-12), (model, c)
 
 
