@@ -66,8 +66,18 @@ def main() -> None:
                 excluded_share(con, truth, model),
                 "\n",
             )
-        print("Accuracy\n", con.execute("SELECT * EXCLUDE (run_id, code_version, models_version) FROM accuracy "
-              "ORDER BY method, model").df().to_string(index=False))  # fmt: skip
+        acc = con.execute("SELECT * EXCLUDE (run_id, code_version, models_version) FROM accuracy").df()
+        cols = ["model", "method", "n_test", "n", "mape_pct", "wape_pct", "rmse_kwh", "bias_pct"]
+        cols += ["coverage_90", "coverage_95", "coverage_99"]
+        overall = acc[acc["subset"] == "all"].sort_values(["method", "model"])
+        print("Accuracy, all trips\n", overall[cols].round(4).to_string(index=False), "\n")
+        bins = acc[acc["subset"].str.startswith("energy")]
+        low = bins.pivot_table(index="model", columns="method", values="coverage_99", aggfunc="min")
+        print("Lowest 99 % coverage over the trip-energy bins (target 0.97-1.0)\n", low.round(3), "\n")
+        wape = bins.pivot_table(index=["method", "subset"], columns="model", values="wape_pct")
+        print("WAPE % by trip-energy bin\n", wape.round(2).to_string(), "\n")
+        net = checks[checks["check"] == "climb_efficiency"][["model", "year", "value", "passed"]]
+        print("Net climb slope / (m·g/3.6e6) (target 0.8-1.3)\n", net.round(3).to_string(index=False))
 
 
 if __name__ == "__main__":
