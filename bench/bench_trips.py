@@ -148,19 +148,25 @@ def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
     }
 
 
+def pair_with_truth(con: duckdb.DuckDBPyConnection, truth: Path) -> None:
+    """Temp tables ``truth`` (the simulator's trips) and ``pairs`` (true and detected trips that overlap,
+    with the relative distance and energy errors) on a connection to a warehouse."""
+    con.execute(
+        "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}
+    )
+    con.execute(
+        "CREATE TEMP TABLE pairs AS SELECT t.trip_id AS true_id, w.trip_id AS found_id, t.label,"
+        " w.distance_km / t.distance_km - 1 AS km_err, w.energy_kwh / t.energy_kwh - 1 AS kwh_err"
+        " FROM truth AS t JOIN trips AS w"
+        " ON w.vehicle_id = t.vehicle_id AND w.start_ts <= t.end_ts AND w.end_ts >= t.start_ts"
+    )
+
+
 def accuracy(home: Path, truth: Path) -> dict:
     """Detected trips of the published warehouse against the simulator's truth."""
     con = duckdb.connect(str(Warehouse(home).published_path), read_only=True)
     try:
-        con.execute(
-            "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}
-        )
-        con.execute(
-            "CREATE TEMP TABLE pairs AS SELECT t.trip_id AS true_id, w.trip_id AS found_id, t.label,"
-            " w.distance_km / t.distance_km - 1 AS km_err, w.energy_kwh / t.energy_kwh - 1 AS kwh_err"
-            " FROM truth AS t JOIN trips AS w"
-            " ON w.vehicle_id = t.vehicle_id AND w.start_ts <= t.end_ts AND w.end_ts >= t.start_ts"
-        )
+        pair_with_truth(con, truth)
         row = con.execute(
             """
             SELECT

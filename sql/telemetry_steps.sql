@@ -9,14 +9,21 @@
 --   $moving_gps_kmh DOUBLE   the same for GPS-derived speed, higher: position noise moves a parked car
 --   $gap_s        DOUBLE     a time step longer than this is a logger gap (ends a trip)
 --   $lapse_s      DOUBLE     a time step longer than this is a lapse (quality evidence), 3 s at 1 Hz
+--   $on_power_kw  DOUBLE     the car is on where |battery power| reaches this (auxiliaries, climate)
+--   $on_current_a DOUBLE     ... or |battery current| reaches this (or it moves, or the climate is on)
 --
 -- Why we recompute dt from ts: ingest leaves lapse_s NULL on the first row of each partition, so at
 -- local midnight the step is missing from the file; we rebuild it from the previous day's last row
 -- (the reader always passes the neighbouring days), with the same trapezoid rules as ingest.
+--
+-- Lapses: ingest integrates nothing across a step longer than 60 s. Here every step up to $gap_s
+-- (a lapse, not a key-off) within one source_trip is bridged by the trapezoid of the samples on
+-- both sides: (P_before + P_after) / 2 * dt for energy, the same with speed for distance. A step
+-- longer than $gap_s or across a source_trip change keeps ingest's value (nothing) and ends a trip.
 CREATE OR REPLACE TEMP TABLE telemetry_steps AS
 WITH raw AS (
     SELECT
-        ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw,
+        ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw, battery_current_a,
         alt_smooth_m, ambient_c, hvac_on, soc_pct, coalesce(charging, false) AS charging,
         gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source
     FROM read_parquet($files, hive_partitioning = true, union_by_name = true)
@@ -38,19 +45,20 @@ stepped AS (
     SELECT
         *,
         epoch(ts - prev_ts) AS dt_s,
-        -- Step distance and energy as ingest wrote them; rebuilt only where the file has no step
-        -- (first row of a partition) and the previous row is close enough to belong to the same drive.
+        -- Step distance and energy: the trapezoid of the samples on both sides for every step up to
+        -- $gap_s within one source_trip (ingest's own value on short steps; a lapse it left empty is
+        -- bridged; the first row of a partition gets its step); otherwise ingest's value.
         CASE
             WHEN prev_ts IS NULL THEN NULL
-            WHEN lapse_s IS NOT NULL AND step_distance_km IS NOT NULL THEN step_distance_km
-            WHEN epoch(ts - prev_ts) <= $gap_s
+            WHEN epoch(ts - prev_ts) <= $gap_s AND NOT trip_change
                 THEN (coalesce(speed_kmh, 0) + coalesce(prev_speed_kmh, 0)) / 2 * epoch(ts - prev_ts) / 3600
+            ELSE step_distance_km
         END AS d_km,
         CASE
             WHEN prev_ts IS NULL THEN NULL
-            WHEN lapse_s IS NOT NULL AND step_energy_kwh IS NOT NULL THEN step_energy_kwh
-            WHEN epoch(ts - prev_ts) <= $gap_s
-                THEN (battery_power_kw + prev_power_kw) / 2 * epoch(ts - prev_ts) / 3600
+            WHEN epoch(ts - prev_ts) <= $gap_s AND NOT trip_change
+                THEN (coalesce(battery_power_kw, 0) + coalesce(prev_power_kw, 0)) / 2 * epoch(ts - prev_ts) / 3600
+            ELSE step_energy_kwh
         END AS e_kwh
     FROM lagged
 ),
@@ -59,6 +67,14 @@ flagged AS (
         *,
         speed_kmh > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
             AND NOT charging AS moving,
+        -- The car is on (a trip's idle seconds before leaving and after arriving): moving, the
+        -- climate on, or battery power or current beyond the standby draw; never while charging.
+        NOT charging AND (
+            speed_kmh > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
+            OR coalesce(hvac_on, false)
+            OR abs(battery_power_kw) >= $on_power_kw
+            OR abs(battery_current_a) >= $on_current_a
+        ) IS TRUE AS car_on,
         -- Events that end a trip wherever they fall between two moving seconds.
         (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip,
         coalesce(is_lapse, false) OR (lapse_s IS NULL AND dt_s > $lapse_s) AS lapse_step,
@@ -94,9 +110,13 @@ flagged AS (
 SELECT
     ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,
     aero_step, dv2, climb_step, descent_step, ambient_c, hvac_on, soc_pct, charging, moving,
-    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames,
+    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames, car_on,
     -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
     -- event lies after the first and up to the second.
-    sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count
-FROM flagged
+    sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count,
+    -- Running count of on-runs: consecutive car-on rows with no trip-ending event between them share
+    -- one on_run (an off row belongs to none that matters: trips take only car-on rows' ends).
+    sum(CASE WHEN car_on AND (breaks_trip OR NOT coalesce(prev_on, false)) THEN 1 ELSE 0 END)
+        OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS on_run
+FROM (SELECT *, lag(car_on) OVER (ORDER BY ts) AS prev_on FROM flagged)
 ORDER BY ts;

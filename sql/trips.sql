@@ -5,12 +5,21 @@
 --   * A second is moving when speed_kmh > $moving_kmh (CAN speed; > $moving_gps_kmh where the speed
 --     comes from GPS, whose noise moves a parked car) and the car is not charging.
 --   * Consecutive moving seconds belong to the same trip unless, between them, (a) more than
---     $standstill_s seconds pass (a standstill of >= $standstill_s s with no movement: parked),
+--     $standstill_s seconds pass (a standstill of >= $standstill_s s with no movement: parked; not
+--     inside a publisher's trip),
 --     (b) a time step longer than $gap_s lies (logger gap), (c) a row is charging, or
 --     (d) source_trip changes (sources already cut into trips).
---   * A trip runs from its first to its last moving second; the standstills inside it (lights,
---     queues, short stops with the car on) are part of it; standing before the first and after the
---     last moving second (pre-conditioning at home, charging, parked with the climate on) is not.
+--   * A source cut into trips by its publisher (source_trip set, e.g. TUM: one file = one trip):
+--     the trip spans its source_trip's rows (within one break group), whatever its standstills.
+--   * Otherwise the trip spans the time the car is on around its moving seconds: from the earliest
+--     car-on row (telemetry_steps.car_on: moving, climate on, |power| >= $on_power_kw or |current|
+--     >= $on_current_a; never charging) of the unbroken on-run before its first moving second to the
+--     latest one after its last, each side less than $standstill_s long, never into the previous
+--     trip's moving part or past the next trip's first row. Idle with the climate on before leaving
+--     and after arriving belongs to the trip; an off row, charging or a gap ends it.
+--   * duration_h is the whole span (the climate runs in the idle seconds: aux uses it, and segments
+--     add up to it); mean_speed_kmh and aero_macro use the driving time, first to last moving second,
+--     the paper's definitions (idle seconds add nothing to distance, aero or kinetic terms).
 --   * Kept only with distance > $min_distance_km and more than $min_moving_s moving seconds.
 --   * The first row contributes no step: its step (distance, energy, ...) belongs to the time before
 --     the trip. Steps of rows start_ts < ts <= end_ts are summed.
@@ -18,8 +27,8 @@
 --     telemetry so trips across midnight stay whole and a trip already running at midnight is not
 --     cut into a second one.
 --
--- Parameters: $vehicle_id, $timezone, $days DATE[] ($moving_kmh, $moving_gps_kmh and $gap_s are
---   applied in telemetry_steps),
+-- Parameters: $vehicle_id, $timezone, $days DATE[] ($moving_kmh, $moving_gps_kmh, $gap_s,
+--   $on_power_kw and $on_current_a are applied in telemetry_steps),
 --   $standstill_s, $min_distance_km, $min_moving_s, $frame_shortfall (share of the trip's median
 --   frames per second below which a second counts as having dropped frames).
 -- Needs the formula macros of sql/regressors.sql (pipelines.warehouse.runner.install_macros).
@@ -27,6 +36,7 @@ CREATE OR REPLACE TEMP TABLE trips_staging AS
 WITH moving AS (
     SELECT
         ts,
+        source_trip,
         break_count,
         lag(ts) OVER w AS prev_moving_ts,
         lag(break_count) OVER w AS prev_break_count
@@ -37,18 +47,66 @@ WITH moving AS (
 numbered AS (
     SELECT
         ts,
+        source_trip,
         sum(CASE
                 WHEN prev_moving_ts IS NULL
-                  OR epoch(ts - prev_moving_ts) > $standstill_s
+                  OR (epoch(ts - prev_moving_ts) > $standstill_s AND source_trip IS NULL)
                   OR break_count <> prev_break_count THEN 1
                 ELSE 0
             END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS seq
     FROM moving
 ),
-spans AS (
-    SELECT seq, min(ts) AS start_ts, max(ts) AS end_ts, count(*) AS moving_s
+cores AS (
+    -- The moving part of each candidate: first to last moving second.
+    SELECT seq, min(ts) AS move_start_ts, max(ts) AS move_end_ts, count(*) AS moving_s,
+           any_value(source_trip) AS source_trip
     FROM numbered
     GROUP BY seq
+),
+core_runs AS (
+    -- The on-run and break group at each end of the core, and the neighbouring cores' ends.
+    SELECT
+        c.*,
+        a.on_run AS start_run, a.break_count AS start_break,
+        b.on_run AS end_run, b.break_count AS end_break,
+        lag(c.move_end_ts) OVER (ORDER BY c.move_start_ts) AS prev_move_end_ts,
+        lead(c.move_start_ts) OVER (ORDER BY c.move_start_ts) AS next_move_start_ts
+    FROM cores AS c
+    JOIN telemetry_steps AS a ON a.ts = c.move_start_ts
+    JOIN telemetry_steps AS b ON b.ts = c.move_end_ts
+),
+heads AS (
+    -- Idle before leaving: the earliest car-on row of the same on-run, less than $standstill_s
+    -- before the first moving second and after the previous core; a publisher's trip: its first row.
+    SELECT c.seq, min(s.ts) AS start_ts
+    FROM core_runs AS c
+    JOIN telemetry_steps AS s
+      ON s.ts <= c.move_start_ts
+     AND s.break_count = c.start_break
+     AND s.ts > coalesce(c.prev_move_end_ts, '-infinity'::TIMESTAMPTZ)
+     AND (CASE
+              WHEN c.source_trip IS NOT NULL THEN s.source_trip = c.source_trip
+              ELSE s.car_on AND s.on_run = c.start_run
+                   AND epoch(c.move_start_ts - s.ts) < $standstill_s
+          END)
+    GROUP BY c.seq
+),
+spans AS (
+    -- Idle after arriving, the same way forward, ending before the next trip's first row.
+    SELECT c.*, h.start_ts, max(s.ts) AS end_ts
+    FROM core_runs AS c
+    JOIN heads AS h USING (seq)
+    LEFT JOIN heads AS nh ON nh.seq = c.seq + 1
+    JOIN telemetry_steps AS s
+      ON s.ts >= c.move_end_ts
+     AND s.break_count = c.end_break
+     AND s.ts < coalesce(nh.start_ts, 'infinity'::TIMESTAMPTZ)
+     AND (CASE
+              WHEN c.source_trip IS NOT NULL THEN s.source_trip = c.source_trip
+              ELSE s.car_on AND s.on_run = c.end_run
+                   AND epoch(s.ts - c.move_end_ts) < $standstill_s
+          END)
+    GROUP BY ALL
 ),
 spans_kept AS (
     -- Only candidates that can start on a requested day; the rest only served as context.
@@ -58,11 +116,11 @@ spans_kept AS (
       AND moving_s > $min_moving_s
 ),
 trip_rows AS (
-    -- Every row from a candidate's first to its last moving second: the latest start at or before
-    -- the row (as-of join), while the row is not past that candidate's end.
+    -- Every row from a trip's first to its last row: the latest start at or before the row (as-of
+    -- join), while the row is not past that trip's end.
     SELECT
         s.*,
-        sp.seq, sp.start_ts, sp.end_ts, sp.moving_s,
+        sp.seq, sp.start_ts, sp.end_ts, sp.move_start_ts, sp.move_end_ts, sp.moving_s,
         s.ts > sp.start_ts AS is_step,
         median(s.n_frames) OVER (PARTITION BY sp.seq) AS nominal_frames
     FROM telemetry_steps AS s
@@ -76,6 +134,7 @@ agg AS (
         any_value(end_ts) AS end_ts,
         count(*) AS n_samples,
         epoch(any_value(end_ts) - any_value(start_ts)) / 3600 AS duration_h,
+        epoch(any_value(move_end_ts) - any_value(move_start_ts)) / 3600 AS driving_h,
         coalesce(sum(d_km) FILTER (WHERE is_step), 0) AS distance_km,
         coalesce(sum(aero_step) FILTER (WHERE is_step), 0) AS aero,
         coalesce(sum(abs(dv2)) FILTER (WHERE is_step), 0) AS kinetic,
@@ -112,8 +171,8 @@ SELECT
     CAST(n_samples AS INTEGER) AS n_samples,
     duration_h,
     distance_km,
-    mean_speed_kmh(distance_km, duration_h) AS mean_speed_kmh,
-    aero_macro_term(distance_km, duration_h) AS aero_macro,
+    mean_speed_kmh(distance_km, driving_h) AS mean_speed_kmh,
+    aero_macro_term(distance_km, driving_h) AS aero_macro,
     aero,
     aux_term(mean_ambient_c, hvac_share, duration_h) AS aux,
     kinetic,

@@ -204,7 +204,7 @@ def trace_telemetry(
     )
     cols = [
         "vehicle_id", "ts", "source_trip", "speed_kmh", "step_distance_km", "step_energy_kwh",
-        "battery_power_kw", "alt_smooth_m", "ambient_c", "hvac_on", "soc_pct", "charging", "gps_fix",
+        "battery_power_kw", "battery_current_a", "alt_smooth_m", "ambient_c", "hvac_on", "soc_pct", "charging", "gps_fix",
         "position_jump", "speed_spike", "is_lapse", "lapse_s", "n_frames", "speed_source",
     ]  # fmt: skip
     return out.select(cols).to_arrow()

@@ -9,10 +9,10 @@ and, when the car is plugged in on arrival, a charging session 0.5-3 min later w
 are logged (current into the pack, speed 0). Between a key-off and the next key-on the car is always
 parked for at least ``trips.MIN_PARK_S``.
 
-Trip truth (docs/simulator.md): a trip is the samples from the first moving second to the last moving
-second of one session's drive (moving = speed > 0); stops with the car on are inside it, standing
-before departure (pre-conditioning included) and after arrival are not. Energies are trapezoids over
-those 1 Hz samples, the pipeline's definitions (model.md).
+Trip truth (docs/simulator.md): a trip is the samples of one session, key-on to key-off (the car is
+on throughout: auxiliaries draw at least 0.35 kW); standing after key-on, pre-conditioning with the
+climate on, the stops with the car on and standing after arrival are all inside it. Energies are
+trapezoids over those 1 Hz samples, the pipeline's definitions (model.md).
 """
 
 from __future__ import annotations
@@ -194,10 +194,12 @@ class VehicleSim:
         self._gps(chunk, route, idx, v)
 
         # --- truth of the trip and its faults
+        # The trip is the whole session (the car is on from key-on to key-off); faults are placed in
+        # its moving part [i0, i1], as before the trip rule widened (the same draws, the same files).
         moving = np.flatnonzero(v * 3.6 > MOVING_KMH)
         i0, i1 = int(moving[0]), int(moving[-1])
-        trip_id = f"{p.vehicle_id}:{datetime.fromtimestamp(int(sec[i0]), tz=ZoneInfo('UTC')):%Y%m%dT%H%M%SZ}"
-        w = slice(i0, i1 + 1)
+        trip_id = f"{p.vehicle_id}:{datetime.fromtimestamp(int(sec[0]), tz=ZoneInfo('UTC')):%Y%m%dT%H%M%SZ}"
+        w = slice(0, n)
         self._trip_faults(chunk, trip_id, i0, i1, v)
         elev = np.interp(s, route.s_m, route.elev_m)
         row = self._truth_row(trip_id, trip, driver, route, chunk, flow, el, clim, aux_w, w, cyc, elev)

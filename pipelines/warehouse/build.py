@@ -56,14 +56,8 @@ def load_telemetry_steps(
     run_sql(
         con,
         "telemetry_steps",
-        {
-            "files": files,
-            "vehicle_id": vehicle_id,
-            "moving_kmh": p["moving_kmh"],
-            "moving_gps_kmh": p["moving_gps_kmh"],
-            "gap_s": p["gap_s"],
-            "lapse_s": p["lapse_s"],
-        },
+        # Every rule parameter: run_sql binds the ones the statement uses.
+        {**p, "files": files, "vehicle_id": vehicle_id},
     )
     row = con.execute("SELECT count(*) FROM telemetry_steps").fetchone()
     return int(row[0]) if row else 0
@@ -76,15 +70,7 @@ def _detect_trips(
     run_sql(
         con,
         "trips",
-        {
-            "vehicle_id": vehicle_id,
-            "timezone": timezone,
-            "days": days,
-            "standstill_s": p["standstill_s"],
-            "min_distance_km": p["min_distance_km"],
-            "min_moving_s": p["min_moving_s"],
-            "frame_shortfall": p["frame_shortfall"],
-        },
+        {**p, "vehicle_id": vehicle_id, "timezone": timezone, "days": days},
     )
 
 

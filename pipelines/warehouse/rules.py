@@ -30,6 +30,12 @@ class TripRules:
         min_moving_s: candidates with no more moving seconds than this are not trips, s.
         frame_shortfall: a second with fewer frames than this share of the trip's median frames per
             second counts its shortfall as dropped frames.
+        on_power_kw: the car is on (its idle seconds before leaving and after arriving belong to the
+            trip) where |battery power| is at least this, kW. A parked car draws nothing from the
+            traction pack (the 12 V battery feeds the logger); an on car at least its auxiliaries
+            (the simulated Leaf 0.35 kW, a real one 0.2-0.5 kW).
+        on_current_a: the same by |battery current|, A (0.5 A is about 0.18 kW at 360 V), for sources
+            whose power is missing on some rows.
     """
 
     moving_kmh: float = 0.1
@@ -40,6 +46,8 @@ class TripRules:
     min_distance_km: float = 0.1
     min_moving_s: float = 30.0
     frame_shortfall: float = 0.9
+    on_power_kw: float = 0.2
+    on_current_a: float = 0.5
 
     def params(self) -> dict[str, float]:
         """The thresholds as SQL parameters (``$moving_kmh`` ...)."""

@@ -85,7 +85,8 @@ def telemetry_1hz(folder: Path) -> pl.DataFrame:
 
 
 def detect_trips(tel: pl.DataFrame) -> list[tuple[int, int]]:
-    """The documented rule: break at gaps > 600 s and at charging; trip = first to last moving second."""
+    """The documented rule: break at gaps > 600 s and at charging; a session with moving seconds is a
+    trip, from its first to its last car-on second (moving or pack current flowing, not charging)."""
     ts = tel["ts"].to_numpy()
     v = tel["speed_kmh"].fill_null(0.0).to_numpy()
     cur = tel["current_a"].fill_null(0.0).to_numpy()
@@ -94,7 +95,7 @@ def detect_trips(tel: pl.DataFrame) -> list[tuple[int, int]]:
     seg = np.cumsum(brk)
     out = []
     for s in np.unique(seg):
-        idx = np.flatnonzero((seg == s) & (v > 0) & ~charging)
-        if idx.size:
+        idx = np.flatnonzero((seg == s) & ((v > 0) | (np.abs(cur) >= 0.5)) & ~charging)
+        if np.any((seg == s) & (v > 0) & ~charging):
             out.append((int(ts[idx[0]]), int(ts[idx[-1]])))
     return out

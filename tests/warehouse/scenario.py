@@ -8,8 +8,9 @@ from pathlib import Path
 from zoneinfo import ZoneInfo
 
 from pipelines.warehouse import Warehouse, WarehouseStageResult, build_segments_stage, build_trips_stage
+from pipelines.warehouse.rules import DEFAULT_RULES
 
-from .synth import Timeline
+from .synth import Row, Timeline
 
 VEHICLE = "leaf01"
 TZ = "Europe/Brussels"
@@ -20,7 +21,7 @@ D_NEXT = date(2024, 1, 16)
 
 @dataclass(frozen=True)
 class ExpectedTrip:
-    """A trip by construction: label, first and last moving second, local day."""
+    """A trip by construction: label, first and last row (docs/warehouse.md), local day."""
 
     label: str
     start: datetime
@@ -39,6 +40,7 @@ class Scenario:
     def __init__(self) -> None:
         self.tl = Timeline(VEHICLE, _utc(2024, 1, 14, 23, 40), TZ)
         self.expected: list[ExpectedTrip] = []
+        self._cores: list[tuple[str, int, int]] = []
         tl = self.tl
         # D-1 23:40: pre-conditioning, then trip X across midnight into D (belongs to D-1).
         tl.stand(60, power=2.0, hvac=True)
@@ -122,6 +124,7 @@ class Scenario:
             tl.drive(110, 45, 10, source_trip=1)
         with self.trip("F2"):
             tl.drive(110, 45, 10, source_trip=2)
+        self._spans()
 
     def trip(self, label: str):
         """Context manager: the rows emitted inside form trip ``label`` (first to last moving row)."""
@@ -132,11 +135,46 @@ class Scenario:
                 self.i = len(scenario.tl.rows)
 
             def __exit__(self, *exc: object) -> None:
-                moving = [r for r in scenario.tl.rows[self.i :] if r.speed_kmh > 2]
-                start, end = moving[0].ts, moving[-1].ts
-                scenario.expected.append(ExpectedTrip(label, start, end, scenario.tl.local_date(start)))
+                rows = scenario.tl.rows
+                moving = [k for k in range(self.i, len(rows)) if rows[k].speed_kmh > 2]
+                scenario._cores.append((label, moving[0], moving[-1]))
 
         return _Mark()
+
+    def _spans(self) -> None:
+        """Expected trips by the rule of docs/warehouse.md, applied to the rows in plain Python: the
+        moving core widened over the car-on rows around it (< 15 min each side, no break, not into a
+        neighbour); a source_trip's rows whole."""
+        rows, cores = self.tl.rows, self._cores
+        standstill, gap = DEFAULT_RULES.standstill_s, DEFAULT_RULES.gap_s
+
+        def on(r: Row) -> bool:
+            return not r.charging and (
+                r.speed_kmh > 0.1 or r.hvac_on or abs(r.power_kw) >= DEFAULT_RULES.on_power_kw
+            )
+
+        def breaks(k: int) -> bool:  # the step ending at row k ends a trip
+            prev, r = rows[k - 1], rows[k]
+            return (r.ts - prev.ts).total_seconds() > gap or r.charging or r.source_trip != prev.source_trip
+
+        def joins(k: int, core: int) -> bool:  # row k may widen the trip whose core ends at row core
+            if rows[core].source_trip is not None:
+                return rows[k].source_trip == rows[core].source_trip
+            return on(rows[k]) and abs((rows[k].ts - rows[core].ts).total_seconds()) < standstill
+
+        starts = []
+        for n, (_, i0, _) in enumerate(cores):
+            j = i0
+            while j > 0 and not breaks(j) and joins(j - 1, i0) and (n == 0 or j - 1 > cores[n - 1][2]):
+                j -= 1
+            starts.append(j)
+        for n, (label, _, i1) in enumerate(cores):
+            k = i1
+            nxt = starts[n + 1] if n + 1 < len(cores) else len(rows)
+            while k + 1 < min(nxt, len(rows)) and not breaks(k + 1) and joins(k + 1, i1):
+                k += 1
+            start = rows[starts[n]].ts
+            self.expected.append(ExpectedTrip(label, start, rows[k].ts, self.tl.local_date(start)))
 
     def write(self, lake_root: Path) -> None:
         self.tl.write(lake_root)

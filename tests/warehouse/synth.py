@@ -19,8 +19,10 @@ from zoneinfo import ZoneInfo
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 
 from pipelines.ingest import TELEMETRY_SCHEMA
+from pipelines.ingest.derive import MAX_INTEGRATE_GAP_S
 
 # The lake's own contract (docs/contracts.md §2): the synthetic partitions are what ingest writes.
 SCHEMA = TELEMETRY_SCHEMA.remove_metadata()
@@ -110,6 +112,8 @@ class Timeline:
             prev: Row | None = None
             for r in rows:
                 dt = (r.ts - prev.ts).total_seconds() if prev else None
+                # Ingest integrates nothing across a step longer than MAX_INTEGRATE_GAP_S.
+                w = 1.0 if dt is not None and dt <= MAX_INTEGRATE_GAP_S else 0.0
                 vals = {
                     "vehicle_id": self.vehicle_id,
                     "ts": r.ts,
@@ -133,9 +137,9 @@ class Timeline:
                     "lon": 4.35 if r.gps_fix else None,
                     "alt_m": r.alt_m,
                     "alt_smooth_m": r.alt_m,
-                    "step_distance_km": (prev.speed_kmh + r.speed_kmh) / 2 * dt / 3600 if prev else None,
+                    "step_distance_km": w * (prev.speed_kmh + r.speed_kmh) / 2 * dt / 3600 if prev else None,
                     "accel_mps2": 0.0,
-                    "step_energy_kwh": (prev.power_kw + r.power_kw) / 2 * dt / 3600 if prev else None,
+                    "step_energy_kwh": w * (prev.power_kw + r.power_kw) / 2 * dt / 3600 if prev else None,
                     "n_frames": r.n_frames,
                     "lapse_s": dt,
                     "is_lapse": dt is not None and dt > 3,
@@ -215,22 +219,35 @@ def reference_trip(rows: list[Row], start: datetime, end: datetime) -> dict[str,
         lapses += dt > 3
         longest = max(longest, dt)
     duration_h = (end - start).total_seconds() / 3600
+    # Mean speed and the macro aero term use the driving time, first to last moving second (a block
+    # without motion, which has neither, keeps the duration).
+    moving = [r.ts for r in trip if r.speed_kmh > 0.1]
+    driving_h = (moving[-1] - moving[0]).total_seconds() / 3600 if moving else duration_h
     mean_amb = out.pop("amb_t") / out["t"]
     hvac_share = out.pop("hvac_t") / out.pop("t")
     out.update(
         n_samples=len(trip),
         duration_h=duration_h,
-        mean_speed_kmh=out["distance_km"] / duration_h,
-        aero_macro=(out["distance_km"] / duration_h) ** 2 * out["distance_km"],
+        mean_speed_kmh=out["distance_km"] / driving_h,
+        aero_macro=(out["distance_km"] / driving_h) ** 2 * out["distance_km"],
         aux=abs(20 - mean_amb) * hvac_share * duration_h,
-        cmf=out["kinetic"] / out["distance_km"] / 12960,
+        cmf=out["kinetic"] / out["distance_km"] / 12960 if out["distance_km"] else math.nan,
         mean_ambient_c=mean_amb,
         hvac_share=hvac_share,
-        regen_share=out["regen_kwh"] / out["traction_kwh"],
+        regen_share=out["regen_kwh"] / out["traction_kwh"] if out["traction_kwh"] else math.nan,
         soc_start_pct=trip[0].soc_pct,
         soc_end_pct=trip[-1].soc_pct,
         lapse_count=lapses,
         longest_lapse_s=longest,
     )
-    assert math.isfinite(out["cmf"])
+    assert math.isfinite(out["cmf"]) or not moving
     return out
+
+
+def assert_same_rows(one: list[tuple], two: list[tuple]) -> None:
+    """Two table dumps equal row by row, floats up to the order of summation (which rows of context a
+    pass reads changes it)."""
+    assert len(one) == len(two)
+    for a, b in zip(one, two, strict=True):
+        want = [pytest.approx(y, rel=1e-12, abs=1e-9) if isinstance(y, float) else y for y in b]
+        assert list(a) == want

@@ -17,7 +17,7 @@ from pipelines.warehouse import (
 )
 
 from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, Scenario, build_days
-from .synth import reference_trip
+from .synth import assert_same_rows, reference_trip
 
 
 @pytest.fixture
@@ -57,8 +57,9 @@ def test_segments_sum_to_their_trip(built) -> None:
 
 def test_check_catches_a_missing_or_altered_segment(built) -> None:
     con, _ = built
+    # Trip A, which starts with its pre-conditioning at 06:00 UTC.
     con.execute(
-        "DELETE FROM segments WHERE segment_minutes = 5 AND segment_index = 1 AND trip_id LIKE '%060500Z'"
+        "DELETE FROM segments WHERE segment_minutes = 5 AND segment_index = 1 AND trip_id LIKE '%060000Z'"
     )
     con.execute(
         "UPDATE segments SET energy_kwh = energy_kwh + 0.01 WHERE segment_minutes = 2 AND segment_index = 0"
@@ -123,7 +124,8 @@ def test_one_pass_equals_separate_builds(wh: Warehouse, lake: Path, home: Path) 
             con.execute("SELECT * FROM segments ORDER BY ALL").fetchall(),
         )
     assert (n_trips, n_segments) == (len(one[0]), len(one[1]))
-    assert one == two
+    assert_same_rows(one[0], two[0])
+    assert_same_rows(one[1], two[1])
 
 
 def test_rerun_segments_no_duplicates(built, lake: Path) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import date
+from datetime import UTC, date, datetime
 from pathlib import Path
 
 import pyarrow as pa
@@ -12,7 +12,7 @@ import pytest
 from pipelines.warehouse import TripRules, Warehouse, build_trips, build_trips_range
 
 from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, Scenario
-from .synth import reference_trip
+from .synth import Timeline, assert_same_rows, reference_trip
 
 
 def _trips(con, day: date | None = None) -> dict[str, dict]:
@@ -60,9 +60,9 @@ def test_trip_a_evidence_and_hand_values(wh: Warehouse, lake: Path, scenario: Sc
     assert a["dropped_frames"] == 5 * (760 - 300)
     # Climb 300 s x 0.1 m, descent 200 s x 0.2 m; climbing row after the lapse counts its own step.
     assert a["climb_m"] == pytest.approx(30.0) and a["descent_m"] == pytest.approx(40.0)
-    # Speed steps: ramps 3->36 (first ramp row is the start), 36->0, 0->54, 54->0 (v^2 in (km/h)^2).
-    assert a["kinetic_pos"] == pytest.approx(36**2 - 3**2 + 54**2)
-    assert a["kinetic_neg"] == pytest.approx(36**2 + 54**2 - 3.6**2)
+    # Speed steps: ramps 0->36, 36->0, 0->54, 54->0 (v^2 in (km/h)^2): the trip starts and ends standing.
+    assert a["kinetic_pos"] == pytest.approx(36**2 + 54**2)
+    assert a["kinetic_neg"] == pytest.approx(36**2 + 54**2)
     assert a["cmf"] == pytest.approx(a["kinetic"] / a["distance_km"] / 12960)
     # Regen: both ramps down brake with negative power; the share is regen / traction.
     assert a["regen_kwh"] > 0 and a["regen_share"] == pytest.approx(a["regen_kwh"] / a["traction_kwh"])
@@ -111,7 +111,7 @@ def test_range_equals_day_by_day(wh: Warehouse, lake: Path, home: Path) -> None:
         n_days = sum(build_trips(con, lake, VEHICLE, d, TZ) for d in days)
         by_day = con.execute("SELECT * FROM trips ORDER BY trip_id").fetchall()
     assert n_range == n_days == 10
-    assert by_range == by_day
+    assert_same_rows(by_range, by_day)
 
 
 def test_source_trip_change_splits(wh: Warehouse, lake: Path, scenario: Scenario) -> None:
@@ -166,3 +166,32 @@ def test_failed_write_leaves_day_untouched(
         with pytest.raises(RuntimeError):
             build_trips(con, lake, VEHICLE, D, TZ)
         assert con.execute("SELECT * FROM trips ORDER BY trip_id").fetchall() == before
+
+
+def test_idle_with_climate_and_a_lapse_keep_their_energy(wh: Warehouse, tmp_path: Path) -> None:
+    """Heating before leaving and after arriving belongs to the trip; a 2 min lapse (which ingest
+    leaves empty) is bridged from both sides, so the trip's energy is the whole log's."""
+    tl = Timeline(VEHICLE, datetime(2024, 1, 15, 6, 0, tzinfo=UTC), TZ)
+    tl.stand(240, power=3.0, hvac=True)
+    tl.ramp(0, 50, 10, power=20, hvac=True)
+    tl.drive(300, 50, 12, hvac=True)
+    tl.off(120)  # a 121 s step: beyond ingest's 60 s, below the 600 s gap
+    tl.drive(300, 50, 12, hvac=True)
+    tl.ramp(50, 0, 10, power=-10, hvac=True)
+    tl.stand(180, power=2.5, hvac=True)
+    lake = tmp_path / "lake"
+    tl.write(lake)
+    with wh.connect() as con:
+        build_trips(con, lake, VEHICLE, D, TZ)
+        (trip,) = _trips(con).values()
+    first, last = tl.rows[0].ts, tl.rows[-1].ts
+    assert (trip["start_ts"], trip["end_ts"]) == (first, last)
+    ref = reference_trip(tl.rows, first, last)
+    idle_kwh = (240 * 3.0 + 180 * 2.5) / 3600
+    lapse_kwh = 12 * 121 / 3600
+    assert ref["energy_kwh"] > idle_kwh + lapse_kwh
+    assert trip["energy_kwh"] == pytest.approx(ref["energy_kwh"], rel=1e-9)
+    assert trip["distance_km"] == pytest.approx(ref["distance_km"], rel=1e-9)
+    # The paper's driving time for the mean speed; the whole span for the climate's aux term.
+    assert trip["mean_speed_kmh"] == pytest.approx(ref["mean_speed_kmh"], rel=1e-9)
+    assert trip["duration_h"] == pytest.approx((last - first).total_seconds() / 3600)
