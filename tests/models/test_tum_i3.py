@@ -31,7 +31,8 @@ def test_tum_trips_fit_and_report(tmp_path):
     con = duckdb.connect(str(tmp_path / "home" / "warehouse.duckdb"), read_only=True)
     trips, segments = con.sql("select * from trips").df(), con.sql("select * from segments").df()
     con.close()
-    assert len(trips) >= 15
+    # One file = one trip (the publisher cut them), each spanning its whole file.
+    assert len(trips) == len(list(TUM.glob("Trip*.csv*")))
     out = fit_all(trips, segments, None, run_id="tum", code_version="test", kfolds=0)
     every = out.fits[out.fits["vehicle_id"].isna() & out.fits["year"].isna()].set_index("model")
     for model in MODEL_TERMS:
