@@ -247,22 +247,8 @@ def trace_regressors(
     days = [d.date() for d in pd.date_range(ts.min().floor("D"), ts.max().floor("D"), freq="D")]
     con = install_macros(duckdb.connect(":memory:"))
     try:
-        with tempfile.TemporaryDirectory(prefix="ev-energy-trace-") as tmp:
-            path = Path(tmp) / "part-0.parquet"
-            pq.write_table(table, path)
-            run_sql(
-                con,
-                "telemetry_steps",
-                # Every rule parameter: run_sql binds the ones the statement uses, so a new threshold
-                # in the pipeline's SQL reaches the trace path without an edit here.
-                {**p, "files": [str(path)], "vehicle_id": VEHICLE_ID},
-            )
-        run_sql(
-            con,
-            "trips",
-            {**p, "vehicle_id": VEHICLE_ID, "timezone": "UTC", "days": days},
-        )
-        trips = con.execute("SELECT * FROM trips_staging ORDER BY start_ts").df()
+        # First by the rule for continuous logs, to refuse a trace that holds no trip or several.
+        trips = _trips(con, table, p, days)
         if len(trips) == 0:
             raise ValueError(
                 f"trace {name}: no trip in it by the pipeline's rule (more than {p['min_distance_km']:g} km and "
@@ -275,6 +261,19 @@ def trace_regressors(
                 f"standstill of {p['standstill_s'] / 60:g} min or more, or a gap over {p['gap_s'] / 60:g} min, "
                 f"ends a trip. Predict each trip from its own trace"
             )
+        # Then as what it is: one trip cut by its user, like a publisher's trip (source_trip set), so it
+        # spans the whole trace. A trace cut from the lake holds the trip's idle seconds, and the trace has
+        # no battery to tell an on car from an off one.
+        trips = _trips(
+            con,
+            table.set_column(
+                table.schema.get_field_index("source_trip"),
+                "source_trip",
+                pa.array([1] * table.num_rows, pa.int32()),
+            ),
+            p,
+            days,
+        )
         con.execute("CREATE TABLE trips AS SELECT * FROM trips_staging")  # segments.sql reads `trips`
         run_sql(
             con,
@@ -285,3 +284,15 @@ def trace_regressors(
     finally:
         con.close()
     return TraceRegressors(trip=trips, segments=segments, n_rows=table.num_rows, warnings=warnings)
+
+
+def _trips(con: duckdb.DuckDBPyConnection, table: pa.Table, p: dict, days: list) -> pd.DataFrame:
+    """``trips_staging`` of the telemetry rows ``table`` by the warehouse SQL, in ``con``."""
+    with tempfile.TemporaryDirectory(prefix="ev-energy-trace-") as tmp:
+        path = Path(tmp) / "part-0.parquet"
+        pq.write_table(table, path)
+        # Every rule parameter: run_sql binds the ones the statement uses, so a new threshold in the
+        # pipeline's SQL reaches the trace path without an edit here.
+        run_sql(con, "telemetry_steps", {**p, "files": [str(path)], "vehicle_id": VEHICLE_ID})
+    run_sql(con, "trips", {**p, "vehicle_id": VEHICLE_ID, "timezone": "UTC", "days": days})
+    return con.execute("SELECT * FROM trips_staging ORDER BY start_ts").df()
