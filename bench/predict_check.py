@@ -46,7 +46,7 @@ def _inputs(model: str, trips: pd.DataFrame) -> pd.DataFrame:
         return trips
     return macro_trips(
         trips["distance_km"], trips["duration_h"], trips["mean_ambient_c"], trips["hvac_share"],
-        trips["climb_m"], trips["descent_m"], trip_id=trips["trip_id"].to_numpy(),
+        trips["climb_m"], trips["descent_m"], trip_id=trips["trip_id"].to_numpy(), driving_h=trips["driving_h"],
     )  # fmt: skip
 
 

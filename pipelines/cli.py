@@ -129,6 +129,12 @@ def _add_predict_parser(sub: argparse._SubParsersAction) -> None:
     pred.add_argument("--trace", type=Path, help="trace file (CSV or Parquet): hybrid and micro need one")
     pred.add_argument("--distance-km", type=float, help="macro: trip distance, km")
     pred.add_argument("--duration-min", type=float, help="macro: driving time, min")
+    pred.add_argument(
+        "--idle-min",
+        type=float,
+        default=0.0,
+        help="macro: car on, standing, before leaving and after arriving (climate), min (default 0)",
+    )
     pred.add_argument("--ambient-c", type=float, help="ambient temperature, °C (a trace's ambient_c wins)")
     pred.add_argument(
         "--hvac-share", type=float, help="share of the time the climate is on, 0..1 (trace: 0 or 1)"
@@ -231,6 +237,7 @@ def _predict(args: argparse.Namespace) -> int:
             fit,
             distance_km=args.distance_km,
             duration_min=args.duration_min,
+            idle_min=args.idle_min,
             ambient_c=args.ambient_c,
             hvac_share=args.hvac_share,
             climb_m=args.climb_m,

@@ -170,6 +170,7 @@ SELECT
     end_ts,
     CAST(n_samples AS INTEGER) AS n_samples,
     duration_h,
+    driving_h,
     distance_km,
     mean_speed_kmh(distance_km, driving_h) AS mean_speed_kmh,
     aero_macro_term(distance_km, driving_h) AS aero_macro,

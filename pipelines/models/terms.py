@@ -146,7 +146,8 @@ def design_matrix(model: str, frame: pd.DataFrame) -> pd.DataFrame:
 def _raw_values(frame: pd.DataFrame, prefix: str = "") -> dict[str, np.ndarray]:
     """:data:`RAW_INPUTS` of ``frame`` (columns ``prefix + name``) as float arrays; absent ones left out.
 
-    Mean speed is distance / duration, the formula of ``sql/trips.sql`` (segments have no such column).
+    Mean speed is distance / driving time (``driving_h``; duration where a frame has none, as segments),
+    the formula of ``sql/trips.sql``.
     """
 
     def col(name: str) -> np.ndarray | None:
@@ -154,9 +155,12 @@ def _raw_values(frame: pd.DataFrame, prefix: str = "") -> dict[str, np.ndarray]:
         return pd.to_numeric(frame[c], errors="coerce").to_numpy(float) if c in frame.columns else None
 
     out = {name: v for name in RAW_INPUTS if name != "mean_speed_kmh" and (v := col(name)) is not None}
-    if "distance_km" in out and "duration_h" in out:
+    driving = col("driving_h")
+    if driving is None:
+        driving = out.get("duration_h")
+    if "distance_km" in out and driving is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
-            speed = out["distance_km"] / out["duration_h"]
+            speed = out["distance_km"] / driving
         out["mean_speed_kmh"] = np.where(np.isfinite(speed), speed, np.nan)
     return {name: out[name] for name in RAW_INPUTS if name in out}
 

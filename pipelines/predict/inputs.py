@@ -43,6 +43,7 @@ MAX_MEAN_SPEED_KMH = 250.0  # above this the inputs are a typo, not a trip
 MACRO_ARGS: tuple[str, ...] = (
     "distance_km",
     "duration_min",
+    "idle_min",
     "ambient_c",
     "hvac_share",
     "climb_m",
@@ -51,7 +52,8 @@ MACRO_ARGS: tuple[str, ...] = (
 # The macro inputs' command-line flags, so a warning names what the user typed.
 MACRO_FLAGS: dict[str, str] = {
     "distance_km": "--distance-km",
-    "duration_h": "--duration-min",
+    "driving_h": "--duration-min",
+    "duration_h": "--duration-min + --idle-min",
     "mean_ambient_c": "--ambient-c",
     "hvac_share": "--hvac-share",
     "climb_m": "--climb-m",
@@ -122,8 +124,12 @@ def macro_trips(
     climb_m: Any,
     descent_m: Any,
     trip_id: Any = None,
+    driving_h: Any = None,
 ) -> pd.DataFrame:
     """``trips`` rows (macro columns) from the basic inputs, scalars or arrays, checked.
+
+    ``duration_h`` is the whole time the car is on, ``driving_h`` the driving time (first to last moving
+    second; default ``duration_h``: no idle before leaving or after arriving), as in ``trips``.
 
     The derived columns (``mean_speed_kmh``, ``aero_macro``, ``aux``) come from :func:`planned_regressors`:
     the formulas ``sql/trips.sql`` uses, evaluated by DuckDB.
@@ -131,6 +137,7 @@ def macro_trips(
     cols = {
         "distance_km": distance_km,
         "duration_h": duration_h,
+        "driving_h": duration_h if driving_h is None else driving_h,
         "mean_ambient_c": ambient_c,
         "hvac_share": hvac_share,
         "climb_m": climb_m,
@@ -141,7 +148,7 @@ def macro_trips(
         v = frame[col].to_numpy()
         checks = {
             "a finite number": ~np.isfinite(v),
-            "> 0": (v <= 0) if col in ("distance_km", "duration_h") else np.zeros(len(v), bool),
+            "> 0": (v <= 0) if col in ("distance_km", "duration_h", "driving_h") else np.zeros(len(v), bool),
             ">= 0": (v < 0) if col in ("climb_m", "descent_m") else np.zeros(len(v), bool),
             "in [0, 1]": ((v < 0) | (v > 1)) if col == "hvac_share" else np.zeros(len(v), bool),
             "in [-60, 60] °C": (np.abs(v) > 60) if col == "mean_ambient_c" else np.zeros(len(v), bool),
@@ -149,15 +156,20 @@ def macro_trips(
         for rule, bad in checks.items():
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
-                shown = v[i] * 60 if col == "duration_h" else v[i]
+                shown = v[i] * 60 if col in ("duration_h", "driving_h") else v[i]
                 where = f" (row {i})" if len(v) > 1 else ""
                 raise ValueError(f"{flag} {shown:g}{where}: must be {rule}")
+    if (frame["driving_h"] > frame["duration_h"]).any():
+        i = int(np.flatnonzero(frame["driving_h"] > frame["duration_h"])[0])
+        raise ValueError(
+            f"driving time {frame['driving_h'][i] * 60:g} min is longer than the time on (row {i})"
+        )
     # Only to refuse a unit mistake; the published mean speed is the formula's (planned_regressors).
-    speed = frame["distance_km"] / frame["duration_h"]
+    speed = frame["distance_km"] / frame["driving_h"]
     if (speed > MAX_MEAN_SPEED_KMH).any():
         i = int(np.flatnonzero(speed > MAX_MEAN_SPEED_KMH)[0])
         raise ValueError(
-            f"--distance-km {frame['distance_km'][i]:g} in --duration-min {frame['duration_h'][i] * 60:g} is a "
+            f"--distance-km {frame['distance_km'][i]:g} in --duration-min {frame['driving_h'][i] * 60:g} is a "
             f"mean speed of {speed[i]:.0f} km/h: check the units (km, minutes)"
         )
     frame = planned_regressors(frame)
@@ -168,23 +180,30 @@ def macro_trips(
 def macro_inputs(model: str, given: Mapping[str, float]) -> TripInputs:
     """The planned trip of the macro arguments (``ev-energy predict`` without a trace), checked.
 
-    ``given``: ``distance_km``, ``duration_min``, ``ambient_c``, ``hvac_share``, ``climb_m``, ``descent_m``.
+    ``given``: ``distance_km``, ``duration_min`` (driving), ``ambient_c``, ``hvac_share``, ``climb_m``,
+    ``descent_m``, and optionally ``idle_min``: the car on, standing, before leaving and after arriving
+    (the climate's time, default 0), which the trips table counts in the trip's duration.
     """
     if model != "macro":
         raise ValueError(
             f"--model {model} needs a trace (--trace FILE); only macro predicts from distance, time, "
             "temperature, climate use, climb and descent"
         )
-    duration_min = given["duration_min"]
-    if not (isinstance(duration_min, int | float) and math.isfinite(duration_min)):
-        raise ValueError(f"--duration-min {duration_min!r}: must be a finite number")
+    given = {"idle_min": 0.0, **{k: v for k, v in given.items() if v is not None}}
+    for name, flag in (("duration_min", "--duration-min"), ("idle_min", "--idle-min")):
+        value = given[name]
+        if not (isinstance(value, int | float) and math.isfinite(value)):
+            raise ValueError(f"{flag} {value!r}: must be a finite number")
+    if given["idle_min"] < 0:
+        raise ValueError(f"--idle-min {given['idle_min']:g}: must be >= 0")
     trip = macro_trips(
         given["distance_km"],
-        duration_min / 60.0,
+        (given["duration_min"] + given["idle_min"]) / 60.0,
         given["ambient_c"],
         given["hvac_share"],
         given["climb_m"],
         given["descent_m"],
+        driving_h=given["duration_min"] / 60.0,
     )
     inputs = {k: float(given[k]) for k in MACRO_ARGS}
     flags = {**MACRO_FLAGS, "mean_speed_kmh": "--distance-km / --duration-min"}

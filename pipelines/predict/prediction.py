@@ -319,12 +319,16 @@ def predict_macro(
     climb_m: float,
     descent_m: float,
     levels: Sequence[float] | None = None,
+    idle_min: float = 0.0,
 ) -> Prediction:
-    """Macro-model prediction from the basic inputs of a planned trip (the paper's macro use case)."""
+    """Macro-model prediction from the basic inputs of a planned trip (the paper's macro use case).
+
+    ``duration_min`` is the driving time; ``idle_min`` the car on, standing, before leaving and after
+    arriving (climate), which adds to the aux term's time, not to the mean speed.
+    """
     fit = PublishedFit.of(fit)
-    args = dict(
-        zip(MACRO_ARGS, (distance_km, duration_min, ambient_c, hvac_share, climb_m, descent_m), strict=True)
-    )
+    values = (distance_km, duration_min, idle_min, ambient_c, hvac_share, climb_m, descent_m)
+    args = dict(zip(MACRO_ARGS, values, strict=True))
     return _predict(fit, macro_inputs(fit.model, args), levels)
 
 

@@ -8,6 +8,7 @@ CREATE TABLE IF NOT EXISTS trips (
     end_ts           TIMESTAMPTZ NOT NULL,
     n_samples        INTEGER NOT NULL,
     duration_h       DOUBLE NOT NULL,
+    driving_h        DOUBLE,
     distance_km      DOUBLE NOT NULL,
     mean_speed_kmh   DOUBLE,
     aero_macro       DOUBLE,
@@ -36,16 +37,21 @@ CREATE TABLE IF NOT EXISTS trips (
     dropped_frames   INTEGER
 );
 
-COMMENT ON TABLE trips IS 'One row per detected trip: a drive from the first moving second (CAN speed > 0.1 km/h, GPS speed > 2 km/h) after parking to the last moving second before a standstill >= 15 min, a logger gap > 10 min, a charge or a source_trip change (thresholds: pipelines.warehouse.TripRules). Steps are summed over the rows after start_ts up to end_ts. Rebuilt per vehicle-day (delete+insert); trip_id is stable across reruns.';
+-- Warehouses built before trips spanned the car-on time have no driving time; the next build of
+-- each day fills it (INSERT BY NAME needs the column).
+ALTER TABLE trips ADD COLUMN IF NOT EXISTS driving_h DOUBLE;
+
+COMMENT ON TABLE trips IS 'One row per detected trip: the time the car is on (moving, climate on, or drawing more than standby) around its moving seconds (CAN speed > 0.1 km/h, GPS speed > 2 km/h), split by standstills >= 15 min, logger gaps > 10 min, charging and source_trip changes; a source cut into trips by its publisher (source_trip) gives one trip per source trip (rule: sql/trips.sql, docs/warehouse.md; thresholds: pipelines.warehouse.TripRules). Steps are summed over the rows after start_ts up to end_ts. Rebuilt per vehicle-day (delete+insert); trip_id is stable across reruns.';
 COMMENT ON COLUMN trips.trip_id IS 'Key: <vehicle_id>:<start_ts in UTC as YYYYMMDDTHHMMSSZ>; stable across reruns (notes in trip_notes survive)';
 COMMENT ON COLUMN trips.vehicle_id IS 'Vehicle identifier (lake partition vehicle=)';
 COMMENT ON COLUMN trips.date IS 'Local calendar day (vehicle time zone) the trip starts on; the build partition';
-COMMENT ON COLUMN trips.start_ts IS 'UTC timestamp of the first moving second';
-COMMENT ON COLUMN trips.end_ts IS 'UTC timestamp of the last moving second';
+COMMENT ON COLUMN trips.start_ts IS 'UTC timestamp of the first row of the trip (car on before its first moving second)';
+COMMENT ON COLUMN trips.end_ts IS 'UTC timestamp of the last row of the trip (car still on after its last moving second)';
 COMMENT ON COLUMN trips.n_samples IS '1 Hz telemetry rows from start_ts to end_ts inclusive (count)';
-COMMENT ON COLUMN trips.duration_h IS 'end_ts - start_ts, h (includes stops inside the trip)';
+COMMENT ON COLUMN trips.duration_h IS 'end_ts - start_ts, h (the whole time on: idle before leaving and after arriving, stops inside the trip); the aux term uses it';
 COMMENT ON COLUMN trips.distance_km IS 'Sum of step distances, km';
-COMMENT ON COLUMN trips.mean_speed_kmh IS 'distance_km / duration_h, km/h';
+COMMENT ON COLUMN trips.driving_h IS 'First to last moving second, h (the paper''s trip time; mean_speed_kmh and aero_macro use it)';
+COMMENT ON COLUMN trips.mean_speed_kmh IS 'distance_km / driving_h, km/h';
 COMMENT ON COLUMN trips.aero_macro IS 'Macro aero regressor <v>^2 * distance with <v> the trip mean speed, (km/h)^2*km';
 COMMENT ON COLUMN trips.aero IS 'Hybrid aero regressor sum v_i^2 * ds_i, (km/h)^2*km';
 COMMENT ON COLUMN trips.aux IS 'Auxiliary regressor |20 - mean_ambient_c| * hvac_share * duration_h, degC*h';

@@ -84,6 +84,7 @@ def _inputs(model: str, trips: pd.DataFrame) -> pd.DataFrame:
         trips["climb_m"],
         trips["descent_m"],
         trip_id=trips["trip_id"].to_numpy(),
+        driving_h=trips["driving_h"],
     )
 
 
@@ -300,7 +301,7 @@ def test_long_trip_warns_about_distance_once_and_raw_inputs(run: dict) -> None:
     lo, hi = ranges["trip.duration_h"]
     assert hi * 60 < 300  # a two-month simulated fleet drives no 5-hour trip
     assert (
-        f"duration (--duration-min): 300 min is outside the range the fit macro, year 2013, fleet saw, [{lo * 60:.4g}, {hi * 60:.4g}] min"
+        f"duration (--duration-min + --idle-min): 300 min is outside the range the fit macro, year 2013, fleet saw, [{lo * 60:.4g}, {hi * 60:.4g}] min"
         in text
     )
 

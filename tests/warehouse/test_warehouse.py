@@ -69,7 +69,8 @@ def test_contract_columns(wh: Warehouse) -> None:
         trips = [r[0] for r in con.execute("DESCRIBE trips").fetchall()]
         segs = [r[0] for r in con.execute("DESCRIBE segments").fetchall()]
         coef = {r[0] for r in con.execute("DESCRIBE coefficients").fetchall()}
-    assert trips[:5] == ["trip_id", "vehicle_id", "date", "start_ts", "end_ts"] and len(trips) == 33
+    assert trips[:5] == ["trip_id", "vehicle_id", "date", "start_ts", "end_ts"] and len(trips) == 34
+    assert "driving_h" in trips and trips.index("driving_h") == trips.index("duration_h") + 1
     assert segs == [
         "trip_id", "vehicle_id", "date", "segment_minutes", "segment_index", "start_ts", "end_ts", "partial",
         "n_samples", "duration_h", "distance_km", "aero", "aux", "kinetic", "kinetic_pos", "kinetic_neg",
