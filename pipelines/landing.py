@@ -3,7 +3,10 @@ and which vehicles stopped uploading. Pure functions; the sensors and checks in 
 
 The landing sensor's cursor remembers every upload it has seen (size and modification time), so a
 file is processed once; a changed file (a re-upload) is processed again. Run keys derive from the
-files' fingerprints, so a tick evaluated twice never launches a run twice.
+files' fingerprints, so a tick evaluated twice never launches a run twice. ``ev-energy run`` does not
+go through the sensor: after a vehicle's run succeeds it records the fingerprints of the files that
+run read (``HOME/.state/ingested/<vehicle_id>.json``), taken before the run started, and the sensor
+counts a file as seen when its fingerprint matches either record; a re-upload matches neither.
 """
 
 from __future__ import annotations
@@ -16,8 +19,9 @@ from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 
 from pipelines import settings
-from pipelines.ingest import build_index, discover_days, local_days, read_vehicle_config
-from pipelines.layout import HomeLayout, LandingLayout, upload_files
+from pipelines.ingest import IngestError, build_index, discover_days, local_days, read_vehicle_config
+from pipelines.layout import VEHICLE_ID_RE, HomeLayout, LandingLayout, upload_files
+from pipelines.storage import atomic_write_text
 
 Fingerprints = dict[str, dict[str, str]]  # vehicle -> file (relative) -> "size:mtime_ns"
 
@@ -55,13 +59,20 @@ def plan_landing(
     previous: Fingerprints,
     registered: set[str],
     days_of: Callable[[str, list[str]], list[date]],
+    ingested: Fingerprints | None = None,
 ) -> LandingPlan:
-    """Compare the landing zone with the cursor: new vehicles, new or changed files, the days they touch."""
+    """Compare the landing zone with the cursor: new vehicles, new or changed files, the days they touch.
+
+    ``ingested``: what ``ev-energy run`` recorded (:func:`load_ingested`); a file whose fingerprint
+    matches the cursor or that record is done.
+    """
     changed = {}
     days = {}
+    ingested = ingested or {}
     for vehicle_id, files in current.items():
         seen = previous.get(vehicle_id, {})
-        fresh = {name: fp for name, fp in files.items() if seen.get(name) != fp}
+        done = ingested.get(vehicle_id, {})
+        fresh = {name: fp for name, fp in files.items() if fp not in (seen.get(name), done.get(name))}
         if fresh:
             touched = sorted(set(days_of(vehicle_id, sorted(fresh))))
             if touched:
@@ -82,6 +93,40 @@ def load_cursor(raw: str | None) -> Fingerprints:
     return value if isinstance(value, Mapping) else {}
 
 
+def ingested_files(
+    landing_root: Path, home: Path, vehicle_id: str, before: dict[str, str], first: date, last: date
+) -> dict[str, str]:
+    """The files of ``before`` (fingerprints taken before a run) whose data lies within ``first``..``last``.
+
+    Those are the files a successful run over that range has fully read; a file with no time span
+    (empty, unreadable) holds nothing to rebuild and counts as read too.
+    """
+    spans = file_days(landing_root, home, vehicle_id)
+    return {name: fp for name, fp in before.items() if all(first <= d <= last for d in spans.get(name, ()))}
+
+
+def record_ingested(home: Path, vehicle_id: str, files: dict[str, str]) -> None:
+    """Add ``files`` (name -> fingerprint) to what ``ev-energy run`` ingested for one vehicle."""
+    path = HomeLayout(Path(home)).ingested(vehicle_id)
+    record = {**load_ingested(home, [vehicle_id]).get(vehicle_id, {}), **files}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(record, indent=1, sort_keys=True))
+
+
+def load_ingested(home: Path, vehicles: list[str]) -> Fingerprints:
+    """What ``ev-energy run`` ingested, per vehicle (vehicles it never ran are absent)."""
+    layout = HomeLayout(Path(home))
+    out: Fingerprints = {}
+    for vehicle_id in vehicles:
+        try:
+            value = json.loads(layout.ingested(vehicle_id).read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(value, Mapping):
+            out[vehicle_id] = {str(k): str(v) for k, v in value.items()}
+    return out
+
+
 def rebuild_window(first_new: date, last_new: date) -> tuple[date, date]:
     """The days to rebuild when ``first_new``..``last_new`` changed: the day before as well.
 
@@ -93,42 +138,96 @@ def rebuild_window(first_new: date, last_new: date) -> tuple[date, date]:
 
 def days_touched(landing_root: Path, home: Path) -> Callable[[str, list[str]], list[date]]:
     """The local days each vehicle's named files hold data for, through the ingest file index."""
-    landing = LandingLayout(Path(landing_root))
-    layout = HomeLayout(Path(home))
 
     def days_of(vehicle_id: str, files: list[str]) -> list[date]:
-        vehicle_dir = landing.vehicle_dir(vehicle_id)
-        config = read_vehicle_config(vehicle_dir)
-        index = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-        wanted = set(files)
-        days: set[date] = set()
+        spans = file_days(landing_root, home, vehicle_id)
         # Side files (GPS) count too: a late NMEA upload changes the day's telemetry.
-        for entry in index:
-            if entry.name in wanted and entry.start_us is not None and entry.end_us is not None:
-                days.update(local_days(entry.start_us, entry.end_us, config.tz))
-        return sorted(days)
+        return sorted({d for name in files for d in spans.get(name, ())})
 
     return days_of
 
 
-def days_with_data(
-    landing_root: Path, home: Path, vehicles: list[str] | None = None
-) -> dict[str, list[date]]:
-    """The local days with data, per vehicle folder of the landing zone (optionally only ``vehicles``)."""
+def file_days(landing_root: Path, home: Path, vehicle_id: str) -> dict[str, list[date]]:
+    """The local days each upload of a vehicle holds data for, through the ingest file index
+    (files without a time span, empty or unreadable, are absent)."""
+    vehicle_dir = LandingLayout(Path(landing_root)).vehicle_dir(vehicle_id)
+    config = read_vehicle_config(vehicle_dir)
+    return {
+        entry.name: local_days(entry.start_us, entry.end_us, config.tz)
+        for entry in build_index(vehicle_dir, config, HomeLayout(Path(home)).file_index(vehicle_id))
+        if entry.start_us is not None and entry.end_us is not None
+    }
+
+
+@dataclass(frozen=True)
+class RefusedDays:
+    """A vehicle folder, or one of its days, that cannot be processed, and why (``day`` None: all of it)."""
+
+    vehicle_id: str
+    day: date | None
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.vehicle_id}{'' if self.day is None else ' ' + self.day.isoformat()}: {self.reason}"
+
+
+class LandingDays(dict[str, list[date]]):
+    """vehicle -> local days with data (a plain dict), and ``refused``: what was left out and why."""
+
+    def __init__(self, days: Mapping[str, list[date]], refused: list[RefusedDays]) -> None:
+        super().__init__(days)
+        self.refused = refused
+
+
+def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = None) -> LandingDays:
+    """The local days with data, per vehicle folder of the landing zone (optionally only ``vehicles``).
+
+    One bad input never stops the others: a folder whose name is no vehicle id, whose ``vehicle.toml``
+    is invalid or whose files cannot be indexed, and every day before the first daily partition
+    (``settings.partitions_start_date()``), is left out and named in ``refused`` with its reason; the
+    other vehicles and days are returned as found.
+    """
     landing = LandingLayout(Path(landing_root))
     layout = HomeLayout(Path(home))
     found = landing.vehicle_ids()
+    refused: list[RefusedDays] = []
     if vehicles:
         missing = sorted(set(vehicles) - set(found))
         if missing:
             raise FileNotFoundError(f"no vehicle folder {', '.join(missing)} under {landing.root}")
         found = [v for v in found if v in vehicles]
+    elif landing.root.is_dir():
+        refused += [
+            RefusedDays(p.name, None, f"folder name is not a vehicle id ({VEHICLE_ID_RE.pattern}); not read")
+            for p in sorted(landing.root.iterdir())
+            if p.is_dir() and not p.name.startswith(".") and p.name not in found
+        ]
+    first_day = settings.partitions_start_date()
     days = {}
     for vehicle_id in found:
         vehicle_dir = landing.vehicle_dir(vehicle_id)
-        config = read_vehicle_config(vehicle_dir)
-        days[vehicle_id] = sorted(discover_days(vehicle_dir, config, layout.file_index(vehicle_id)))
-    return days
+        try:
+            config = read_vehicle_config(vehicle_dir)
+            found_days = sorted(discover_days(vehicle_dir, config, layout.file_index(vehicle_id)))
+            index = build_index(vehicle_dir, config, layout.file_index(vehicle_id))  # cached just now
+        except IngestError as exc:
+            refused.append(RefusedDays(vehicle_id, None, str(exc.issue())))
+            continue
+        except OSError as exc:
+            refused.append(RefusedDays(vehicle_id, None, f"cannot index the folder ({exc})"))
+            continue
+        refused += [
+            RefusedDays(vehicle_id, None, f"file {e.name} refused: {e.note or 'not a known format'}")
+            for e in index
+            if e.format is None or (e.start_us is None and e.note is not None)
+        ]
+        early = [d for d in found_days if d < first_day]
+        refused += [
+            RefusedDays(vehicle_id, d, f"before the first daily partition {first_day} (EV_ENERGY_START_DATE)")
+            for d in early
+        ]
+        days[vehicle_id] = [d for d in found_days if d >= first_day]
+    return LandingDays(days, refused)
 
 
 @dataclass(frozen=True)

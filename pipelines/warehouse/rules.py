@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from pipelines.ingest.derive import MAX_INTEGRATE_GAP_S
+
 __all__ = ["DEFAULT_RULES", "SEGMENT_MINUTES", "TripRules"]
 
 #: Micro-trip block lengths, minutes (paper section 4.2).
@@ -36,6 +38,8 @@ class TripRules:
             (the simulated Leaf 0.35 kW, a real one 0.2-0.5 kW).
         on_current_a: the same by |battery current|, A (0.5 A is about 0.18 kW at 360 V), for sources
             whose power is missing on some rows.
+        ingest_bridge_s: ingest integrates steps up to this long (and fills impossible values from
+            their neighbours); longer steps up to ``gap_s`` are bridged by the trip SQL, s.
     """
 
     moving_kmh: float = 0.1
@@ -48,6 +52,7 @@ class TripRules:
     frame_shortfall: float = 0.9
     on_power_kw: float = 0.2
     on_current_a: float = 0.5
+    ingest_bridge_s: float = MAX_INTEGRATE_GAP_S
 
     def params(self) -> dict[str, float]:
         """The thresholds as SQL parameters (``$moving_kmh`` ...)."""

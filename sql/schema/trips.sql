@@ -34,12 +34,14 @@ CREATE TABLE IF NOT EXISTS trips (
     gps_loss_s       INTEGER,
     position_jumps   INTEGER,
     speed_spikes     INTEGER,
-    dropped_frames   INTEGER
+    dropped_frames   INTEGER,
+    flagged_share    DOUBLE
 );
 
--- Warehouses built before trips spanned the car-on time have no driving time; the next build of
--- each day fills it (INSERT BY NAME needs the column).
+-- Columns newer than a warehouse built before them (INSERT BY NAME needs them); the next build of each
+-- day fills them.
 ALTER TABLE trips ADD COLUMN IF NOT EXISTS driving_h DOUBLE;
+ALTER TABLE trips ADD COLUMN IF NOT EXISTS flagged_share DOUBLE;
 
 COMMENT ON TABLE trips IS 'One row per detected trip: the time the car is on (moving, climate on, or drawing more than standby) around its moving seconds (CAN speed > 0.1 km/h, GPS speed > 2 km/h), split by standstills >= 15 min, logger gaps > 10 min, charging and source_trip changes; a source cut into trips by its publisher (source_trip) gives one trip per source trip (rule: sql/trips.sql, docs/warehouse.md; thresholds: pipelines.warehouse.TripRules). Steps are summed over the rows after start_ts up to end_ts. Rebuilt per vehicle-day (delete+insert); trip_id is stable across reruns.';
 COMMENT ON COLUMN trips.trip_id IS 'Key: <vehicle_id>:<start_ts in UTC as YYYYMMDDTHHMMSSZ>; stable across reruns (notes in trip_notes survive)';
@@ -76,3 +78,4 @@ COMMENT ON COLUMN trips.gps_loss_s IS 'Seconds (rows) inside the trip without a 
 COMMENT ON COLUMN trips.position_jumps IS 'Rows flagged position_jump inside the trip, count';
 COMMENT ON COLUMN trips.speed_spikes IS 'Rows flagged speed_spike inside the trip, count';
 COMMENT ON COLUMN trips.dropped_frames IS 'Estimated frames missing: sum over rows of (trip median n_frames - n_frames) where a second holds < 90 % of the median, count';
+COMMENT ON COLUMN trips.flagged_share IS 'Share of the trip''s rows (seconds) with any telemetry quality flag (quality_flags <> 0: a value nulled as impossible, a GPS jump or spike; docs/contracts.md section 2), ratio';

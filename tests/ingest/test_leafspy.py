@@ -124,3 +124,51 @@ def test_all_layouts_headerless_switch_and_corrupt_line(tmp_path: Path) -> None:
     path = write_partition(tmp_path / "lake", "leafspy01", date(2014, 7, 1), r.table, r.report)
     assert b"U6012345" not in path.read_bytes() and VIN.encode() not in path.read_bytes()
     assert "U6012345" not in str(pq.read_schema(path).metadata)
+
+
+def test_a_realistic_owner_corpus_keeps_its_rows_and_days(tmp_path: Path) -> None:
+    """leafgen's owner corpus: reversing, a 95 degC sentinel, 155 -> 158 fields mid-file, both date orders
+    (European files without the epoch), 5-20 s gaps: every line read, no day lost, >= 98 % of the distance."""
+    from pipelines.ingest.stage import ingest_vehicle_days
+
+    from .leafgen import leafspy_corpus
+
+    landing = tmp_path / "landing"
+    truth = leafspy_corpus(landing / "leaf2013", days=8)
+    cfg = read_vehicle_config(landing / "leaf2013")
+    days = discover_days(landing / "leaf2013", cfg)
+    assert days == truth["days"]  # European dates are not read as other days
+    log = type("L", (), {"error": print, "warning": print, "info": print})()
+    result = ingest_vehicle_days(landing, tmp_path / "home", {"leaf2013": days}, None, log)
+    assert result.quarantined == {} and result.contract_held
+    assert not [w for w in result.warnings if "skipped" in w]
+    assert any("158 fields under a header of 155" in w for w in result.warnings)
+    tel = pl.concat(
+        [
+            pl.read_parquet(p)
+            for p in sorted((tmp_path / "home" / "lake" / "telemetry_1hz").rglob("*.parquet"))
+        ]
+    )
+    assert tel.height == truth["data_lines"]
+    assert (tel["speed_kmh"] < 0).sum() > 0  # reversing kept, signed
+    assert tel["ambient_c"].null_count() >= 1 and tel["ambient_c"].max() < 60
+    assert tel["step_distance_km"].sum() >= 0.98 * truth["distance_km"]
+    reports = [p.read_text() for p in (tmp_path / "home" / "lake" / "ingest_reports").rglob("report.json")]
+    assert all('"profile": "leaf_aze0_24"' in r for r in reports)
+
+
+def test_a_clock_jump_row_is_dropped_and_named_not_a_day(tmp_path: Path) -> None:
+    vd = tmp_path / "leafspy02"
+    vd.mkdir()
+    lines = [",".join(HEADER_155)]
+    for i in range(60):
+        lines.append(",".join(_row(i, T0 + 5 * i, 155)))
+    jump = int(datetime(2022, 5, 1, 12, tzinfo=UTC).timestamp())
+    lines.insert(30, ",".join(_row(99, jump, 155)))  # line 31: the phone's clock in 2022
+    (vd / "Log_U6012345_140701_3A7D.csv").write_text("\n".join(lines) + "\n")
+    cfg = read_vehicle_config(vd)
+    assert discover_days(vd, cfg) == [date(2014, 7, 1)]
+    r = build_telemetry_day(vd, cfg, date(2014, 7, 1))
+    [far] = [i for i in r.issues if "far outside the file's own time span" in i.message]
+    assert far.line == 31 and "<vin>" in far.file and r.report["frames_dropped"]["outside_span"] == 1
+    assert r.table.num_rows == 60
