@@ -26,7 +26,13 @@ from assets.definitions import build_definitions
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
 from assets.partitions import VEHICLE, partition_range_tags
 from pipelines import settings
-from pipelines.landing import days_with_data, fingerprint_landing, ingested_files, record_ingested
+from pipelines.landing import (
+    LandingDays,
+    days_with_data,
+    fingerprint_landing,
+    ingested_files,
+    record_ingested,
+)
 from pipelines.layout import HomeLayout
 from pipelines.models.stage import MODEL_OUTPUTS, print_coefficient_tables
 from pipelines.runlog import RunSummary, compact_tables
@@ -180,7 +186,7 @@ def run_pipeline(
         raise NotADirectoryError(f"--home {home} is a file, not a folder")
     home.mkdir(parents=True, exist_ok=True)
     days = days_with_data(landing, home, vehicles)
-    if not days:
+    if not days and not days.refused:
         raise FileNotFoundError(f"no vehicle folders under {landing} (expected LANDING/<vehicle_id>/)")
     if instance is None:
         with instance_for_run(home) as own:
@@ -191,7 +197,7 @@ def run_pipeline(
 def _run_all(
     landing: Path,
     home: Path,
-    days: dict[str, list[date]],
+    days: LandingDays,
     start: date | None,
     end: date | None,
     instance: dg.DagsterInstance,
@@ -204,6 +210,9 @@ def _run_all(
     log_path = layout.run_log(name)
     log_path.parent.mkdir(parents=True, exist_ok=True)
     summary = RunSummary(name=name, log_path=log_path)
+    # What the landing index left out (folders, files, days before the first partition), named in the
+    # summary beside what ingest refused later.
+    summary.refused += [str(r) for r in days.refused]
     defs = build_definitions(landing, home)
     instance.add_dynamic_partitions(VEHICLE, list(days))
     # Fingerprints before the runs: a file re-uploaded while they run no longer matches, so the
@@ -226,6 +235,7 @@ def _run_all(
 
     with open(log_path, "w", encoding="utf-8") as log, _progress(verbose) as progress:
         log.write(f"ev-energy run {name}: landing {landing}, home {home}\n")
+        log.writelines(f"refused: {r}\n" for r in days.refused)  # whole, however many the summary shows
         watcher = RunWatcher(summary, progress, log)
         total_days = sum((last - first).days + 1 for _, first, last in plan)
         watcher.add_bar(INGEST, total_days)
@@ -302,7 +312,7 @@ def _record_in_ui(instance: dg.DagsterInstance, summary: RunSummary, models_run_
                 "vehicles": len(summary.vehicles),
                 "vehicle_days_ok": summary.days_ok,
                 "days_quarantined": len(summary.quarantined),
-                "files_refused": len(summary.refused),
+                "inputs_refused": len(summary.refused),
                 "warnings": sum(summary.warnings.values()),
                 "succeeded": summary.success,
                 "log": dg.MetadataValue.path(str(summary.log_path)),
@@ -313,7 +323,7 @@ def _record_in_ui(instance: dg.DagsterInstance, summary: RunSummary, models_run_
         models_run_id,
         {
             SUMMARY_TAG: f"{summary.days_ok} days ok, {len(summary.quarantined)} quarantined, "
-            f"{len(summary.refused)} files refused, {sum(summary.warnings.values())} warnings",
+            f"{len(summary.refused)} inputs refused, {sum(summary.warnings.values())} warnings",
             LOG_TAG: str(summary.log_path),
         },
     )

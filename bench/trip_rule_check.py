@@ -20,12 +20,11 @@ import sys
 from pathlib import Path
 
 import duckdb
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_trips import accuracy, pair_with_truth
 
-from pipelines.ingest.formats.tum import read_tum_trip, tum_span
+from pipelines.ingest.formats.tum import file_energy_kwh, tum_span
 
 
 def tum(home: Path, data: Path) -> dict:
@@ -36,12 +35,7 @@ def tum(home: Path, data: Path) -> dict:
         con.close()
     rows = []
     for path in sorted(data.glob("Trip*.csv*")):
-        df = read_tum_trip(path)
-        t, p = (
-            df["time_s"].to_numpy(),
-            (df["battery_voltage_v"] * df["battery_current_a"]).fill_null(0).to_numpy(),
-        )
-        file_kwh = float(np.sum((p[1:] + p[:-1]) / 2 * np.diff(t))) / 3.6e6
+        file_kwh = file_energy_kwh(path)
         start_us, end_us = tum_span(path, data)
         hit = [e for s, en, e in trips if s <= end_us / 1e6 and en >= start_us / 1e6]
         kwh = sum(hit)

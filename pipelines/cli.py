@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Register the vehicles under LANDING/<vehicle_id>/, materialize telemetry, trips and "
         "segments for every vehicle-day found, then screening, fits, coefficients, predictions and the "
         "report. Shows one progress bar per stage, then a summary (vehicles, days ok, days quarantined and "
-        "why, files refused, warnings by kind, the log file) and the coefficient tables. Runs are recorded "
+        "why, inputs refused (folders, files, days), warnings by kind, the log file) and the coefficient tables. Runs are recorded "
         "in the Dagster instance the UI opens (DAGSTER_HOME, default HOME/.dagster). Exit status 0 when "
         "every stage ran (quarantined days included), 1 when a stage failed.",
         epilog=EXAMPLES_RUN,

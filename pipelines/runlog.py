@@ -116,7 +116,7 @@ class RunSummary:
         ]
         reasons = [f"    {q.vehicle_id} {q.day}: {_short(q.reason)}" for q in self.quarantined]
         out += _capped(reasons, "days")
-        out.append(f"  files refused:    {len(self.refused)}")
+        out.append(f"  inputs refused:   {len(self.refused)}")
         by_reason: dict[str, list[str]] = {}
         for refused in self.refused:
             name, _, why = refused.partition(": ")
@@ -140,7 +140,7 @@ class RunSummary:
         out = [
             f"**{'succeeded' if self.success else 'FAILED'}** in {self.seconds:.0f} s; "
             f"{len(self.vehicles)} vehicles; {self.days_ok} of {self.days_with_data} vehicle-days with "
-            f"data ok; {len(self.quarantined)} quarantined; {len(self.refused)} files refused; "
+            f"data ok; {len(self.quarantined)} quarantined; {len(self.refused)} inputs refused; "
             f"{sum(self.warnings.values())} warnings. Full log: `{self.log_path}`",
             "",
         ]
@@ -149,7 +149,7 @@ class RunSummary:
             out += [f"| {q.vehicle_id} | {q.day} | {_cell(q.reason)} |" for q in self.quarantined[:200]]
             out.append("")
         if self.refused:
-            out += ["| file refused |", "|---|"] + [f"| {_cell(r)} |" for r in self.refused[:200]] + [""]
+            out += ["| input refused |", "|---|"] + [f"| {_cell(r)} |" for r in self.refused[:200]] + [""]
         if self.warnings:
             out += ["| warning | count |", "|---|---|"]
             out += [f"| {_cell(k)} | {n} |" for k, n in self.warnings.most_common()]

@@ -12,6 +12,7 @@
 --   $on_power_kw  DOUBLE     the car is on where |battery power| reaches this (auxiliaries, climate)
 --   $on_current_a DOUBLE     ... or |battery current| reaches this (or it moves, or the climate is on)
 --   $ingest_bridge_s DOUBLE  ingest integrated the steps up to this long; longer ones are bridged here
+--   $soc_window_s, $soc_calibration_pct, $max_kwh_per_soc_pct  the SOC estimate of a bridged lapse
 --
 -- Why we recompute dt from ts: ingest leaves lapse_s NULL on the first row of each partition, so at
 -- local midnight the step is missing from the file; we rebuild it from the previous day's last row
@@ -20,8 +21,9 @@
 -- Lapses: ingest integrates nothing across a step longer than $ingest_bridge_s (60 s). Here every
 -- longer step up to $gap_s (a lapse, not a key-off) within one source_trip is bridged by the
 -- trapezoid of the samples on both sides: (P_before + P_after) / 2 * dt for energy, the same with
--- |speed| for distance. A step longer than $gap_s or across a source_trip change keeps ingest's
--- value (nothing) and ends a trip.
+-- |speed| for distance; the energy by the state of charge lost across the gap where the battery
+-- reports it (CTE calibrated). A step longer than $gap_s or across a source_trip change keeps
+-- ingest's value (nothing) and ends a trip.
 CREATE OR REPLACE TEMP TABLE telemetry_steps AS
 WITH raw AS (
     SELECT
@@ -43,6 +45,7 @@ lagged AS (
         lag(speed_kmh) OVER w AS prev_speed_kmh,
         lag(alt_smooth_m) OVER w AS prev_alt_m,
         lag(battery_power_kw) OVER w AS prev_power_kw,
+        lag(soc_pct) OVER w AS prev_soc_pct,
         lag(source_trip) OVER w AS prev_source_trip,
         lag(ts) OVER w IS NOT NULL AND source_trip IS DISTINCT FROM lag(source_trip) OVER w AS trip_change
     FROM raw
@@ -72,8 +75,84 @@ stepped AS (
                 THEN (coalesce(battery_power_kw, prev_power_kw, 0) + coalesce(prev_power_kw, battery_power_kw, 0))
                      / 2 * epoch(ts - prev_ts) / 3600
             ELSE step_energy_kwh
-        END AS e_kwh
+        END AS e_kwh,
+        epoch(ts - prev_ts) > $soc_bridge_s AND epoch(ts - prev_ts) <= $gap_s AND NOT trip_change AS soc_bridged,
+        prev_soc_pct - soc_pct AS dsoc
     FROM lagged
+),
+soc_marks AS (
+    -- What the battery's own count says around each step. A reported SOC is quantised (0.1 % on a
+    -- Leaf, about 24 Wh), but where it steps from one value to the next the true SOC is at the
+    -- boundary between them, within the second: such a step is an exact mark. Per row: the energy
+    -- per SOC percent of the logged steps (each at most $soc_bridge_s long, not charging) within
+    -- $soc_window_s either side; the last mark at or before the row and the first one after it (SOC
+    -- boundary, running logged energy there, running count of the steps not logged there).
+    SELECT
+        *,
+        sum(e_kwh) FILTER (WHERE logged AND dsoc IS NOT NULL) OVER soc_w AS e_window,
+        sum(dsoc) FILTER (WHERE logged AND e_kwh IS NOT NULL) OVER soc_w AS soc_window,
+        last_value(mark_soc IGNORE NULLS) OVER upto AS mark_before_soc,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - e_kwh / 2 END IGNORE NULLS) OVER upto AS mark_before_e,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER upto AS mark_before_unlogged,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER upto AS mark_before_ts,
+        first_value(mark_soc IGNORE NULLS) OVER after AS mark_after_soc,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - e_kwh / 2 END IGNORE NULLS) OVER after AS mark_after_e,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER after AS mark_after_unlogged,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER after AS mark_after_ts
+    FROM (
+        SELECT
+            *,
+            CASE WHEN logged AND dsoc <> 0 THEN (soc_pct + prev_soc_pct) / 2 END AS mark_soc,
+            sum(CASE WHEN logged THEN coalesce(e_kwh, 0) ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS e_run,
+            sum(CASE WHEN logged THEN 0 ELSE 1 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS unlogged_run
+        FROM (SELECT *, coalesce(dt_s <= $soc_bridge_s AND NOT charging, false) AS logged FROM stepped)
+    )
+    WINDOW
+        soc_w AS (ORDER BY ts RANGE BETWEEN to_seconds($soc_window_s) PRECEDING AND to_seconds($soc_window_s) FOLLOWING),
+        upto AS (ORDER BY ts ROWS UNBOUNDED PRECEDING),
+        after AS (ORDER BY ts ROWS BETWEEN 1 FOLLOWING AND UNBOUNDED FOLLOWING)
+),
+calibrated AS (
+    -- A lapse's energy (a step longer than $soc_bridge_s, up to $gap_s) from the battery's own count
+    -- rather than the trapezoid of its two ends, which misses what the car did in between:
+    --   1. between the marks on either side (a lapse is no mark), both within $soc_window_s and with
+    --      no unlogged step between them but lapses: the SOC lost between the marks times the energy
+    --      per percent, less the logged energy between them, is the lapses' energy, shared among
+    --      them by duration;
+    --   2. else the reported SOC lost across the lapse times the energy per percent;
+    --   3. else (no SOC, too little logged around to calibrate, a ratio no pack has) the trapezoid.
+    -- A mark's second holds the SOC boundary somewhere inside it: half its step's energy is counted
+    -- on each side. The energy per percent carries the pack's capacity and voltage at that moment;
+    -- it is trusted where the logged steps around lost at least $soc_calibration_pct.
+    SELECT
+        * REPLACE (
+            CASE
+                WHEN NOT soc_bridged OR NOT calibrated THEN e_kwh
+                WHEN marks_usable
+                    THEN (avg(kwh_per_pct) OVER pair * (mark_before_soc - mark_after_soc)
+                          - (mark_after_e - mark_before_e)) * dt_s / sum(dt_s) OVER pair
+                WHEN dsoc IS NOT NULL THEN kwh_per_pct * dsoc
+                ELSE e_kwh
+            END AS e_kwh
+        )
+    FROM (
+        SELECT
+            *,
+            e_window / soc_window AS kwh_per_pct,
+            coalesce(soc_window >= $soc_calibration_pct AND e_window / soc_window BETWEEN 0 AND $max_kwh_per_soc_pct, false)
+                AS calibrated,
+            coalesce(
+                soc_bridged
+                AND epoch(ts - mark_before_ts) <= $soc_window_s
+                AND epoch(mark_after_ts - ts) <= $soc_window_s
+                -- every unlogged step between the marks is a lapse of this pair
+                AND mark_after_unlogged - mark_before_unlogged
+                    = count(*) FILTER (WHERE soc_bridged) OVER (PARTITION BY mark_before_ts, mark_after_ts),
+                false
+            ) AS marks_usable
+        FROM soc_marks
+    )
+    WINDOW pair AS (PARTITION BY mark_before_ts, mark_after_ts, marks_usable AND calibrated)
 ),
 flagged AS (
     SELECT
@@ -119,7 +198,7 @@ flagged AS (
         speed_kmh ^ 2 - prev_speed_kmh ^ 2 AS dv2,
         greatest(alt_smooth_m - prev_alt_m, 0) AS climb_step,
         greatest(prev_alt_m - alt_smooth_m, 0) AS descent_step
-    FROM stepped
+    FROM calibrated
 )
 SELECT
     ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,

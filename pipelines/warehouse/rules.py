@@ -40,6 +40,12 @@ class TripRules:
             whose power is missing on some rows.
         ingest_bridge_s: ingest integrates steps up to this long (and fills impossible values from
             their neighbours); longer steps up to ``gap_s`` are bridged by the trip SQL, s.
+        soc_window_s: a bridged lapse's energy is its SOC loss times the energy per SOC percent of the
+            logged steps within this many seconds either side, s.
+        soc_calibration_pct: ... where those steps lost at least this much SOC, % (the Leaf reports
+            0.1 % steps: 5 of them keep the ratio within about 2 %).
+        max_kwh_per_soc_pct: a ratio above this is no pack's (a 200 kWh pack is 2 kWh per %); the
+            trapezoid of the gap's ends is kept, kWh/%.
     """
 
     moving_kmh: float = 0.1
@@ -53,6 +59,10 @@ class TripRules:
     on_power_kw: float = 0.2
     on_current_a: float = 0.5
     ingest_bridge_s: float = MAX_INTEGRATE_GAP_S
+    soc_bridge_s: float = 3.0
+    soc_window_s: float = 1800.0
+    soc_calibration_pct: float = 0.5
+    max_kwh_per_soc_pct: float = 2.0
 
     def params(self) -> dict[str, float]:
         """The thresholds as SQL parameters (``$moving_kmh`` ...)."""

@@ -9,6 +9,7 @@ import shutil
 from datetime import UTC, date, datetime
 from pathlib import Path
 
+import duckdb
 import numpy as np
 import polars as pl
 import pytest
@@ -136,4 +137,38 @@ def test_hostile_landing(landing: tuple[Path, str], tmp_path: Path) -> None:
     assert not [k for k in result.quarantined if k.startswith(good + "|")]
     assert result.contract_held
     # raw files unchanged
+    assert _hash_tree(landing) == before
+
+
+def test_hostile_landing_runs_to_the_end(
+    landing: tuple[Path, str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`ev-energy run` over the same landing: exit 0, the good vehicle's trips once, every bad case named
+    in the summary or the run log, raw files unchanged, no lake day outside the real data's days."""
+    from pipelines.cli import main
+
+    landing, good = landing
+    before = _hash_tree(landing)
+    home = tmp_path / "home"
+    assert main(["run", "--landing", str(landing), "--home", str(home)]) == 0
+    out = capsys.readouterr().out
+    log = next((home / "logs").glob("run-*.log")).read_text(encoding="utf-8")
+    assert "succeeded" in out and "inputs refused" in out
+    for v in ("bad name!", "ünïcode", "bad_toml", "too_early"):  # refused before the run
+        assert v in log, v
+    for v in ("trunc_gzip", "random_bytes", "nul_bytes", "early_2mb", "clock_jump"):
+        assert v in log, v
+    con = duckdb.connect(str(home / "warehouse.duckdb"), read_only=True)
+    try:
+        trips = con.execute("SELECT vehicle_id, trip_id, date FROM trips").pl()
+    finally:
+        con.close()
+    ours = trips.filter(pl.col("vehicle_id") == good)
+    assert len(ours) > 0 and ours["trip_id"].is_unique().all()
+    assert set(ours["date"].to_list()) <= {START, END}
+    days = {
+        date.fromisoformat(p.name.removeprefix("date="))
+        for p in (home / "lake" / "telemetry_1hz").glob("vehicle=*/date=*")
+    }
+    assert days <= {START, END, date(2013, 3, 6)}
     assert _hash_tree(landing) == before

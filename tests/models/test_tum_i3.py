@@ -9,8 +9,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pandas as pd
 import pytest
 
+from pipelines.ingest.formats.tum import file_energy_kwh, tum_span
 from pipelines.models import MODEL_TERMS, fit_all
 from pipelines.models.tables import render_year
 
@@ -29,9 +31,15 @@ def test_tum_trips_fit_and_report(tmp_path, tum_dir):
     con = duckdb.connect(str(tmp_path / "home" / "warehouse.duckdb"), read_only=True)
     trips, segments = con.sql("select * from trips").df(), con.sql("select * from segments").df()
     con.close()
-    # One file = one trip (the publisher cut them), each spanning its whole file.
-    files = len(list(tum_dir.glob("Trip*.csv.gz")))
-    assert len(trips) == files
+    # One file = one trip (the publisher cut them), each spanning its whole file: its energy is the
+    # file's ∫V·I within 0.5 % (idle seconds with the heater on at either end included).
+    files = sorted(tum_dir.glob("Trip*.csv.gz"))
+    assert len(trips) == len(files)
+    starts = pd.to_datetime(trips["start_ts"], utc=True)
+    for f in files:
+        first, last = (pd.Timestamp(us, unit="us", tz="UTC") for us in tum_span(f, tum_dir))
+        (kwh,) = trips.loc[(starts >= first - pd.Timedelta(seconds=1)) & (starts <= last), "energy_kwh"]
+        assert kwh == pytest.approx(file_energy_kwh(f), rel=0.005), f.name
     out = fit_all(trips, segments, None, run_id="tum", code_version="test", kfolds=0)
     every = out.fits[out.fits["vehicle_id"].isna() & out.fits["year"].isna()].set_index("model")
     for model, terms in MODEL_TERMS.items():

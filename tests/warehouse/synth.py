@@ -58,15 +58,33 @@ class Timeline:
     alt_m: float = 50.0
     ambient_c: float = 5.0
     soc_pct: float = 80.0
+    #: A battery that counts: each second's energy lowers the true SOC by power / 3600 / this (kWh per
+    #: SOC percent), and rows report it rounded to 0.1 %, as a Leaf's 0x55B does. None: SOC constant.
+    kwh_per_soc_pct: float | None = None
+    true_kwh: float = 0.0  # every second's energy, logged or lapsed (the truth a lapse hides)
 
     def __post_init__(self) -> None:
         self.t = self.start
+        self.true_soc = self.soc_pct
+
+    def _count(self, power: float) -> None:
+        self.true_kwh += power / 3600
+        if self.kwh_per_soc_pct is not None:
+            self.true_soc -= power / 3600 / self.kwh_per_soc_pct
+            self.soc_pct = round(self.true_soc, 1)
 
     def _emit(self, speed: float, power: float, hvac: bool, charging: bool = False, **kw: object) -> Row:
+        self._count(power)
         row = Row(self.t, speed, power, self.alt_m, self.ambient_c, hvac, charging, self.soc_pct, **kw)
         self.rows.append(row)
         self.t += timedelta(seconds=1)
         return row
+
+    def lapse(self, powers: list[float]) -> None:
+        """The car goes on (one second per power, kW) while the logger records nothing."""
+        for power in powers:
+            self._count(power)
+            self.t += timedelta(seconds=1)
 
     def stand(
         self, seconds: int, power: float = 0.3, hvac: bool = False, charging: bool = False, speed: float = 0.0

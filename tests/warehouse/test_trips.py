@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from datetime import UTC, date, datetime
 from pathlib import Path
 
@@ -195,3 +196,35 @@ def test_idle_with_climate_and_a_lapse_keep_their_energy(wh: Warehouse, tmp_path
     # The paper's driving time for the mean speed; the whole span for the climate's aux term.
     assert trip["mean_speed_kmh"] == pytest.approx(ref["mean_speed_kmh"], rel=1e-9)
     assert trip["duration_h"] == pytest.approx((last - first).total_seconds() / 3600)
+
+
+@pytest.mark.parametrize("seconds", [8, 150])
+def test_lapse_energy_comes_from_the_battery_count(wh: Warehouse, tmp_path: Path, seconds: int) -> None:
+    """A lapse over a hard acceleration: the trapezoid of its two ends (12 kW) misses most of it; the
+    SOC the pack counted (0.1 % steps) gives it back, so the trip's energy is the truth's within 1 %."""
+    tl = Timeline(VEHICLE, datetime(2024, 1, 15, 6, 0, tzinfo=UTC), TZ, kwh_per_soc_pct=0.22)
+    tl.ramp(0, 50, 10, power=20)
+    for k in range(4):  # varied driving, so the SOC steps fall at irregular seconds
+        tl.drive(60 + 17 * k, 50 + 5 * k, 10 + 3 * k)
+    tl.drive(5, 60, 12)
+    tl.lapse([40.0 + 5 * (i % 3) for i in range(seconds)])  # accelerating hard, unlogged
+    for k in range(4):
+        tl.drive(50 + 23 * k, 70 - 5 * k, 14 - 2 * k)
+    tl.ramp(50, 0, 10, power=-10)
+    lake = tmp_path / "lake"
+    tl.write(lake)
+    with wh.connect() as con:
+        build_trips(con, lake, VEHICLE, D, TZ)
+        (trip,) = _trips(con).values()
+    trapezoid = reference_trip(tl.rows, tl.rows[0].ts, tl.rows[-1].ts)["energy_kwh"]
+    lapse_kwh = tl.true_kwh - trapezoid
+    assert lapse_kwh > 0.02 * tl.true_kwh  # the trapezoid alone would be far off
+    assert trip["energy_kwh"] == pytest.approx(tl.true_kwh, rel=0.01)
+    # Without SOC the same trip keeps the trapezoid: nothing is invented.
+    flat = Timeline(VEHICLE, tl.start, TZ, rows=[replace(r, soc_pct=80.0) for r in tl.rows])
+    lake_flat = tmp_path / "flat"
+    flat.write(lake_flat)
+    with wh.connect() as con:
+        build_trips(con, lake_flat, VEHICLE, D, TZ)
+        (trip,) = _trips(con).values()
+    assert trip["energy_kwh"] == pytest.approx(trapezoid, rel=1e-9)

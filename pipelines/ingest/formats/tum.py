@@ -94,6 +94,17 @@ def read_tum_trip(path: Path) -> pl.DataFrame:
     return df.select(out).filter(pl.col("time_s").is_not_null())
 
 
+def file_energy_kwh(path: Path) -> float:
+    """The battery energy of a whole TUM file, kWh: the trapezoid of V·I over its own 10 Hz rows.
+
+    The reference a trip built from the file must meet (the publisher's trip is the file).
+    """
+    df = read_tum_trip(path)
+    t = df["time_s"].to_numpy()
+    p = (df["battery_voltage_v"] * df["battery_current_a"]).fill_null(0).to_numpy()
+    return float(((p[1:] + p[:-1]) / 2 * (t[1:] - t[:-1])).sum()) / 3.6e6
+
+
 def parse_overview_date(value: object) -> datetime:
     """A sheet ``Date`` (``YYYY-MM-DD_HH-MM-SS`` or ``YYYY_MM_DD_HH-MM-SS``, or a real datetime
     from Excel) as an aware datetime in Europe/Berlin."""
