@@ -160,7 +160,7 @@ def test_hostile_landing_runs_to_the_end(
         assert v in log, v
     con = duckdb.connect(str(home / "warehouse.duckdb"), read_only=True)
     try:
-        trips = con.execute("SELECT vehicle_id, trip_id, date FROM trips").pl()
+        trips = pl.from_arrow(con.sql("SELECT vehicle_id, trip_id, date FROM trips").to_arrow_table())
     finally:
         con.close()
     ours = trips.filter(pl.col("vehicle_id") == good)

@@ -130,6 +130,7 @@ def test_a_realistic_owner_corpus_keeps_its_rows_and_days(tmp_path: Path) -> Non
     """leafgen's owner corpus: reversing, a 95 degC sentinel, 155 -> 158 fields mid-file, both date orders
     (European files without the epoch), 5-20 s gaps: every line read, no day lost, >= 98 % of the distance."""
     from pipelines.ingest.stage import ingest_vehicle_days
+    from pipelines.warehouse import Warehouse, build_trips_range
 
     from .leafgen import leafspy_corpus
 
@@ -153,6 +154,11 @@ def test_a_realistic_owner_corpus_keeps_its_rows_and_days(tmp_path: Path) -> Non
     assert (tel["speed_kmh"] < 0).sum() > 0  # reversing kept, signed
     assert tel["ambient_c"].null_count() >= 1 and tel["ambient_c"].max() < 60
     assert tel["step_distance_km"].sum() >= 0.98 * truth["distance_km"]
+    # ... and reaches the trips: reversing is moving, the gaps are bridged, no second is cut off.
+    with Warehouse(tmp_path / "home").connect() as con:
+        build_trips_range(con, tmp_path / "home" / "lake", "leaf2013", days, cfg.timezone)
+        (trip_km,) = con.execute("SELECT sum(distance_km) FROM trips").fetchone()
+    assert trip_km >= 0.98 * truth["distance_km"]
     reports = [p.read_text() for p in (tmp_path / "home" / "lake" / "ingest_reports").rglob("report.json")]
     assert all('"profile": "leaf_aze0_24"' in r for r in reports)
 
