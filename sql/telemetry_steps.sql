@@ -9,14 +9,25 @@
 --   $moving_gps_kmh DOUBLE   the same for GPS-derived speed, higher: position noise moves a parked car
 --   $gap_s        DOUBLE     a time step longer than this is a logger gap (ends a trip)
 --   $lapse_s      DOUBLE     a time step longer than this is a lapse (quality evidence), 3 s at 1 Hz
+--   $on_power_kw  DOUBLE     the car is on where |battery power| reaches this (auxiliaries, climate)
+--   $on_current_a DOUBLE     ... or |battery current| reaches this (or it moves, or the climate is on)
+--   $ingest_bridge_s DOUBLE  ingest integrated the steps up to this long; longer ones are bridged here
+--   $soc_window_s, $soc_calibration_pct, $max_kwh_per_soc_pct  the SOC estimate of a bridged lapse
 --
 -- Why we recompute dt from ts: ingest leaves lapse_s NULL on the first row of each partition, so at
 -- local midnight the step is missing from the file; we rebuild it from the previous day's last row
 -- (the reader always passes the neighbouring days), with the same trapezoid rules as ingest.
+--
+-- Lapses: ingest integrates nothing across a step longer than $ingest_bridge_s (60 s). Here every
+-- longer step up to $gap_s (a lapse, not a key-off) within one source_trip is bridged by the
+-- trapezoid of the samples on both sides: (P_before + P_after) / 2 * dt for energy, the same with
+-- |speed| for distance; the energy by the state of charge lost across the gap where the battery
+-- reports it (CTE calibrated). A step longer than $gap_s or across a source_trip change keeps
+-- ingest's value (nothing) and ends a trip.
 CREATE OR REPLACE TEMP TABLE telemetry_steps AS
 WITH raw AS (
     SELECT
-        ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw,
+        ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw, battery_current_a,
         alt_smooth_m, ambient_c, hvac_on, soc_pct, coalesce(charging, false) AS charging,
         gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source, quality_flags
     -- quality_flags is new in ingest-2: the empty relation gives it (NULL) to a lake of older partitions
@@ -34,6 +45,7 @@ lagged AS (
         lag(speed_kmh) OVER w AS prev_speed_kmh,
         lag(alt_smooth_m) OVER w AS prev_alt_m,
         lag(battery_power_kw) OVER w AS prev_power_kw,
+        lag(soc_pct) OVER w AS prev_soc_pct,
         lag(source_trip) OVER w AS prev_source_trip,
         lag(ts) OVER w IS NOT NULL AND source_trip IS DISTINCT FROM lag(source_trip) OVER w AS trip_change
     FROM raw
@@ -43,27 +55,119 @@ stepped AS (
     SELECT
         *,
         epoch(ts - prev_ts) AS dt_s,
-        -- Step distance and energy as ingest wrote them; rebuilt only where the file has no step
-        -- (first row of a partition) and the previous row is close enough to belong to the same drive.
+        -- Step distance and energy: ingest's value where it integrated the step; a step it left
+        -- empty (a lapse longer than ingest bridges, the first row of a partition) up to $gap_s
+        -- within one source_trip by the trapezoid of the samples on both sides (one side alone
+        -- where the other is missing); a longer step or a source_trip change: nothing (ends a trip).
+        -- Reverse speeds are negative: distance counts |v|.
         CASE
             WHEN prev_ts IS NULL THEN NULL
-            WHEN lapse_s IS NOT NULL AND step_distance_km IS NOT NULL THEN step_distance_km
-            WHEN epoch(ts - prev_ts) <= $gap_s
-                THEN (abs(coalesce(speed_kmh, 0)) + abs(coalesce(prev_speed_kmh, 0))) / 2 * epoch(ts - prev_ts) / 3600
+            WHEN lapse_s <= $ingest_bridge_s AND step_distance_km IS NOT NULL THEN step_distance_km
+            WHEN epoch(ts - prev_ts) <= $gap_s AND NOT trip_change
+                THEN (abs(coalesce(speed_kmh, prev_speed_kmh, 0)) + abs(coalesce(prev_speed_kmh, speed_kmh, 0)))
+                     / 2 * epoch(ts - prev_ts) / 3600
+            ELSE step_distance_km
         END AS d_km,
         CASE
             WHEN prev_ts IS NULL THEN NULL
-            WHEN lapse_s IS NOT NULL AND step_energy_kwh IS NOT NULL THEN step_energy_kwh
-            WHEN epoch(ts - prev_ts) <= $gap_s
-                THEN (battery_power_kw + prev_power_kw) / 2 * epoch(ts - prev_ts) / 3600
-        END AS e_kwh
+            WHEN lapse_s <= $ingest_bridge_s AND step_energy_kwh IS NOT NULL THEN step_energy_kwh
+            WHEN epoch(ts - prev_ts) <= $gap_s AND NOT trip_change
+                THEN (coalesce(battery_power_kw, prev_power_kw, 0) + coalesce(prev_power_kw, battery_power_kw, 0))
+                     / 2 * epoch(ts - prev_ts) / 3600
+            ELSE step_energy_kwh
+        END AS e_kwh,
+        epoch(ts - prev_ts) > $soc_bridge_s AND epoch(ts - prev_ts) <= $gap_s AND NOT trip_change AS soc_bridged,
+        prev_soc_pct - soc_pct AS dsoc
     FROM lagged
+),
+soc_marks AS (
+    -- What the battery's own count says around each step. A reported SOC is quantised (0.1 % on a
+    -- Leaf, about 24 Wh), but where it steps from one value to the next the true SOC is at the
+    -- boundary between them, within the second: such a step is an exact mark. Per row: the energy
+    -- per SOC percent of the logged steps (each at most $soc_bridge_s long, not charging) within
+    -- $soc_window_s either side; the last mark at or before the row and the first one after it (SOC
+    -- boundary, running logged energy there, running count of the steps not logged there).
+    SELECT
+        *,
+        sum(e_kwh) FILTER (WHERE logged AND dsoc IS NOT NULL) OVER soc_w AS e_window,
+        sum(dsoc) FILTER (WHERE logged AND e_kwh IS NOT NULL) OVER soc_w AS soc_window,
+        last_value(mark_soc IGNORE NULLS) OVER upto AS mark_before_soc,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - e_kwh / 2 END IGNORE NULLS) OVER upto AS mark_before_e,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER upto AS mark_before_unlogged,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER upto AS mark_before_ts,
+        first_value(mark_soc IGNORE NULLS) OVER after AS mark_after_soc,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - e_kwh / 2 END IGNORE NULLS) OVER after AS mark_after_e,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER after AS mark_after_unlogged,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER after AS mark_after_ts
+    FROM (
+        SELECT
+            *,
+            CASE WHEN logged AND dsoc <> 0 THEN (soc_pct + prev_soc_pct) / 2 END AS mark_soc,
+            sum(CASE WHEN logged THEN coalesce(e_kwh, 0) ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS e_run,
+            sum(CASE WHEN logged THEN 0 ELSE 1 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS unlogged_run
+        FROM (SELECT *, coalesce(dt_s <= $soc_bridge_s AND NOT charging, false) AS logged FROM stepped)
+    )
+    WINDOW
+        soc_w AS (ORDER BY ts RANGE BETWEEN to_seconds($soc_window_s) PRECEDING AND to_seconds($soc_window_s) FOLLOWING),
+        upto AS (ORDER BY ts ROWS UNBOUNDED PRECEDING),
+        after AS (ORDER BY ts ROWS BETWEEN 1 FOLLOWING AND UNBOUNDED FOLLOWING)
+),
+calibrated AS (
+    -- A lapse's energy (a step longer than $soc_bridge_s, up to $gap_s) from the battery's own count
+    -- rather than the trapezoid of its two ends, which misses what the car did in between:
+    --   1. between the marks on either side (a lapse is no mark), both within $soc_window_s and with
+    --      no unlogged step between them but lapses: the SOC lost between the marks times the energy
+    --      per percent, less the logged energy between them, is the lapses' energy, shared among
+    --      them by duration;
+    --   2. else the reported SOC lost across the lapse times the energy per percent;
+    --   3. else (no SOC, too little logged around to calibrate, a ratio no pack has) the trapezoid.
+    -- A mark's second holds the SOC boundary somewhere inside it: half its step's energy is counted
+    -- on each side. The energy per percent carries the pack's capacity and voltage at that moment;
+    -- it is trusted where the logged steps around lost at least $soc_calibration_pct.
+    SELECT
+        * REPLACE (
+            CASE
+                WHEN NOT soc_bridged OR NOT calibrated THEN e_kwh
+                WHEN marks_usable
+                    THEN (avg(kwh_per_pct) OVER pair * (mark_before_soc - mark_after_soc)
+                          - (mark_after_e - mark_before_e)) * dt_s / sum(dt_s) OVER pair
+                WHEN dsoc IS NOT NULL THEN kwh_per_pct * dsoc
+                ELSE e_kwh
+            END AS e_kwh
+        )
+    FROM (
+        SELECT
+            *,
+            e_window / soc_window AS kwh_per_pct,
+            coalesce(soc_window >= $soc_calibration_pct AND e_window / soc_window BETWEEN 0 AND $max_kwh_per_soc_pct, false)
+                AS calibrated,
+            coalesce(
+                soc_bridged
+                AND epoch(ts - mark_before_ts) <= $soc_window_s
+                AND epoch(mark_after_ts - ts) <= $soc_window_s
+                -- every unlogged step between the marks is a lapse of this pair
+                AND mark_after_unlogged - mark_before_unlogged
+                    = count(*) FILTER (WHERE soc_bridged) OVER (PARTITION BY mark_before_ts, mark_after_ts),
+                false
+            ) AS marks_usable
+        FROM soc_marks
+    )
+    WINDOW pair AS (PARTITION BY mark_before_ts, mark_after_ts, marks_usable AND calibrated)
 ),
 flagged AS (
     SELECT
         *,
-        speed_kmh > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
+        -- Reversing (a negative, signed speed) is moving too.
+        abs(speed_kmh) > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
             AND NOT charging AS moving,
+        -- The car is on (a trip's idle seconds before leaving and after arriving): moving, the
+        -- climate on, or battery power or current beyond the standby draw; never while charging.
+        NOT charging AND (
+            abs(speed_kmh) > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
+            OR coalesce(hvac_on, false)
+            OR abs(battery_power_kw) >= $on_power_kw
+            OR abs(battery_current_a) >= $on_current_a
+        ) IS TRUE AS car_on,
         -- Events that end a trip wherever they fall between two moving seconds.
         (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip,
         coalesce(is_lapse, false) OR (lapse_s IS NULL AND dt_s > $lapse_s) AS lapse_step,
@@ -94,14 +198,18 @@ flagged AS (
         speed_kmh ^ 2 - prev_speed_kmh ^ 2 AS dv2,
         greatest(alt_smooth_m - prev_alt_m, 0) AS climb_step,
         greatest(prev_alt_m - alt_smooth_m, 0) AS descent_step
-    FROM stepped
+    FROM calibrated
 )
 SELECT
     ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,
     aero_step, dv2, climb_step, descent_step, ambient_c, hvac_on, soc_pct, charging, moving,
-    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames, quality_flags,
+    breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames, quality_flags, car_on,
     -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
     -- event lies after the first and up to the second.
-    sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count
-FROM flagged
+    sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count,
+    -- Running count of on-runs: consecutive car-on rows with no trip-ending event between them share
+    -- one on_run (an off row belongs to none that matters: trips take only car-on rows' ends).
+    sum(CASE WHEN car_on AND (breaks_trip OR NOT coalesce(prev_on, false)) THEN 1 ELSE 0 END)
+        OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS on_run
+FROM (SELECT *, lag(car_on) OVER (ORDER BY ts) AS prev_on FROM flagged)
 ORDER BY ts;

@@ -19,8 +19,10 @@ from zoneinfo import ZoneInfo
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 
 from pipelines.ingest import TELEMETRY_SCHEMA
+from pipelines.ingest.derive import MAX_INTEGRATE_GAP_S
 
 # The lake's own contract (docs/contracts.md §2): the synthetic partitions are what ingest writes.
 SCHEMA = TELEMETRY_SCHEMA.remove_metadata()
@@ -56,15 +58,33 @@ class Timeline:
     alt_m: float = 50.0
     ambient_c: float = 5.0
     soc_pct: float = 80.0
+    #: A battery that counts: each second's energy lowers the true SOC by power / 3600 / this (kWh per
+    #: SOC percent), and rows report it rounded to 0.1 %, as a Leaf's 0x55B does. None: SOC constant.
+    kwh_per_soc_pct: float | None = None
+    true_kwh: float = 0.0  # every second's energy, logged or lapsed (the truth a lapse hides)
 
     def __post_init__(self) -> None:
         self.t = self.start
+        self.true_soc = self.soc_pct
+
+    def _count(self, power: float) -> None:
+        self.true_kwh += power / 3600
+        if self.kwh_per_soc_pct is not None:
+            self.true_soc -= power / 3600 / self.kwh_per_soc_pct
+            self.soc_pct = round(self.true_soc, 1)
 
     def _emit(self, speed: float, power: float, hvac: bool, charging: bool = False, **kw: object) -> Row:
+        self._count(power)
         row = Row(self.t, speed, power, self.alt_m, self.ambient_c, hvac, charging, self.soc_pct, **kw)
         self.rows.append(row)
         self.t += timedelta(seconds=1)
         return row
+
+    def lapse(self, powers: list[float]) -> None:
+        """The car goes on (one second per power, kW) while the logger records nothing."""
+        for power in powers:
+            self._count(power)
+            self.t += timedelta(seconds=1)
 
     def stand(
         self, seconds: int, power: float = 0.3, hvac: bool = False, charging: bool = False, speed: float = 0.0
@@ -110,6 +130,8 @@ class Timeline:
             prev: Row | None = None
             for r in rows:
                 dt = (r.ts - prev.ts).total_seconds() if prev else None
+                # Ingest integrates nothing across a step longer than MAX_INTEGRATE_GAP_S.
+                w = 1.0 if dt is not None and dt <= MAX_INTEGRATE_GAP_S else 0.0
                 vals = {
                     "vehicle_id": self.vehicle_id,
                     "ts": r.ts,
@@ -133,9 +155,9 @@ class Timeline:
                     "lon": 4.35 if r.gps_fix else None,
                     "alt_m": r.alt_m,
                     "alt_smooth_m": r.alt_m,
-                    "step_distance_km": (prev.speed_kmh + r.speed_kmh) / 2 * dt / 3600 if prev else None,
+                    "step_distance_km": w * (prev.speed_kmh + r.speed_kmh) / 2 * dt / 3600 if prev else None,
                     "accel_mps2": 0.0,
-                    "step_energy_kwh": (prev.power_kw + r.power_kw) / 2 * dt / 3600 if prev else None,
+                    "step_energy_kwh": w * (prev.power_kw + r.power_kw) / 2 * dt / 3600 if prev else None,
                     "n_frames": r.n_frames,
                     "lapse_s": dt,
                     "is_lapse": dt is not None and dt > 3,
@@ -216,22 +238,35 @@ def reference_trip(rows: list[Row], start: datetime, end: datetime) -> dict[str,
         lapses += dt > 3
         longest = max(longest, dt)
     duration_h = (end - start).total_seconds() / 3600
+    # Mean speed and the macro aero term use the driving time, first to last moving second (a block
+    # without motion, which has neither, keeps the duration).
+    moving = [r.ts for r in trip if r.speed_kmh > 0.1]
+    driving_h = (moving[-1] - moving[0]).total_seconds() / 3600 if moving else duration_h
     mean_amb = out.pop("amb_t") / out["t"]
     hvac_share = out.pop("hvac_t") / out.pop("t")
     out.update(
         n_samples=len(trip),
         duration_h=duration_h,
-        mean_speed_kmh=out["distance_km"] / duration_h,
-        aero_macro=(out["distance_km"] / duration_h) ** 2 * out["distance_km"],
+        mean_speed_kmh=out["distance_km"] / driving_h,
+        aero_macro=(out["distance_km"] / driving_h) ** 2 * out["distance_km"],
         aux=abs(20 - mean_amb) * hvac_share * duration_h,
-        cmf=out["kinetic"] / out["distance_km"] / 12960,
+        cmf=out["kinetic"] / out["distance_km"] / 12960 if out["distance_km"] else math.nan,
         mean_ambient_c=mean_amb,
         hvac_share=hvac_share,
-        regen_share=out["regen_kwh"] / out["traction_kwh"],
+        regen_share=out["regen_kwh"] / out["traction_kwh"] if out["traction_kwh"] else math.nan,
         soc_start_pct=trip[0].soc_pct,
         soc_end_pct=trip[-1].soc_pct,
         lapse_count=lapses,
         longest_lapse_s=longest,
     )
-    assert math.isfinite(out["cmf"])
+    assert math.isfinite(out["cmf"]) or not moving
     return out
+
+
+def assert_same_rows(one: list[tuple], two: list[tuple]) -> None:
+    """Two table dumps equal row by row, floats up to the order of summation (which rows of context a
+    pass reads changes it)."""
+    assert len(one) == len(two)
+    for a, b in zip(one, two, strict=True):
+        want = [pytest.approx(y, rel=1e-12, abs=1e-9) if isinstance(y, float) else y for y in b]
+        assert list(a) == want
