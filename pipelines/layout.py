@@ -155,6 +155,11 @@ class HomeLayout:
     def logs_dir(self) -> Path:
         return Path(self.root) / "logs"
 
+    @property
+    def written_trees(self) -> list[Path]:
+        """The folders the pipeline writes files into through temporary files (searched recursively)."""
+        return [self.lake.root, self.published_dir, self.state_dir, self.build_dir]
+
     def run_log(self, name: str) -> Path:
         """The full log of one `ev-energy run` (Dagster's records and the pipeline's warnings)."""
         return self.logs_dir / f"{name}.log"

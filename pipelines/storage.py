@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+
+# Every temporary file the pipeline writes is named ``.<target>.<pid>.<random>.tmp`` (atomic_path) or
+# ``.<target>.tmp-<pid>`` (the warehouse copy): the pid says whether its writer can still rename it.
+TEMP_NAME_RE = re.compile(r"^\..+\.(?:(?P<pid>\d+)\.[^.]+\.tmp|tmp-(?P<pid2>\d+))$")
 
 
 @contextlib.contextmanager
@@ -17,7 +22,7 @@ def atomic_path(target: Path) -> Iterator[Path]:
     (``os.replace`` is atomic only there). On error the temporary file is removed.
     """
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     tmp = Path(tmp_name)
     # mkstemp creates the file 0600; published files must be readable as any other file would be.
@@ -33,9 +38,54 @@ def atomic_path(target: Path) -> Iterator[Path]:
 
 
 def atomic_write_text(target: Path, text: str) -> Path:
+    """Write ``text`` to ``target`` through :func:`atomic_path`; returns ``target``."""
     with atomic_path(target) as tmp:
         tmp.write_text(text)
     return target
+
+
+def temp_path(target: Path) -> Path:
+    """The temporary name of a copy that will be renamed over ``target`` (``.<name>.tmp-<pid>``)."""
+    return target.with_name(f".{target.name}.tmp-{os.getpid()}")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's live process
+    return True
+
+
+def clean_temporaries(trees: Iterable[Path], folders: Iterable[Path] = ()) -> list[Path]:
+    """Remove the temporary files that writers killed mid-write left behind; returns them.
+
+    ``trees`` are searched recursively, ``folders`` only at their top level.
+
+    A SIGKILL between the temporary file's creation and its rename leaves it behind (the rename never
+    happened, so the target still holds its previous complete version). Only files named by
+    :data:`TEMP_NAME_RE` whose writing process no longer exists are removed: a concurrent run's
+    temporary file is about to be renamed and must stay. Missing folders are skipped.
+    """
+    places = [(Path(d), f) for d, _, f in (w for t in trees for w in os.walk(t))]
+    for folder in folders:
+        with contextlib.suppress(FileNotFoundError, NotADirectoryError):
+            places.append((Path(folder), [e.name for e in os.scandir(folder) if e.is_file()]))
+    removed = []
+    for dirpath, files in places:
+        for name in files:
+            match = TEMP_NAME_RE.match(name)
+            if match is None or _alive(int(match["pid"] or match["pid2"])):
+                continue
+            path = dirpath / name
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                removed.append(path)
+    return removed
 
 
 def _umask() -> int:

@@ -24,6 +24,7 @@ from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
+from pipelines.storage import clean_temporaries
 
 BATCH_DAYS = 31
 
@@ -92,6 +93,10 @@ def ingest_vehicle_days(
     """
     layout = HomeLayout(Path(home))
     lake_root = layout.lake.root
+    # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
+    # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).
+    for path in clean_temporaries(layout.written_trees, folders=[layout.root]):
+        log.info(f"removed {path}, a temporary file a killed run left")
     result = TelemetryStageResult()
     logged: set[str] = set()
     for vehicle_id, days in days_by_vehicle.items():

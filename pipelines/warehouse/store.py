@@ -30,6 +30,7 @@ import pandas as pd
 
 from pipelines.layout import HomeLayout, LakeLayout
 from pipelines.quality.quarantine import quarantine_path
+from pipelines.storage import temp_path
 
 from .runner import install_macros, run_sql
 from .sql import load_sql, split_statements, sql_dir
@@ -201,7 +202,7 @@ class Warehouse:
                 raise WarehouseBusyError(
                     f"{wal} still exists after checkpoint: the build database is open elsewhere"
                 )
-            tmp = self.home / f".warehouse.duckdb.tmp-{os.getpid()}"
+            tmp = temp_path(self.published_path)
             try:
                 with open(self.build_path, "rb") as src, open(tmp, "wb") as dst:
                     shutil.copyfileobj(src, dst, length=16 * 1024 * 1024)
