@@ -8,6 +8,8 @@ then the model stage runs once over the warehouse. ``ev-energy run`` calls :func
 from __future__ import annotations
 
 import logging
+import os
+import socket
 import threading
 import time
 import uuid
@@ -30,6 +32,7 @@ from pipelines.landing import days_with_data, fingerprint_landing, ingested_file
 from pipelines.layout import HomeLayout
 from pipelines.models.stage import MODEL_OUTPUTS, print_coefficient_tables
 from pipelines.runlog import RunSummary, compact_tables
+from pipelines.storage import process_alive
 
 console = Console(stderr=False, highlight=False, soft_wrap=True)
 
@@ -47,6 +50,9 @@ BAR_LABELS = {INGEST: "vehicle-days ingested", TRIPS: "trips built (vehicle-days
 SUMMARY_ASSET = "report"
 SUMMARY_TAG = "ev_energy/summary"
 LOG_TAG = "ev_energy/log"
+# Which process runs an in-process run: a later `ev-energy run` on the same host can tell it died.
+PROCESS_TAG = "ev_energy/process"
+UNFINISHED = [dg.DagsterRunStatus.STARTING, dg.DagsterRunStatus.STARTED, dg.DagsterRunStatus.CANCELING]
 
 
 @dataclass
@@ -205,6 +211,10 @@ def _run_all(
     log_path.parent.mkdir(parents=True, exist_ok=True)
     summary = RunSummary(name=name, log_path=log_path)
     defs = build_definitions(landing, home)
+    for run_id in release_dead_runs(instance):
+        console.print(
+            f"[yellow]run {run_id[:8]}: its process died; marked failed, its warehouse slot freed[/yellow]"
+        )
     instance.add_dynamic_partitions(VEHICLE, list(days))
     # Fingerprints before the runs: a file re-uploaded while they run no longer matches, so the
     # sensor picks it up again.
@@ -224,7 +234,8 @@ def _run_all(
         plan.append((vehicle_id, first, last))
     summary.vehicles = [v for v, _, _ in plan]
 
-    with open(log_path, "w", encoding="utf-8") as log, _progress(verbose) as progress:
+    # Line-buffered: the log of a run that was killed shows how far it got.
+    with open(log_path, "w", encoding="utf-8", buffering=1) as log, _progress(verbose) as progress:
         log.write(f"ev-energy run {name}: landing {landing}, home {home}\n")
         watcher = RunWatcher(summary, progress, log)
         total_days = sum((last - first).days + 1 for _, first, last in plan)
@@ -276,6 +287,33 @@ def _run_all(
     )
 
 
+def process_tag() -> str:
+    """``<host>:<pid>`` of this process, the value of :data:`PROCESS_TAG`."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def release_dead_runs(instance: dg.DagsterInstance) -> list[str]:
+    """Mark failed the unfinished runs whose `ev-energy run` process on this host is gone; their ids.
+
+    A run killed mid-step (SIGKILL, OOM, a closed laptop) stays STARTED in the instance and keeps the
+    ``warehouse`` pool's one concurrency slot, so every later run would wait for it forever. In-process
+    runs have no daemon to notice (run monitoring watches launched runs only), so the next run does:
+    a run tagged with this host and a pid that no longer exists is marked failed and its slots freed.
+    Runs of other hosts, and of the daemon's launcher, are left to their own monitoring.
+    """
+    host = socket.gethostname()
+    released = []
+    for run in instance.get_runs(filters=dg.RunsFilter(statuses=UNFINISHED)):
+        owner = run.tags.get(PROCESS_TAG, "")
+        owner_host, _, pid = owner.rpartition(":")
+        if owner_host != host or not pid.isdigit() or process_alive(int(pid)):
+            continue
+        instance.report_run_failed(run, f"the process {owner} of this run died before it finished")
+        instance.event_log_storage.free_concurrency_slots_for_run(run.run_id)
+        released.append(run.run_id)
+    return released
+
+
 def _execute(
     job: dg.JobDefinition, instance: dg.DagsterInstance, watcher: RunWatcher, verbose: bool, tags: dict
 ) -> dg.ExecuteInProcessResult:
@@ -283,7 +321,11 @@ def _execute(
     watcher.summary.runs.append(run_id)
     instance.add_event_listener(run_id, watcher)
     result = job.execute_in_process(
-        instance=instance, run_id=run_id, tags=tags, run_config=_log_config(verbose), raise_on_error=False
+        instance=instance,
+        run_id=run_id,
+        tags={**tags, PROCESS_TAG: process_tag()},
+        run_config=_log_config(verbose),
+        raise_on_error=False,
     )
     if not result.success and run_id not in watcher.failed and run_id not in watcher.blocked:
         watcher.failed.add(run_id)

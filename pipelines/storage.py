@@ -49,7 +49,8 @@ def temp_path(target: Path) -> Path:
     return target.with_name(f".{target.name}.tmp-{os.getpid()}")
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists on this host (this process counts as alive)."""
     if pid == os.getpid():
         return True
     try:
@@ -79,7 +80,7 @@ def clean_temporaries(trees: Iterable[Path], folders: Iterable[Path] = ()) -> li
     for dirpath, files in places:
         for name in files:
             match = TEMP_NAME_RE.match(name)
-            if match is None or _alive(int(match["pid"] or match["pid2"])):
+            if match is None or process_alive(int(match["pid"] or match["pid2"])):
                 continue
             path = dirpath / name
             with contextlib.suppress(FileNotFoundError):
