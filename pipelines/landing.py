@@ -19,7 +19,15 @@ from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 
 from pipelines import settings
-from pipelines.ingest import IngestError, build_index, discover_days, local_days, read_vehicle_config
+from pipelines.ingest import (
+    FileEntry,
+    IngestError,
+    build_index,
+    discover_days,
+    local_days,
+    read_vehicle_config,
+)
+from pipelines.ingest.formats import registry
 from pipelines.layout import VEHICLE_ID_RE, HomeLayout, LandingLayout, upload_files
 from pipelines.storage import atomic_write_text
 
@@ -179,6 +187,19 @@ class LandingDays(dict[str, list[date]]):
         self.refused = refused
 
 
+def _dated(fmt: str) -> bool:
+    """Whether files of ``fmt`` carry their own time span (the TUM overview sheet does not)."""
+    return registry.get(fmt).span is not None
+
+
+def _refusal(entry: FileEntry) -> str:
+    if entry.note:
+        return entry.note
+    # Recognised, but not one time-stamped record found (a cut header, a container with no frames):
+    # without this the file was silently left out.
+    return "not a known format" if entry.format is None else f"no time-stamped {entry.format} data in it"
+
+
 def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = None) -> LandingDays:
     """The local days with data, per vehicle folder of the landing zone (optionally only ``vehicles``).
 
@@ -217,9 +238,9 @@ def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = 
             refused.append(RefusedDays(vehicle_id, None, f"cannot index the folder ({exc})"))
             continue
         refused += [
-            RefusedDays(vehicle_id, None, f"file {e.name} refused: {e.note or 'not a known format'}")
+            RefusedDays(vehicle_id, None, f"file {e.name} refused: {_refusal(e)}")
             for e in index
-            if e.format is None or (e.start_us is None and e.note is not None)
+            if e.format is None or (e.start_us is None and (e.note is not None or _dated(e.format)))
         ]
         early = [d for d in found_days if d < first_day]
         refused += [

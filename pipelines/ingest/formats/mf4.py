@@ -6,6 +6,9 @@ bus logging); asammdf exposes the members of the composite channel by those name
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -45,6 +48,24 @@ def _group_frames(mdf: Any, gp: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return t, can_id, np.minimum(dlc, 8), payload
 
 
+@contextlib.contextmanager
+def _quiet_half_built() -> Iterator[None]:
+    # When asammdf's MDF() raises on a damaged file, its half-built object fails once more in
+    # __del__ and Python prints that traceback to stderr ("Exception ignored in"): the file is
+    # already reported as unreadable, so that one message is dropped, every other one kept.
+    hook = sys.unraisablehook
+
+    def drop_asammdf_close(unraisable: sys.UnraisableHookArgs) -> None:
+        if not (isinstance(unraisable.exc_value, AttributeError) and "MDF" in repr(unraisable.object)):
+            hook(unraisable)
+
+    sys.unraisablehook = drop_asammdf_close
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
+
+
 def read_mf4(
     path: Path, name: str, wanted: np.ndarray | None
 ) -> tuple[Frames, dict[str, int], list[IngestIssue]]:
@@ -52,13 +73,19 @@ def read_mf4(
     from asammdf import MDF  # lazy: heavy import
 
     issues: list[IngestIssue] = []
-    try:
-        mdf = MDF(str(path))
-    except Exception as exc:
+    error = None
+    with _quiet_half_built():
+        try:
+            mdf = MDF(str(path))
+        except Exception as exc:
+            error = str(exc)
+        if error is not None:
+            gc.collect()  # the half-built object sits in a reference cycle: collect it under the hook
+    if error is not None:
         return (
             Frames.empty(),
             {"frames_read": 0},
-            [IngestIssue(name, None, "error", f"not a readable MF4 file ({exc})")],
+            [IngestIssue(name, None, "error", f"not a readable MF4 file ({error})")],
         )
     try:
         groups = sorted(_groups_with(mdf, "CAN_DataFrame.ID") & _groups_with(mdf, "CAN_DataFrame.DataBytes"))

@@ -8,6 +8,8 @@ header's start time added; a file with no absolute clock is refused.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import re
 from collections.abc import Iterator
 from datetime import UTC, datetime
@@ -59,6 +61,32 @@ def trc_header_start(path: Path) -> datetime | None:
     return None
 
 
+class _Skipped(logging.Handler):
+    """Counts the lines python-can's reader logs as unparseable (it skips them and logs each one)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.count = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.count += 1
+
+
+@contextlib.contextmanager
+def _counted_skips(fmt: str) -> Iterator[_Skipped]:
+    # python-can logs every damaged TRC line whole at WARNING: a damaged 8 MB line went to the
+    # terminal. The lines are counted into one issue instead, and the records stop here.
+    logger = logging.getLogger(f"can.io.{fmt}")
+    handler, propagate = _Skipped(), logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield handler
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
 def read_pythoncan(
     path: Path, name: str, fmt: str, wanted: np.ndarray | None
 ) -> tuple[Frames, dict[str, int], list[IngestIssue]]:
@@ -69,26 +97,35 @@ def read_pythoncan(
     issues: list[IngestIssue] = []
     ts, ids, dlc, data, lines = [], [], [], [], []
     n = skipped = 0
-    try:
-        reader = reader_cls(str(path), relative_timestamp=False) if fmt == "asc" else reader_cls(str(path))
-        for msg in reader:
-            n += 1
-            if msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
-                skipped += 1
-                continue
-            ts.append(msg.timestamp)
-            ids.append(msg.arbitration_id)
-            payload = bytes(msg.data[:8])
-            dlc.append(len(payload))
-            data.append(payload.ljust(8, b"\0"))
-            lines.append(n)
-    except Exception as exc:  # python-can raises many kinds on damaged files
+    with _counted_skips(fmt) as skips:
+        try:
+            reader = (
+                reader_cls(str(path), relative_timestamp=False) if fmt == "asc" else reader_cls(str(path))
+            )
+            for msg in reader:
+                n += 1
+                if msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
+                    skipped += 1
+                    continue
+                ts.append(msg.timestamp)
+                ids.append(msg.arbitration_id)
+                payload = bytes(msg.data[:8])
+                dlc.append(len(payload))
+                data.append(payload.ljust(8, b"\0"))
+                lines.append(n)
+        except Exception as exc:  # python-can raises many kinds on damaged files
+            issues.append(
+                IngestIssue(
+                    name,
+                    None,
+                    "warning" if ts else "error",
+                    f"{fmt.upper()} reader stopped after {n} frames: {exc}",
+                )
+            )
+    if skips.count:
         issues.append(
             IngestIssue(
-                name,
-                None,
-                "warning" if ts else "error",
-                f"{fmt.upper()} reader stopped after {n} frames: {exc}",
+                name, None, "warning", f"{skips.count} line(s) are not {fmt.upper()} records and were skipped"
             )
         )
     t = np.array(ts, dtype=np.float64)

@@ -1,0 +1,1 @@
+"""The fuzz corpus (issue 14): hostile landing zones made from real-looking uploads."""
