@@ -148,6 +148,24 @@ def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
     }
 
 
+def repeatability(home: Path, lake: Path, vehicle_id: str) -> dict:
+    """Build the vehicle's trips and segments twice into fresh homes; rows of the second that differ
+    from the first in any value (compared bit for bit, ``pipelines.integrity.compare_homes``)."""
+    from pipelines.integrity import compare_homes
+
+    homes = [home.parent / f"{home.name}_repeat{i}" for i in (1, 2)]
+    seconds = []
+    for h in homes:
+        shutil.rmtree(h, ignore_errors=True)
+        seconds.append(bench_range(h, lake, [vehicle_id])["build_s"])
+    diff = compare_homes(homes[0], homes[1], ("trips", "segments"))
+    return {
+        "build_s": seconds,
+        **{f"{t}_rows": a for t, (a, _, _) in diff.items()},
+        **{f"{t}_differ": d for t, (_, _, d) in diff.items()},
+    }
+
+
 def accuracy(home: Path, truth: Path) -> dict:
     """Detected trips of the published warehouse against the simulator's truth."""
     con = duckdb.connect(str(Warehouse(home).published_path), read_only=True)
@@ -210,6 +228,11 @@ def main() -> None:
     ap.add_argument("--fleet-mode", choices=["clone", "sim"], default="clone")
     ap.add_argument("--daily", action="store_true", help="also time the day-by-day path")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--repeat",
+        action="store_true",
+        help="build the vehicle twice more; count rows that differ in any bit",
+    )
     args = ap.parse_args()
     base = args.home.resolve()
     summary: dict = {}
@@ -220,6 +243,9 @@ def main() -> None:
     print("one vehicle, two years, one pass:", summary["one_vehicle"], flush=True)
     summary["accuracy_vs_truth"] = accuracy(base / "one", base / "one" / "truth")
     print("accuracy vs truth:", summary["accuracy_vs_truth"], flush=True)
+    if args.repeat:
+        summary["repeatability"] = repeatability(base / "one", one_lake, vid)
+        print("two more builds of the same lake:", summary["repeatability"], flush=True)
     if args.daily:
         summary["one_vehicle_daily"] = bench_daily(base / "one", one_lake, vid)
         print("one vehicle, day by day:", summary["one_vehicle_daily"], flush=True)

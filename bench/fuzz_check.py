@@ -64,6 +64,12 @@ def main() -> int:
         s["unnamed"] += bool(verdict.unnamed)
         s["raw changed"] += bool(verdict.raw_changed)
         s["good lost"] += verdict.good_lost
+        done = sum(st["cases"] for st in stats.values())
+        if done % 50 == 0:
+            bad = sum(
+                st[c] for st in stats.values() for c in ("crashes", "unnamed", "raw changed", "good lost")
+            )
+            print(f"  {done} cases, {bad} failing, {time.perf_counter() - started:.0f} s", flush=True)
         if not verdict.ok:
             print(
                 f"FAIL {case.name}: crash={verdict.crash is not None} unnamed={verdict.unnamed[:2]} "

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import json
 import select
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import duckdb
 
@@ -22,6 +24,31 @@ STATE = (
     " (SELECT count(*) FROM trips), (SELECT count(*) FROM segments),"
     " (SELECT coalesce(sum(energy_kwh), 0) FROM segments)"
 )
+
+
+def start(path: Path, mode: str) -> subprocess.Popen:
+    """Start a reader process on the published ``path`` (``held`` or ``fresh``); returns once it is ready."""
+    proc = subprocess.Popen(
+        [sys.executable, __file__, str(path), mode],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def stop(proc: subprocess.Popen) -> dict:
+    """Stop a reader started by :func:`start`; its ``{"states": [...], "errors": [...]}``."""
+    try:
+        out, err = proc.communicate("stop\n", timeout=60)
+        assert proc.returncode == 0, err
+        return json.loads(out.strip().splitlines()[-1])
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def main(path: str, mode: str) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -22,6 +21,7 @@ from pipelines.warehouse import (
     load_sql,
 )
 
+from .reader_proc import start, stop
 from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, build_days
 
 TABLES = ["trips", "segments", "screening", "fits", "coefficients", "predictions", "accuracy", "trip_notes"]
@@ -142,21 +142,8 @@ def _state(path: Path) -> list:
 def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
     build_days(wh, lake, [D])
     old = _state(wh.publish())
-    script = str(Path(__file__).with_name("reader_proc.py"))
-    readers = {
-        mode: subprocess.Popen(
-            [sys.executable, script, str(wh.published_path), mode],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for mode in ("held", "fresh")
-    }
-    results = {}
+    readers = {mode: start(wh.published_path, mode) for mode in ("held", "fresh")}
     try:
-        for r in readers.values():
-            assert r.stdout.readline().strip() == "ready"
         time.sleep(0.2)
         # The writer does not fail: it opens, rewrites and publishes while one reader holds
         # the published file open and another keeps opening it. As in a run, the trips stage
@@ -167,17 +154,8 @@ def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
         build_segments_stage(wh, lake, by_vehicle)
         new = _state(wh.published_path)
         time.sleep(0.3)
-        for mode, r in readers.items():
-            r.stdin.write("stop\n")
-            r.stdin.flush()
-            out, err = r.communicate(timeout=60)
-            assert r.returncode == 0, err
-            results[mode] = json.loads(out.strip().splitlines()[-1])
     finally:
-        for r in readers.values():
-            if r.poll() is None:
-                r.kill()
-                r.wait()
+        results = {mode: stop(proc) for mode, proc in readers.items()}
     assert results["held"]["errors"] == [] and results["fresh"]["errors"] == []
     assert new != old and new[1] > old[1] and mid[1] == new[1] and mid[2] == old[2]
     # The long-lived connection keeps the state it opened; fresh connections see only published
