@@ -18,7 +18,7 @@ import duckdb
 
 from .lake import context_days, telemetry_files
 from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
-from .runner import run_sql, transaction
+from .runner import run_sql, single_threaded, transaction
 
 __all__ = [
     "build_segments",
@@ -128,10 +128,12 @@ def _rebuild(
     upload vanished loses its rows instead of keeping stale ones.
     """
     day_list = _days(days)
-    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-        stage(day_list)
-    else:
-        _empty_staging(con, f"{table}_staging", table)
+    # The steps and the sums over them on one thread: a rebuild gives the same bits (single_threaded).
+    with single_threaded(con):
+        if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+            stage(day_list)
+        else:
+            _empty_staging(con, f"{table}_staging", table)
     n = _write(con, f"{table}_write", f"{table}_staging", vehicle_id, day_list)
     con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
     return n

@@ -11,7 +11,7 @@ import duckdb
 
 from .sql import load_sql, split_statements
 
-__all__ = ["install_macros", "run_sql", "transaction"]
+__all__ = ["install_macros", "run_sql", "single_threaded", "transaction"]
 
 _PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 
@@ -43,6 +43,25 @@ def install_macros(con: duckdb.DuckDBPyConnection) -> duckdb.DuckDBPyConnection:
     needs this first; TEMP macros live and die with the connection and are never stored in a file.
     """
     return run_sql(con, "regressors")
+
+
+@contextmanager
+def single_threaded(con: duckdb.DuckDBPyConnection) -> Iterator[duckdb.DuckDBPyConnection]:
+    """Run the body on one DuckDB thread, then restore the connection's thread count.
+
+    DuckDB's threads each sum their share of a group's doubles and combine the partial sums in the
+    order they finish, so two builds of the same trips differed in the last bit (28 of 1 824 trips at
+    two years; one in six on three days), and every fit and prediction after them with it. On one
+    thread every sum adds its rows in the same order: a rebuild is identical to the bit. (Ordered
+    aggregates, ``sum(x ORDER BY ts)``, are as exact but sort once per aggregate: 170 times slower on
+    14 sums; DuckDB's compensated ``fsum`` still differed in 376 of 2 400 groups.)
+    """
+    threads = con.execute("SELECT current_setting('threads')").fetchone()[0]
+    con.execute("SET threads = 1")
+    try:
+        yield con
+    finally:
+        con.execute(f"SET threads = {int(threads)}")
 
 
 @contextmanager
