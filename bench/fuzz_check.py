@@ -3,11 +3,12 @@ none of the good vehicle's data lost.
 
     .venv/bin/python bench/fuzz_check.py                       # 1100 cases, ingest stage; 20 full runs
     .venv/bin/python bench/fuzz_check.py --cases 200 --full 5 --seed 3
+    .venv/bin/python bench/fuzz_check.py --full 11 --skip-ingest     # only the full runs' sample
 
 Every case (``tests/fuzz/corpus.py``: one good simulated vehicle beside a ``fuzz`` folder holding one
 upload of one format mutated one way) runs through the ingest stage directly (``days_with_data`` then
 ``pipelines.ingest.stage.ingest_vehicle_days``, as ``ev-energy run`` starts, without Dagster: a full run
-per case would take hours), and a sample of ``--full`` cases spread over the mutations runs the whole
+per case would take hours), and a sample of ``--full`` cases, one per mutation in turn, runs the whole
 ``ev-energy run`` (exit 0, no traceback, the good vehicle's trips equal to a clean run's). Prints each
 failing case and a table per mutation; exits 1 on any crash, unnamed refusal, changed raw file or
 good data lost.
@@ -39,6 +40,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gigantic-mb", type=int, default=256, help="size of the sparse gigantic files")
     ap.add_argument("--work", type=Path, help="working folder (default: a new temporary folder)")
+    ap.add_argument("--skip-ingest", action="store_true", help="only the --full sample of the cases")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="fuzz_check_"))
     seeds = write_seeds(work / "seeds")
@@ -54,7 +56,7 @@ def main() -> int:
     all_cases = list(cases(good_root, seeds, args.cases, args.seed, args.gigantic_mb))
     stats: dict[str, Counter] = {m: Counter() for m in MUTATIONS}
     started = time.perf_counter()
-    for case in all_cases:
+    for case in [] if args.skip_ingest else all_cases:
         folder = work / "case"
         shutil.rmtree(folder, ignore_errors=True)
         verdict = run_ingest_case(case, folder, reference)
@@ -105,8 +107,12 @@ def main() -> int:
             check=True,
         )
         trips = good_trips(clean_run / "home")
-        step = max(1, len(all_cases) // args.full)
-        for case in all_cases[::step][: args.full]:
+        # One case of each mutation in turn, its format rotating (the corpus cycles formats fastest).
+        n_fmt, n_mut = len(seeds), len(MUTATIONS)
+        picks = [
+            (k % n_mut) * n_fmt + (k * 4) % n_fmt + n_fmt * n_mut * (k // n_mut) for k in range(args.full)
+        ]
+        for case in [all_cases[i] for i in picks if i < len(all_cases)]:
             folder = work / "full"
             shutil.rmtree(folder, ignore_errors=True)
             verdict = run_full_case(case, folder, trips)
@@ -114,6 +120,7 @@ def main() -> int:
             full_stats["crashes"] += verdict.crash is not None
             full_stats["good lost"] += verdict.good_lost
             full_stats["raw changed"] += bool(verdict.raw_changed)
+            print(f"  full run {case.name}: {'ok' if verdict.ok else 'FAILED'}", flush=True)
             if not verdict.ok:
                 print(
                     f"FAIL (full run) {case.name}: {(verdict.crash or '').strip()[-600:]} "
