@@ -8,9 +8,9 @@ fits, coefficients, predictions, accuracy), leaving out the columns that name a 
 
 - ``--rtol 0`` (the default): every value must be equal to the bit.
 - ``--rtol R``: floating-point values (also those inside JSON columns) may differ by a relative R (and an
-  absolute R for values near zero). DuckDB sums a group's doubles in whatever order its threads finish,
-  so two runs of the same SQL on the same lake can differ in the last bit; ``fingerprint`` columns hash
-  those bits, so they are left out too.
+  absolute R for values near zero), to compare runs of different code; ``fingerprint`` columns hash
+  the bits, so they are left out too. Two runs of the same code over the same landing are identical
+  to the bit (the trips' and segments' sums run on one DuckDB thread, ``single_threaded``).
 
 Prints one line per table and exits 1 when any table differs.
 """
