@@ -6,8 +6,8 @@
 Simulates a small landing (``pipelines.simulate``), runs the pipeline once cleanly (the reference) and
 once more in the home under test (so it has a published state to lose). Then, ``--kills`` times: starts
 ``ev-energy run`` on that home, kills its process group with SIGKILL at a random moment of the run
-(spread over the time the clean run took from its log's first line to its end, a tenth of them earlier,
-during start-up), and records where the kill landed (the step of the run log's last line; ``write``
+(spread over the time the last rerun took from its log's first line to its end, a tenth of them
+earlier, during start-up), and records where the kill landed (the step of the run log's last line; ``write``
 when a temporary file was present, i.e. mid-write). After each kill it checks that every file a reader
 may open (the published warehouse, every lake Parquet file, ``published/``, the private state) reads to
 the end (``pipelines.integrity.check_home``), then runs to the end again and compares all the output
@@ -167,6 +167,9 @@ def main() -> int:
         corruptions += len(state.corruptions)
         code, seconds = run_to_end(landing, home)
         rerun_s.append(seconds)
+        # A rerun reuses the file index and the unchanged fits, so it is quicker than the clean run:
+        # the next kill moment is drawn over the span the reruns actually take.
+        work_s = log_span_s(newest_log(home))
         after = check_home(home)
         corruptions += len(after.corruptions)
         leftovers += len(after.temporaries)
