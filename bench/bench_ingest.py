@@ -8,6 +8,12 @@ and the ratios, plus the peak memory (max RSS) of ours in a fresh child process.
 
     .venv/bin/python bench/bench_ingest.py --hours 2
     .venv/bin/python bench/bench_ingest.py --hours 24 --data-dir /tmp/leafbench24   # keeps the file
+    .venv/bin/python bench/bench_ingest.py --generator mixed --hours 2   # the variant: bench/leafgen_mixed.py
+    .venv/bin/python bench/bench_ingest.py --file /path/to/any.log.gz     # any candump -L log
+
+``ours_s`` is one warm run (the compiled scan kernel already loaded in the process, as in a worker
+that has ingested a day before); ``kernel_load_s`` is what loading it costs a fresh process once.
+``reference_s`` is python-can + cantools extrapolated from its first ``--reference-frames`` frames.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from isal import igzip, isal_zlib
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from bench.leafgen_mixed import write_log, write_stamps  # noqa: E402
 from pipelines.can.crc import crc8_rows  # noqa: E402
 
 # (id, frames per second): a ZE0 EV-CAN at about 760 frames/s
@@ -69,14 +76,7 @@ def make_day(path: Path, hours: float, t0: float) -> int:
             data[crc_ids, 7] = crc8_rows(data[crc_ids], 7)
             # fixed-width lines: "(SSSSSSSSSS.UUUUUU) can0 III#" + 16 hex + "\n" = 46 bytes
             line = np.zeros((n, 46), dtype=np.uint8)
-            line[:, 0] = ord("(")
-            us = np.round(t * 1e6).astype(np.int64)
-            sec, frac = us // 1_000_000, us % 1_000_000
-            for j in range(10):
-                line[:, 10 - j] = 48 + (sec // 10**j) % 10
-            line[:, 11] = ord(".")
-            for j in range(6):
-                line[:, 17 - j] = 48 + (frac // 10**j) % 10
+            write_stamps(line, np.round(t * 1e6).astype(np.int64))
             line[:, 18:25] = np.frombuffer(b") can0 ", dtype=np.uint8)
             for j in range(3):
                 line[:, 27 - j] = HEX[(cid >> (4 * j)) & 0xF]
@@ -98,15 +98,30 @@ def bench_inflate(path: Path, module) -> float:
     return time.perf_counter() - t
 
 
-def bench_ours(vehicle_dir: Path, day) -> tuple[float, int, dict]:
+def load_kernel() -> float:
+    """Seconds a fresh process spends loading (or, the first time on a machine, compiling) the scan."""
+    from pipelines.ingest.formats import candump_scan
+
+    t = time.perf_counter()
+    candump_scan.scan(np.frombuffer(b"(1.1) a 1#\n", np.uint8), candump_scan.wanted_lut(None))
+    return time.perf_counter() - t
+
+
+def bench_ours(vehicle_dir: Path, days=None) -> tuple[float, int, dict, list]:
+    """Seconds to build every day of ``days`` (default: every day the folder's logs touch)."""
     from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
 
     cfg = read_vehicle_config(vehicle_dir)
     index = vehicle_dir.parent / "index.json"
-    discover_days(vehicle_dir, cfg, index)  # the pipeline's sensor builds the file index beforehand
+    found = discover_days(vehicle_dir, cfg, index)  # the pipeline's sensor builds the file index beforehand
+    rows, reports, issues = 0, [], []
     t = time.perf_counter()
-    r = build_telemetry_day(vehicle_dir, cfg, day, index)
-    return time.perf_counter() - t, r.table.num_rows, r.report
+    for day in days or found:
+        r = build_telemetry_day(vehicle_dir, cfg, day, index)
+        rows += r.table.num_rows
+        reports.append(r.report)
+        issues += [str(i) for i in r.issues]
+    return time.perf_counter() - t, rows, reports, issues
 
 
 def bench_reference(path: Path, limit: int) -> tuple[float, int]:
@@ -118,7 +133,7 @@ def bench_reference(path: Path, limit: int) -> tuple[float, int]:
     t = time.perf_counter()
     n = 0
     for msg in can.LogReader(str(path)):
-        if msg.arbitration_id in known:
+        if msg.arbitration_id in known and not msg.is_fd and len(msg.data) == 8:
             db.decode_message(msg.arbitration_id, msg.data)
         n += 1
         if n >= limit:
@@ -126,18 +141,69 @@ def bench_reference(path: Path, limit: int) -> tuple[float, int]:
     return time.perf_counter() - t, n
 
 
-def child_peak_rss(vehicle_dir: Path, day: str) -> float:
-    """Max RSS (MiB) of a fresh process that runs the whole path once."""
+def child_peak_rss(vehicle_dir: Path) -> float:
+    """Max RSS (MiB) of a fresh process that builds every day of the folder once."""
     code = (
         f"import sys, resource; sys.path.insert(0, {str(REPO)!r});"
-        "from datetime import date; from pathlib import Path;"
-        "from pipelines.ingest import build_telemetry_day, read_vehicle_config;"
-        f"vd = Path({str(vehicle_dir)!r});"
-        f"r = build_telemetry_day(vd, read_vehicle_config(vd), date.fromisoformat({day!r}), vd.parent / 'index.json');"
+        "from pathlib import Path;"
+        "from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config;"
+        f"vd = Path({str(vehicle_dir)!r}); cfg = read_vehicle_config(vd); ix = vd.parent / 'index.json';"
+        "[build_telemetry_day(vd, cfg, d, ix) for d in discover_days(vd, cfg, ix)];"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return int(out.stdout.strip().splitlines()[-1]) / 1024
+
+
+def measure(vd: Path, path: Path, reference_frames: int, memory: bool) -> dict:
+    """Every figure of one log, side by side: ours (warm), the reference, inflate alone, peak RSS."""
+    t_load = load_kernel()
+    t_isal = bench_inflate(path, isal_zlib)
+    t_zlib = bench_inflate(path, zlib)
+    t_ours, rows, reports, issues = bench_ours(vd)
+    n = reports[0]["frames_read"] if reports else 0  # the first day reads the whole file
+    t_ref, n_ref = bench_reference(path, reference_frames)
+    ref_s = t_ref / max(n_ref, 1) * n
+    res = {
+        "file": str(path),
+        "days": len(reports),
+        "frames": n,
+        "rows_1hz": rows,
+        "ours_s": t_ours,
+        "reference_s": ref_s,
+        "reference_measured": {"frames": n_ref, "s": t_ref},
+        "inflate_s": t_isal,
+        "inflate_zlib_s": t_zlib,
+        "kernel_load_s": t_load,
+        "ours_fps": n / t_ours,
+        "reference_fps": n_ref / t_ref,
+        "inflate_fps": n / t_isal,
+        "speedup_vs_reference": ref_s / t_ours,
+        "slowdown_vs_inflate": t_ours / t_isal,
+        "fraction_of_inflate_floor": t_isal / t_ours,
+        "frames_dropped": sum(sum(r["frames_dropped"].values()) for r in reports),
+        "issues": issues[:5],
+    }
+    if memory:
+        res["peak_rss_mib"] = child_peak_rss(vd)
+    return res
+
+
+def print_table(res: dict) -> None:
+    """The figures of :func:`measure` as a small table."""
+    print(f"\n{'path':<26}{'M frames/s':>12}{'ours is':>14}")
+    rows = (
+        ("ours", "ours (whole path)", res["ours_s"]),
+        ("reference", "python-can + cantools", res["reference_s"]),
+        ("inflate", "inflate only (ISA-L)", res["inflate_s"]),
+        ("inflate_zlib", "inflate only (zlib)", res["inflate_zlib_s"]),
+    )
+    for k, label, secs in rows:
+        ratio = secs / res["ours_s"]
+        rel = "-" if k == "ours" else (f"{ratio:.1f}x faster" if ratio >= 1 else f"{1 / ratio:.2f}x slower")
+        print(f"{label:<26}{res['frames'] / secs / 1e6:>12.2f}{rel:>14}")
+    if "peak_rss_mib" in res:
+        print(f"peak RSS of ours (fresh process): {res['peak_rss_mib']:.0f} MiB")
 
 
 def main() -> None:
@@ -148,66 +214,47 @@ def main() -> None:
     )
     ap.add_argument("--data-dir", type=Path, help="keep (and reuse) the generated day here")
     ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--file", type=Path, help="measure this candump -L log (plain or gzip) instead")
+    ap.add_argument(
+        "--generator",
+        choices=("uniform", "mixed"),
+        default="uniform",
+        help="uniform: this script's one-width log; mixed: bench/leafgen_mixed.py (interfaces, ids, widths)",
+    )
     args = ap.parse_args()
+    if args.file:
+        with tempfile.TemporaryDirectory() as tmp:
+            vd = Path(tmp) / "bench"
+            vd.mkdir()
+            (vd / args.file.name).symlink_to(args.file.resolve())
+            res = measure(vd, args.file, args.reference_frames, not args.no_memory)
+        print(json.dumps(res, indent=2))
+        print_table(res)
+        return
     if not 0 < args.hours <= 24:
         ap.error("--hours must be in (0, 24]")
     # 00:00 local (Europe/Brussels, CEST) so that a 24 h day stays inside one local day
     t0 = datetime(2013, 6, 3, 22, 0, tzinfo=UTC).timestamp()
-    day = datetime(2013, 6, 4).date()
     with tempfile.TemporaryDirectory() as tmp:
         root = args.data_dir or Path(tmp)
-        vd = root / "leafbench"
+        vd = root / f"leafbench_{args.generator}"
         vd.mkdir(parents=True, exist_ok=True)
         path = vd / "leafbench_2013-06-04.log.gz"
-        stamp = vd.parent / "hours.txt"
-        n = int(args.hours * 3600) * sum(r for _, r in SCHEDULE)
+        stamp = vd.parent / f"hours_{args.generator}.txt"
         if not (path.exists() and stamp.exists() and stamp.read_text() == str(args.hours)):
             g = time.perf_counter()
-            make_day(path, args.hours, t0)
+            if args.generator == "mixed":
+                write_log(path, args.hours, t0)
+            else:
+                make_day(path, args.hours, t0)
             stamp.write_text(str(args.hours))
             (vd.parent / "index.json").unlink(missing_ok=True)
             print(f"generated in {time.perf_counter() - g:.0f} s", flush=True)
-        print(f"{n:,} frames, {path.stat().st_size / 2**20:.0f} MiB gzip", flush=True)
-        t_isal = bench_inflate(path, isal_zlib)
-        t_zlib = bench_inflate(path, zlib)
-        t_ours, rows, report = bench_ours(vd, day)
-        t_ref, n_ref = bench_reference(path, args.reference_frames)
-        fps = {
-            "ours": n / t_ours,
-            "reference": n_ref / t_ref,
-            "inflate_isal": n / t_isal,
-            "inflate_zlib": n / t_zlib,
-        }
-        res = {
-            "hours": args.hours,
-            "frames": n,
-            "rows_1hz": rows,
-            **{f"{k}_fps": v for k, v in fps.items()},
-            "ours_s": t_ours,
-            "inflate_isal_s": t_isal,
-            "inflate_zlib_s": t_zlib,
-            "speedup_vs_reference": fps["ours"] / fps["reference"],
-            "slowdown_vs_inflate_isal": t_ours / t_isal,
-            "slowdown_vs_inflate_zlib": t_ours / t_zlib,
-            "frames_dropped": report["frames_dropped"],
-        }
-        if not args.no_memory:
-            res["peak_rss_mib"] = child_peak_rss(vd, day.isoformat())
+        print(f"{path.stat().st_size / 2**20:.0f} MiB gzip ({args.generator}, {args.hours:g} h)", flush=True)
+        res = {"generator": args.generator, "hours": args.hours}
+        res |= measure(vd, path, args.reference_frames, not args.no_memory)
         print(json.dumps(res, indent=2))
-        print(f"\n{'path':<22}{'M frames/s':>12}{'ours is':>14}")
-        for k, label in (
-            ("ours", "ours (whole path)"),
-            ("reference", "python-can + cantools"),
-            ("inflate_isal", "inflate only (ISA-L)"),
-            ("inflate_zlib", "inflate only (zlib)"),
-        ):
-            ratio = fps["ours"] / fps[k]
-            rel = (
-                "-" if k == "ours" else (f"{ratio:.1f}x faster" if ratio >= 1 else f"{1 / ratio:.2f}x slower")
-            )
-            print(f"{label:<22}{fps[k] / 1e6:>12.2f}{rel:>14}")
-        if "peak_rss_mib" in res:
-            print(f"peak RSS of ours ({args.hours:g} h day, fresh process): {res['peak_rss_mib']:.0f} MiB")
+        print_table(res)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """SocketCAN ``candump -L`` logs, plain or gzip: ``(1357045200.123456) can0 1DB#AABBCCDDEEFF0011``.
 
-A chunk of text is parsed in two ways at once: groups of lines of one width go through the SWAR
-kernel (``candump_swar.py``: each line read as 64-bit words against the group's fixed-width
-layout), and lines that do not fit (garbage, CAN FD, remote frames, odd layouts) go through the
-per-line regex (``_parse_slow``), which is also the whole parse of the simple reference path and is
-where corrupt lines are found and reported with their line number. Text comes from
+A chunk of text goes through the compiled scan (``candump_scan.py``: one pass over the bytes,
+lines of any width, interface and id length), which reads every canonical data frame and hands
+the other lines (garbage, CAN FD, remote frames, blanks, CR line ends) by position to the per-line
+regex (``_parse_slow``). The regex is also the whole parse of the simple reference path, and is
+where corrupt and CAN FD lines are found and reported with their line numbers. Text comes from
 ``textio.iter_text_chunks`` (ISA-L inflate in a helper thread on the fast path).
 """
 
@@ -19,7 +19,7 @@ from zoneinfo import ZoneInfo
 import numpy as np
 
 from pipelines.ingest.errors import IngestIssue
-from pipelines.ingest.formats import candump_swar as swar
+from pipelines.ingest.formats import candump_scan as scan
 from pipelines.ingest.formats.textio import iter_text_chunks
 from pipelines.ingest.frames import BusRead, FileTally, Frames, bulk_span
 
@@ -38,7 +38,9 @@ class ReadStats:
     frames: int = 0
     corrupt: int = 0
     corrupt_lines: list[int] = field(default_factory=list)
-    skipped: int = 0  # remote / FD / error frames: valid lines the decoder does not use
+    skipped: int = 0  # remote frames and blank lines: valid lines the decoder does not use
+    fd: int = 0  # CAN FD lines ("##") and classic lines with more than 8 data bytes: refused
+    fd_lines: list[int] = field(default_factory=list)
     truncated: bool = False
     screen_lines: int = 0
     id_counts: dict[int, int] = field(default_factory=dict)  # every frame's id (for "wrong car?")
@@ -70,54 +72,96 @@ def _line_bounds(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _parse_slow(line: bytes) -> tuple[int, int, int, bytes] | str | None:
-    """One line by regex: frame tuple, "skip" for a valid non-data frame, None for garbage."""
+    """One line by regex: frame tuple, "skip" for a valid non-data frame (remote, blank), "fd" for a
+    CAN FD line or a classic one with more than 8 data bytes, None for garbage."""
     m = LINE_RE.match(line)
     if m:
-        if m.group(5) or len(m.group(6)) % 2 or len(m.group(6)) > 16:
-            return "skip" if m.group(5) else None
+        if m.group(5):
+            return "skip"
+        if len(m.group(6)) > 16:
+            return "fd"
+        if len(m.group(6)) % 2:
+            return None
         frac = m.group(2)[:6].ljust(6, b"0")
         ts = int(m.group(1)) * 1_000_000 + int(frac)
         return ts, int(m.group(4), 16), len(m.group(6)) // 2, bytes.fromhex(m.group(6).decode())
     if FD_RE.match(line):
-        return "skip"
+        return "fd"
     if not line.strip():
         return "skip"
     return None
 
 
-def _parse_one_width(
-    chunk: bytes, arr: np.ndarray, first_line: int, stats: ReadStats, wanted: np.ndarray | None
-) -> Frames | None:
-    """The common chunk: every line as wide as the first and all fit its layout; else None.
+def _slow_lines(
+    chunk: bytes, spans: list[tuple[int, int, int]], first_line: int, stats: ReadStats
+) -> tuple[np.ndarray, ...] | None:
+    """Lines ``(start, end, index)`` of ``chunk`` through the regex: frames (as columns) or None.
 
-    Checks the newline at every line end only (no scan of every byte for newlines): a line that
-    held an extra newline would fail its layout (a newline is never a digit, hex digit, separator
-    or interface character), and then the chunk is parsed the general way.
-    """
-    width = chunk.find(b"\n") + 1
-    n = len(chunk) // width if width > 10 else 0
-    if n < swar.MIN_GROUP or n * width != len(chunk) or not bool(np.all(arr[width - 1 :: width] == 10)):
+    Counts corrupt, skipped and FD lines in ``stats`` with their first line numbers."""
+    ts_l, id_l, dlc_l, data_l, ln_l = [], [], [], [], []
+    for start, end, i in spans:
+        line = chunk[start:end]
+        r = _parse_slow(line)
+        if r is None:
+            stats.corrupt += 1
+            if SCREEN_RE.match(line):
+                stats.screen_lines += 1
+            if len(stats.corrupt_lines) < MAX_REPORTED_LINES:
+                stats.corrupt_lines.append(first_line + i)
+        elif r == "fd":
+            stats.fd += 1
+            if len(stats.fd_lines) < MAX_REPORTED_LINES:
+                stats.fd_lines.append(first_line + i)
+        elif r == "skip":
+            stats.skipped += 1
+        else:
+            ts, cid, dlc, payload = r  # type: ignore[misc]
+            ts_l.append(ts)
+            id_l.append(cid)
+            dlc_l.append(dlc)
+            data_l.append(payload.ljust(8, b"\0"))
+            ln_l.append(i)
+    if not ts_l:
         return None
-    tpl = swar.template(chunk[: width - 1])
-    if tpl is None:
-        return None
-    probe = ReadStats()
-    ok, all_ids, (ts, ids, dlc, data, idx) = swar.parse_group(
-        swar.Rows(arr, np.arange(n, dtype=np.int64) * width),
-        swar.layout(width - 1, tpl),
-        swar.wanted_lut(wanted),
+    slow_ids = np.array(id_l, np.uint32)
+    stats.count_ids(slow_ids)
+    return (
+        np.array(ts_l, np.int64),
+        slow_ids,
+        np.array(dlc_l, np.uint8),
+        np.frombuffer(b"".join(data_l), np.uint8).reshape(-1, 8),
+        np.array(ln_l, np.int64),
     )
-    if not ok.all():
-        return None
-    probe.count_ids(all_ids)
-    for i, k in probe.id_counts.items():
-        stats.id_counts[i] = stats.id_counts.get(i, 0) + k
-    stats.lines += n
-    stats.frames = sum(stats.id_counts.values())
-    if wanted is not None and (wanted >= 4096).any():
-        keep = np.isin(ids, wanted)
-        ts, ids, dlc, data, idx = ts[keep], ids[keep], dlc[keep], data[keep], idx[keep]
-    return Frames(ts, ids, dlc, data, idx + first_line, np.zeros(len(ts), np.int16))
+
+
+def _scan_fast(chunk: bytes, stats: ReadStats, wanted: np.ndarray | None) -> list[tuple[np.ndarray, ...]]:
+    """The compiled scan of a chunk: the canonical lines' frames, then the rest through the regex."""
+    if not chunk.endswith(b"\n"):
+        chunk += b"\n"
+    lines, cols, counts, ext, slow = scan.scan(np.frombuffer(chunk, np.uint8), scan.wanted_lut(wanted))
+    stats.lines += lines
+    for i in np.flatnonzero(counts).tolist():
+        stats.id_counts[i] = stats.id_counts.get(i, 0) + int(counts[i])
+    if len(ext):
+        stats.count_ids(ext)
+    out = [cols] if len(cols[0]) else []
+    if len(slow):
+        # a CR before the newline is no part of the line (as in _line_bounds)
+        spans = [(a, b - (b > a and chunk[b - 1] == 13), i) for a, b, i in slow.tolist()]
+        rest = _slow_lines(chunk, spans, 0, stats)
+        if rest is not None:
+            out.append(rest)
+    return out
+
+
+def _scan_regex(chunk: bytes, stats: ReadStats) -> list[tuple[np.ndarray, ...]]:
+    """Every line of a chunk through the regex (the simple reference path)."""
+    starts, ends = _line_bounds(np.frombuffer(chunk, dtype=np.uint8))
+    stats.lines += len(starts)
+    rest = _slow_lines(
+        chunk, list(zip(starts.tolist(), ends.tolist(), range(len(starts)), strict=True)), 0, stats
+    )
+    return [rest] if rest is not None else []
 
 
 def parse_chunk(
@@ -130,82 +174,11 @@ def parse_chunk(
     """Parse one text chunk (whole lines) into frames; ``first_line`` is the 1-based number of its
     first line. Frames whose id is not in ``wanted`` are counted but not kept. ``fast=False`` parses
     every line with the regex (the simple reference path)."""
-    arr = np.frombuffer(chunk, dtype=np.uint8)
-    if fast:
-        quick = _parse_one_width(chunk, arr, first_line, stats, wanted)
-        if quick is not None:
-            return quick
-    starts, ends = _line_bounds(arr)
-    n = len(starts)
-    stats.lines += n
-    lengths = ends - starts
-    done = np.zeros(n, dtype=bool)
-    cols: list[tuple[np.ndarray, ...]] = []
-    lut = swar.wanted_lut(wanted)
-    if fast:
-        uniq, counts = np.unique(lengths, return_counts=True) if n else (np.zeros(0, np.int64), [])
-        if len(uniq) == 1:
-            groups = [np.arange(n)]  # one width: no per-length selection
-        else:
-            groups = [
-                np.flatnonzero(lengths == ln)
-                for ln, c in zip(uniq, counts, strict=True)
-                if c >= swar.MIN_GROUP
-            ]
-        for sel in groups:
-            length = int(lengths[sel[0]])
-            if length < 10 or len(sel) < swar.MIN_GROUP:
-                continue
-            todo = sel
-            for _ in range(swar.MAX_LAYOUTS):
-                s0 = int(starts[todo[0]])
-                tpl = swar.template(chunk[s0 : s0 + length])
-                if tpl is None:
-                    break
-                ok, all_ids, (ts, ids, dlc, data, idx) = swar.parse_group(
-                    swar.Rows(arr, starts[todo]), swar.layout(length, tpl), lut
-                )
-                fit = todo[ok]
-                done[fit] = True
-                stats.count_ids(all_ids)
-                if len(ts):
-                    cols.append((ts, ids, dlc, data, todo[idx]))
-                todo = todo[~ok]
-                if len(todo) < swar.MIN_GROUP:
-                    break
-    rest = np.flatnonzero(~done)
-    if len(rest):
-        ts_l, id_l, dlc_l, data_l, ln_l = [], [], [], [], []
-        for i in rest.tolist():
-            line = chunk[starts[i] : ends[i]]
-            r = _parse_slow(line)
-            if r is None:
-                stats.corrupt += 1
-                if SCREEN_RE.match(line):
-                    stats.screen_lines += 1
-                if len(stats.corrupt_lines) < MAX_REPORTED_LINES:
-                    stats.corrupt_lines.append(first_line + i)
-            elif r == "skip":
-                stats.skipped += 1
-            else:
-                ts, cid, dlc, payload = r  # type: ignore[misc]
-                ts_l.append(ts)
-                id_l.append(cid)
-                dlc_l.append(dlc)
-                data_l.append(payload.ljust(8, b"\0"))
-                ln_l.append(i)
-        if ts_l:
-            slow_ids = np.array(id_l, np.uint32)
-            stats.count_ids(slow_ids)
-            cols.append(
-                (
-                    np.array(ts_l, np.int64),
-                    slow_ids,
-                    np.array(dlc_l, np.uint8),
-                    np.frombuffer(b"".join(data_l), np.uint8).reshape(-1, 8),
-                    np.array(ln_l, np.int64),
-                )
-            )
+    before = (len(stats.corrupt_lines), len(stats.fd_lines))
+    cols = _scan_fast(chunk, stats, wanted) if fast else _scan_regex(chunk, stats)
+    # line numbers were counted from the chunk's start: make them the file's
+    stats.corrupt_lines[before[0] :] = [first_line + i for i in stats.corrupt_lines[before[0] :]]
+    stats.fd_lines[before[1] :] = [first_line + i for i in stats.fd_lines[before[1] :]]
     stats.frames = sum(stats.id_counts.values())
     if not cols:
         return Frames.empty()
@@ -213,9 +186,10 @@ def parse_chunk(
         ts, can_id, dlc, data, line_idx = cols[0]
     else:
         ts, can_id, dlc, data, line_idx = (np.concatenate([c[k] for c in cols]) for k in range(5))
-    # restore file order (groups were parsed by length): needed to see a clock jumping back
+    # restore file order (the regex's lines come after the scan's): needed to see a clock jumping back
     order = None if len(cols) == 1 else np.argsort(line_idx, kind="stable")
-    if wanted is not None:
+    # the scan keeps only wanted 11-bit ids; extended ids and the regex's frames need the exact test
+    if wanted is not None and (not fast or len(cols) > 1 or bool((wanted >= 4096).any())):
         keep = np.isin(can_id, wanted)
         if not keep.all():
             order = np.flatnonzero(keep) if order is None else order[keep[order]]
@@ -244,8 +218,16 @@ def iter_candump(
             yield fr
 
 
+def _lines_issue(name: str, stats: ReadStats, lines: list[int], text: str, count: int) -> IngestIssue:
+    """An issue naming the first lines of ``count`` (``{}`` in ``text``); an error if no frame was read."""
+    shown = ", ".join(str(x) for x in lines) + (", ..." if count > len(lines) else "")
+    return IngestIssue(
+        name, lines[0] if lines else None, "warning" if stats.frames else "error", text.format(shown)
+    )
+
+
 def candump_issues(name: str, stats: ReadStats) -> list[IngestIssue]:
-    """Issues of a read file: truncation, plain screen output, corrupt lines."""
+    """Issues of a read file: truncation, plain screen output, corrupt lines, refused CAN FD lines."""
     issues: list[IngestIssue] = []
     if stats.truncated:
         issues.append(
@@ -267,15 +249,25 @@ def candump_issues(name: str, stats: ReadStats) -> list[IngestIssue]:
             )
         )
     elif stats.corrupt:
-        shown = ", ".join(str(x) for x in stats.corrupt_lines)
         issues.append(
-            IngestIssue(
+            _lines_issue(
                 name,
-                stats.corrupt_lines[0] if stats.corrupt_lines else None,
-                "warning" if stats.frames else "error",
-                f"{stats.corrupt} line(s) are not candump -L frames and were skipped (lines {shown}"
-                f"{', ...' if stats.corrupt > len(stats.corrupt_lines) else ''}); expected "
-                "'(<epoch>.<usec>) <iface> <hex id>#<hex data>'",
+                stats,
+                stats.corrupt_lines,
+                f"{stats.corrupt} line(s) are not candump -L frames and were skipped (lines {{}}); "
+                "expected '(<epoch>.<usec>) <iface> <hex id>#<hex data>'",
+                stats.corrupt,
+            )
+        )
+    if stats.fd:
+        issues.append(
+            _lines_issue(
+                name,
+                stats,
+                stats.fd_lines,
+                f"{stats.fd} CAN FD line(s) refused (lines {{}}): a '##' frame or more than 8 data bytes; "
+                "this decoder reads classic CAN, '(<epoch>.<usec>) <iface> <hex id>#<0-8 bytes hex>'",
+                stats.fd,
             )
         )
     return issues
@@ -323,7 +315,7 @@ def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int |
     for chunk, _ in iter_text_chunks(path):
         lines = chunk.split(b"\n", 64)[:64] + chunk[-8192:].split(b"\n")[-64:]
         for ln in lines:
-            m = LINE_RE.match(ln)
+            m = LINE_RE.match(ln) or FD_RE.match(ln)  # an FD-only log is dated, then refused line by line
             if m:
                 ts = int(m.group(1)) * 1_000_000 + int(m.group(2)[:6].ljust(6, b"0"))
                 if ts >= MIN_TS_US:

@@ -1,0 +1,156 @@
+"""The compiled kernel of the candump -L parse: one pass over a chunk's bytes, any mix of lines.
+
+The SWAR kernel this replaces read lines of one width at a time against the first line's layout,
+so its speed depended on the log: a logger with several interfaces, 29-bit ids or payloads of
+other lengths gives a dozen widths interleaved, and every extra width cost a gather, a sort and
+often the regex. This kernel walks the bytes once, line by line, whatever their width: it accepts
+exactly the canonical line ``(<digits>.<digits>) <iface> <1-8 hex>#<0-16 hex, even>\\n`` and hands
+every other line (blanks, remote and FD frames, garbage, CR line ends) back by position to the
+per-line regex in ``candump.py``, so the accepted set is a subset of what the regex accepts and
+both give the same values. Compiled with numba (``cache=True``: compiled once per machine, then
+loaded) and without the GIL, so the inflate thread runs beside it on the other core.
+
+Pure numpy in and out: no files, no statistics objects, no frames.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numba
+import numpy as np
+
+MAX_SEC_DIGITS = 12  # more is no epoch in µs that fits int64: the regex path decides
+_HEXVAL = np.full(256, -1, np.int8)
+_HEXVAL[np.frombuffer(b"0123456789", np.uint8)] = np.arange(10)
+_HEXVAL[np.frombuffer(b"ABCDEF", np.uint8)] = np.arange(10, 16)
+_HEXVAL[np.frombuffer(b"abcdef", np.uint8)] = np.arange(10, 16)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _scan(buf, hexval, lut, ts, ids, dlc, data, line, counts, ext, slow):  # pragma: no cover - compiled
+    n = len(buf)
+    pos = 0
+    k = 0  # line number in the chunk (0-based)
+    n_out = 0
+    n_ext = 0
+    n_slow = 0
+    while pos < n:
+        i = pos
+        ok = buf[i] == 40  # "("
+        sec = 0
+        frac = 0
+        cid = 0
+        nb = 0
+        if ok:
+            i += 1
+            nd = 0
+            while 48 <= buf[i] <= 57:
+                sec = sec * 10 + (buf[i] - 48)
+                nd += 1
+                i += 1
+            ok = 0 < nd <= MAX_SEC_DIGITS and buf[i] == 46  # "."
+        if ok:
+            i += 1
+            nf = 0
+            while 48 <= buf[i] <= 57:
+                if nf < 6:
+                    frac = frac * 10 + (buf[i] - 48)
+                nf += 1
+                i += 1
+            ok = nf > 0 and buf[i] == 41 and buf[i + 1] == 32  # ") "
+            while nf < 6:
+                frac *= 10
+                nf += 1
+        if ok:
+            i += 2
+            s = i
+            while buf[i] > 32:  # the interface: any bytes but blanks and control characters
+                i += 1
+            ok = i > s and buf[i] == 32
+        if ok:
+            i += 1
+            nh = 0
+            while hexval[buf[i]] >= 0:
+                cid = (cid << 4) | hexval[buf[i]]
+                nh += 1
+                i += 1
+            ok = 0 < nh <= 8 and buf[i] == 35  # "#"
+        if ok:
+            i += 1
+            p = i
+            while hexval[buf[i]] >= 0 and hexval[buf[i + 1]] >= 0 and nb < 9:
+                nb += 1
+                i += 2
+            ok = nb <= 8 and buf[i] == 10
+            if ok:
+                if cid < 4096:
+                    counts[cid] += 1
+                    want = lut[cid]
+                else:
+                    ext[n_ext] = cid
+                    n_ext += 1
+                    want = lut[4096]
+                if want:
+                    ts[n_out] = sec * 1_000_000 + frac
+                    ids[n_out] = cid
+                    dlc[n_out] = nb
+                    for b in range(8):
+                        data[n_out, b] = (
+                            (hexval[buf[p + 2 * b]] << 4) | hexval[buf[p + 2 * b + 1]] if b < nb else 0
+                        )
+                    line[n_out] = k
+                    n_out += 1
+        while buf[i] != 10:  # to the line's end (it ends the chunk at the latest)
+            i += 1
+        if not ok:
+            slow[n_slow, 0] = pos
+            slow[n_slow, 1] = i
+            slow[n_slow, 2] = k
+            n_slow += 1
+        pos = i + 1
+        k += 1
+    return k, n_out, n_ext, n_slow
+
+
+def scan(
+    buf: np.ndarray, lut: np.ndarray
+) -> tuple[int, tuple[np.ndarray, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """Parse a chunk of whole lines (``buf`` uint8, ending in a newline).
+
+    ``lut``: 4097 booleans, the wanted 11-bit ids and, at 4096, whether extended ids are wanted.
+    Returns (lines, (ts_us, can_id, dlc, data, line index) of the wanted frames, the 4096 counts of
+    every accepted frame's 11-bit id, the accepted extended ids, (start, end, line index) of each
+    line left to the regex).
+    """
+    n = len(buf)
+    cap = n // 11 + 1  # the shortest canonical line, "(1.1) a 1#\n", is 11 bytes
+    ts = np.empty(cap, np.int64)
+    ids = np.empty(cap, np.uint32)
+    dlc = np.empty(cap, np.uint8)
+    data = np.empty((cap, 8), np.uint8)
+    line = np.empty(cap, np.int64)
+    counts = np.zeros(4096, np.int64)
+    ext = np.empty(cap, np.uint32)
+    slow = np.empty((n // 1 + 1, 3), np.int64)  # an empty line is one byte
+    lines, n_out, n_ext, n_slow = _scan(buf, _HEXVAL, lut, ts, ids, dlc, data, line, counts, ext, slow)
+    cols = (ts[:n_out], ids[:n_out], dlc[:n_out], data[:n_out], line[:n_out])
+    return lines, cols, counts, ext[:n_ext], slow[:n_slow]
+
+
+def wanted_lut(wanted: np.ndarray | None) -> np.ndarray:
+    """Boolean table over 11-bit ids (3 hex digits); the last entry stands for every larger id."""
+    return _lut(None if wanted is None else np.asarray(wanted, np.uint32).tobytes())
+
+
+@lru_cache(maxsize=16)
+def _lut(wanted: bytes | None) -> np.ndarray:
+    lut = np.zeros(4097, dtype=bool)
+    if wanted is None:
+        lut[:] = True
+        return lut
+    ids = np.frombuffer(wanted, np.uint32)
+    lut[ids[ids < 4096]] = True
+    lut[4096] = bool((ids >= 4096).any())  # extended ids: decided after the table by an exact isin
+    lut.flags.writeable = False
+    return lut
