@@ -14,6 +14,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_STALE_AFTER_HOURS`` | ``72`` | a vehicle silent this long fails the freshness check |
 | ``EV_ENERGY_EXECUTOR`` | ``multiprocess`` | the UI's executor: multiprocess, in_process, k8s, celery |
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
+| ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process) |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 """
 
@@ -89,6 +90,22 @@ def executor_name() -> str:
 def log_level() -> str:
     """``EV_ENERGY_LOG_LEVEL`` (default WARNING): Dagster's console log level for ``ev-energy run --verbose``."""
     return os.environ.get("EV_ENERGY_LOG_LEVEL", "WARNING").upper()
+
+
+def ingest_workers() -> int:
+    """``EV_ENERGY_INGEST_WORKERS`` (default: the cores this process may run on): vehicle-day builders."""
+    raw = os.environ.get("EV_ENERGY_INGEST_WORKERS")
+    if not raw:
+        return max(
+            1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        )
+    try:
+        workers = int(raw)
+    except ValueError:
+        raise ValueError(f"EV_ENERGY_INGEST_WORKERS must be a whole number, got {raw!r}") from None
+    if workers < 1:
+        raise ValueError(f"EV_ENERGY_INGEST_WORKERS must be at least 1, got {workers}")
+    return workers
 
 
 def dagster_home(home: Path | None = None) -> Path:

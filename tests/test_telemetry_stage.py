@@ -32,3 +32,38 @@ def test_stray_file_is_reported_once_and_quarantines_no_day(
     assert quarantine.load(tmp_path / "home" / "lake").num_rows == 0
     stray = [r for r in caplog.records if "notes.bin" in r.getMessage()]
     assert len(stray) == 1 and stray[0].levelno == logging.ERROR
+
+
+def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
+    tmp_path: Path, sim_week: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from concurrent.futures import ProcessPoolExecutor
+
+    import polars as pl
+
+    from pipelines.ingest import stage
+
+    submitted: list[date] = []
+
+    class CountingPool(ProcessPoolExecutor):
+        def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def]
+            submitted.append(args[2])
+            return super().submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(stage, "ProcessPoolExecutor", CountingPool)
+    landing, _ = sim_week
+    days = [date(2013, 1, 6) + timedelta(days=i) for i in range(8)]  # the week and the day before
+    log = logging.getLogger("test_pool")
+    one = ingest_vehicle_days(landing, tmp_path / "one", {"leaf01": days}, "r1", log, batch_days=3, workers=1)
+    assert submitted == []
+    two = ingest_vehicle_days(landing, tmp_path / "two", {"leaf01": days}, "r2", log, batch_days=3, workers=2)
+    assert submitted == days  # every day was built by a worker, in order
+    assert one.with_data == two.with_data >= 6 and one.rows == two.rows > 0
+    assert (one.quarantined, one.warnings, one.passed) == (two.quarantined, two.warnings, two.passed)
+    files = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one" / "lake").rglob("*.parquet"))
+    assert files and files == sorted(
+        p.relative_to(tmp_path / "two") for p in (tmp_path / "two" / "lake").rglob("*.parquet")
+    )
+    for f in files:
+        if "quarantine" not in str(f):
+            assert pl.read_parquet(tmp_path / "one" / f).equals(pl.read_parquet(tmp_path / "two" / f)), f

@@ -2,30 +2,46 @@
 
 A backfill hands the asset hundreds of partitions at once. They are processed in batches (one GX
 pass per batch, then written), so memory stays bounded by a batch, not by the whole history.
+
+The days are built in a pool of worker processes (``EV_ENERGY_INGEST_WORKERS``, default the
+cores): a day's build is CPU-bound (inflate, scan, decode) and independent of the others. Each
+worker builds one day at a time with the bounded-memory stream engine, and at most two days per
+worker are in flight, so memory stays bounded per worker. Only the built tables come back: the
+GX pass, the Parquet writes and the quarantine stay in this process, one batch after another.
+A run with few days builds them here (starting workers costs more than it saves).
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable
+import multiprocessing
+from collections import deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
 from typing import Any
 
+from pipelines import settings
 from pipelines.ingest import (
     IngestError,
+    IngestResult,
+    VehicleConfig,
     build_index,
     build_telemetry_day,
     read_vehicle_config,
     write_partition,
 )
+from pipelines.ingest.discover import FileEntry
 from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
 
 BATCH_DAYS = 31
+POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
+IN_FLIGHT_PER_WORKER = 2  # days submitted ahead per worker: busy while this process writes, bounded
 
 
 @dataclass
@@ -77,6 +93,45 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
         yield days[i : i + size]
 
 
+def _pool(workers: int, n_days: int) -> ProcessPoolExecutor | None:
+    """Worker processes for ``n_days`` builds, or None to build them in this process."""
+    if workers < 2 or n_days < POOL_MIN_DAYS:
+        return None
+    # forkserver, not fork: this process runs Dagster's and polars' threads, which a forked child
+    # would inherit mid-lock; the server imports the ingest code once and forks each worker from it
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["pipelines.ingest.build"])
+    return ProcessPoolExecutor(max_workers=min(workers, n_days), mp_context=ctx)
+
+
+def _built_days(
+    pool: ProcessPoolExecutor | None,
+    workers: int,
+    vehicle_dir: Path,
+    config: VehicleConfig,
+    days: list[date],
+    entries: list[FileEntry],
+) -> Iterator[IngestResult]:
+    """The builds of ``days`` in their order; in ``pool`` a bounded window of them runs ahead."""
+    if pool is None:
+        for day in days:
+            yield build_telemetry_day(vehicle_dir, config, day, entries=entries)
+        return
+    window: deque[Future] = deque()
+    todo = iter(days)
+    limit = IN_FLIGHT_PER_WORKER * workers
+    try:
+        for day in todo:
+            window.append(pool.submit(build_telemetry_day, vehicle_dir, config, day, entries=entries))
+            if len(window) >= limit:
+                yield window.popleft().result()
+        while window:
+            yield window.popleft().result()
+    finally:
+        for f in window:  # a consumer that stopped early (an exception): no work left behind
+            f.cancel()
+
+
 def ingest_vehicle_days(
     landing_dir: Path,
     home: Path,
@@ -84,12 +139,33 @@ def ingest_vehicle_days(
     run_id: str | None,
     log: logging.Logger | Any,
     batch_days: int = BATCH_DAYS,
+    workers: int | None = None,
 ) -> TelemetryStageResult:
     """Build every vehicle-day, validate each batch in one GX pass, write it, update the quarantine.
 
     ``landing_dir``: the landing zone (read-only); ``home``: the pipeline's HOME (lake and file index
-    under it, see ``pipelines.layout``).
+    under it, see ``pipelines.layout``); ``workers``: processes that build days (default
+    ``settings.ingest_workers()``; 1 builds them in this process).
     """
+    workers = settings.ingest_workers() if workers is None else workers
+    pool = _pool(workers, sum(len(d) for d in days_by_vehicle.values()))
+    try:
+        return _ingest(landing_dir, home, days_by_vehicle, run_id, log, batch_days, pool, workers)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ingest(
+    landing_dir: Path,
+    home: Path,
+    days_by_vehicle: dict[str, list[date]],
+    run_id: str | None,
+    log: logging.Logger | Any,
+    batch_days: int,
+    pool: ProcessPoolExecutor | None,
+    workers: int,
+) -> TelemetryStageResult:
     layout = HomeLayout(Path(home))
     lake_root = layout.lake.root
     result = TelemetryStageResult()
@@ -104,10 +180,10 @@ def ingest_vehicle_days(
             result.refused[vehicle_id] = reason
             log.error(f"{vehicle_id}: refused: {reason}")
             continue
+        builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
         for batch in _batches(days, batch_days):
             tables, reports, errors = {}, {}, {}
-            for day in batch:
-                built = build_telemetry_day(vehicle_dir, config, day, entries=entries)
+            for day, built in zip(batch, builds, strict=False):
                 tables[(vehicle_id, day)] = built.table
                 reports[(vehicle_id, day)] = built.report
                 for issue in built.issues:
