@@ -18,6 +18,7 @@ import multiprocessing
 from collections import deque
 from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
@@ -93,15 +94,18 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
         yield days[i : i + size]
 
 
-def _pool(workers: int, n_days: int) -> ProcessPoolExecutor | None:
-    """Worker processes for ``n_days`` builds, or None to build them in this process."""
+@contextmanager
+def _pool(workers: int, n_days: int) -> Iterator[ProcessPoolExecutor | None]:
+    """Worker processes for ``n_days`` builds, or None to build them in this process; shut down after."""
     if workers < 2 or n_days < POOL_MIN_DAYS:
-        return None
+        yield None
+        return
     # forkserver, not fork: this process runs Dagster's and polars' threads, which a forked child
     # would inherit mid-lock; the server imports the ingest code once and forks each worker from it
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["pipelines.ingest.build"])
-    return ProcessPoolExecutor(max_workers=min(workers, n_days), mp_context=ctx)
+    with ProcessPoolExecutor(max_workers=min(workers, n_days), mp_context=ctx) as pool:
+        yield pool
 
 
 def _built_days(
@@ -148,85 +152,70 @@ def ingest_vehicle_days(
     ``settings.ingest_workers()``; 1 builds them in this process).
     """
     workers = settings.ingest_workers() if workers is None else workers
-    pool = _pool(workers, sum(len(d) for d in days_by_vehicle.values()))
-    try:
-        return _ingest(landing_dir, home, days_by_vehicle, run_id, log, batch_days, pool, workers)
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _ingest(
-    landing_dir: Path,
-    home: Path,
-    days_by_vehicle: dict[str, list[date]],
-    run_id: str | None,
-    log: logging.Logger | Any,
-    batch_days: int,
-    pool: ProcessPoolExecutor | None,
-    workers: int,
-) -> TelemetryStageResult:
-    layout = HomeLayout(Path(home))
-    lake_root = layout.lake.root
-    result = TelemetryStageResult()
-    logged: set[str] = set()
-    for vehicle_id, days in days_by_vehicle.items():
-        vehicle_dir = landing_dir / vehicle_id
-        try:
-            config = read_vehicle_config(vehicle_dir)
-            entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-        except (IngestError, OSError) as exc:  # one vehicle that cannot be read never stops the others
-            reason = str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
-            result.refused[vehicle_id] = reason
-            log.error(f"{vehicle_id}: refused: {reason}")
-            continue
-        builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
-        for batch in _batches(days, batch_days):
-            tables, reports, errors = {}, {}, {}
-            for day, built in zip(batch, builds, strict=False):
-                tables[(vehicle_id, day)] = built.table
-                reports[(vehicle_id, day)] = built.report
-                for issue in built.issues:
-                    if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
-                        errors.setdefault((vehicle_id, day), []).append(str(issue))
-                    # A file that belongs to no day in particular (an unreadable README beside the logs)
-                    # is reported by every day's build: say it once per run, not once per day.
-                    if f"{vehicle_id}:{issue}" in logged:
-                        continue
-                    logged.add(f"{vehicle_id}:{issue}")
-                    text = f"{vehicle_id} {day}: {issue}"
-                    if issue.severity == "error":
-                        log.error(text)
-                    else:
-                        result.warnings.append(text)
-                        log.warning(text)
-            verdict = judge_partitions(tables, reports, run_id=run_id)
-            for (v, d), table in tables.items():
-                write_partition(lake_root, v, d, table, reports[(v, d)])
-            # An ingest error quarantines a day only when it left the day without data: an unreadable
-            # file beside good ones is named in the log, but must not hold back what the good files make.
-            entries_q = verdict.quarantined + [
-                quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
-                for (v, d), msgs in errors.items()
-                if tables[(v, d)].num_rows == 0
-            ]
-            quarantine.update(lake_root, validated=tables.keys(), entries=entries_q)
-            result.partitions += len(tables)
-            result.with_data += sum(t.num_rows > 0 for t in tables.values())
-            result.rows += sum(t.num_rows for t in tables.values())
-            result.passed += verdict.passed
-            result.suite_errors += [f.describe() for f in verdict.outcome.failures]
-            result.flagged.update(
-                {
-                    f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
-                    for (v, d), t in tables.items()
-                    if t.num_rows
-                }
-            )
-            result.failures.update(verdict.outcome.partition_failures)
-            for e in entries_q:
-                key = f"{e.vehicle_id}|{e.date}"
-                result.quarantined[key] = (
-                    f"{result.quarantined[key]}; {e.reason}" if key in result.quarantined else e.reason
+    with _pool(workers, sum(len(d) for d in days_by_vehicle.values())) as pool:
+        layout = HomeLayout(Path(home))
+        lake_root = layout.lake.root
+        result = TelemetryStageResult()
+        logged: set[str] = set()
+        for vehicle_id, days in days_by_vehicle.items():
+            vehicle_dir = landing_dir / vehicle_id
+            try:
+                config = read_vehicle_config(vehicle_dir)
+                entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+            except (IngestError, OSError) as exc:  # one vehicle that cannot be read never stops the others
+                reason = (
+                    str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
                 )
-    return result
+                result.refused[vehicle_id] = reason
+                log.error(f"{vehicle_id}: refused: {reason}")
+                continue
+            builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
+            for batch in _batches(days, batch_days):
+                tables, reports, errors = {}, {}, {}
+                for day, built in zip(batch, builds, strict=False):
+                    tables[(vehicle_id, day)] = built.table
+                    reports[(vehicle_id, day)] = built.report
+                    for issue in built.issues:
+                        if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
+                            errors.setdefault((vehicle_id, day), []).append(str(issue))
+                        # A file that belongs to no day in particular (an unreadable README beside the logs)
+                        # is reported by every day's build: say it once per run, not once per day.
+                        if f"{vehicle_id}:{issue}" in logged:
+                            continue
+                        logged.add(f"{vehicle_id}:{issue}")
+                        text = f"{vehicle_id} {day}: {issue}"
+                        if issue.severity == "error":
+                            log.error(text)
+                        else:
+                            result.warnings.append(text)
+                            log.warning(text)
+                verdict = judge_partitions(tables, reports, run_id=run_id)
+                for (v, d), table in tables.items():
+                    write_partition(lake_root, v, d, table, reports[(v, d)])
+                # An ingest error quarantines a day only when it left the day without data: an unreadable
+                # file beside good ones is named in the log, but must not hold back what the good files make.
+                entries_q = verdict.quarantined + [
+                    quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
+                    for (v, d), msgs in errors.items()
+                    if tables[(v, d)].num_rows == 0
+                ]
+                quarantine.update(lake_root, validated=tables.keys(), entries=entries_q)
+                result.partitions += len(tables)
+                result.with_data += sum(t.num_rows > 0 for t in tables.values())
+                result.rows += sum(t.num_rows for t in tables.values())
+                result.passed += verdict.passed
+                result.suite_errors += [f.describe() for f in verdict.outcome.failures]
+                result.flagged.update(
+                    {
+                        f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
+                        for (v, d), t in tables.items()
+                        if t.num_rows
+                    }
+                )
+                result.failures.update(verdict.outcome.partition_failures)
+                for e in entries_q:
+                    key = f"{e.vehicle_id}|{e.date}"
+                    result.quarantined[key] = (
+                        f"{result.quarantined[key]}; {e.reason}" if key in result.quarantined else e.reason
+                    )
+        return result
