@@ -1,22 +1,76 @@
-"""Backfill benchmark: the two-year vehicle from raw dumps to published tables, through Dagster.
+"""Backfill benchmark: raw dumps to published tables through ``ev-energy run``, per ingest worker count.
 
-Prints, side by side in one run: the whole backfill (wall time, runs launched, partitions per run),
-one daily run of one vehicle-day, and their ratio. Target (issue 7): the backfill under 5 minutes on
-2 cores. Reuses simulated data when --landing already holds it.
+For each ``--workers`` value, in one run of this script and on the same landing zone: the whole
+backfill into a fresh HOME (wall time of the command, peak RSS summed over its process tree), then
+one daily run as the schedule launches it (the last day with data and the day before), then the
+same daily run again with nothing new (the fixed cost of a run). Figures side by side, with the
+ratio to the first column. Targets (issue 16): the two-year default <= 60 s, a daily run <= 8 s,
+peak RSS <= 1 GiB. Reuses simulated data when --landing already holds it.
 
-    .venv/bin/python bench/bench_backfill.py                       # simulates the default first
-    .venv/bin/python bench/bench_backfill.py --landing data/landing
+    .venv/bin/python bench/bench_backfill.py                              # simulates the default first
+    .venv/bin/python bench/bench_backfill.py --landing /tmp/sim/landing --workers 1 2
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
 import tempfile
+import threading
 import time
 from datetime import date, timedelta
 from pathlib import Path
 
-import dagster as dg
+REPO = Path(__file__).resolve().parents[1]
+EV_ENERGY = Path(sys.executable).with_name("ev-energy")
+
+
+def _tree_rss_mib(pid: int) -> float:
+    """RSS (MiB) of ``pid`` and every process below it, from /proc."""
+    children: dict[int, list[int]] = {}
+    rss: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            rss[int(d.name)] = int((d / "statm").read_text().split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(d.name))
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        total += rss.get(p, 0)
+        todo += children.get(p, [])
+    return total * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def run_measured(args: list[str], env: dict[str, str]) -> tuple[float, float, int]:
+    """(wall s, peak RSS MiB of the process tree, exit code) of one command, sampled every 0.1 s."""
+    started = time.perf_counter()
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    peak = 0.0
+    stop = threading.Event()
+
+    def sample() -> None:
+        nonlocal peak
+        while not stop.is_set():
+            peak = max(peak, _tree_rss_mib(proc.pid))
+            stop.wait(0.1)
+
+    t = threading.Thread(target=sample, daemon=True)
+    t.start()
+    _, err = proc.communicate()
+    wall = time.perf_counter() - started
+    stop.set()
+    t.join()
+    if proc.returncode:
+        print(err[-2000:], file=sys.stderr)
+    return wall, peak, proc.returncode
 
 
 def main() -> None:
@@ -26,12 +80,16 @@ def main() -> None:
     parser.add_argument("--landing", type=Path, help="an existing landing zone (default: simulate one)")
     parser.add_argument("--start", type=date.fromisoformat, default=date(2013, 1, 1))
     parser.add_argument("--end", type=date.fromisoformat, default=date(2014, 12, 31))
+    parser.add_argument(
+        "--workers", type=int, nargs="+", default=[1, 2], help="ingest worker counts to compare"
+    )
+    parser.add_argument("--work", type=Path, help="folder for the HOMEs (default: a temporary one)")
     args = parser.parse_args()
 
-    from assets.runner import run_pipeline
+    sys.path.insert(0, str(REPO))
     from pipelines.landing import days_with_data
 
-    work = Path(tempfile.mkdtemp(prefix="bench_backfill_"))
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench_backfill_"))
     landing = args.landing
     if landing is None or not landing.exists():
         from pipelines.simulate import simulate
@@ -41,30 +99,37 @@ def main() -> None:
         simulate(landing, work / "truth", start=args.start, end=args.end, progress=False)
         print(f"simulated {args.start}..{args.end} in {time.perf_counter() - started:.1f} s")
 
-    home = work / "home"
-    with dg.instance_for_test() as instance:
-        started = time.perf_counter()
-        outcome = run_pipeline(landing, home, instance=instance)
-        backfill_s = time.perf_counter() - started
-        runs = instance.get_runs()
-        partitions = outcome.vehicle_days
-
-        # One daily run as the schedule launches it (a day and the day before), on the last day with data.
+    rows: dict[str, list[str]] = {}
+    for w in args.workers:
+        home = work / f"home_w{w}"
+        env = {**os.environ, "EV_ENERGY_INGEST_WORKERS": str(w), "DAGSTER_HOME": str(home / ".dagster")}
+        base = [str(EV_ENERGY), "run", "--landing", str(landing), "--home", str(home)]
+        b_s, b_rss, b_rc = run_measured(base, env)
         last = max(max(days) for days in days_with_data(landing, home, None).values())
-        started = time.perf_counter()
-        run_pipeline(landing, home, start=last - timedelta(days=1), end=last, instance=instance)
-        daily_s = time.perf_counter() - started
+        daily = [*base, "--start", (last - timedelta(days=1)).isoformat(), "--end", last.isoformat()]
+        d_s, d_rss, d_rc = run_measured(daily, env)
+        d2_s, _, _ = run_measured(daily, env)
+        col = {
+            "backfill wall (s)": f"{b_s:.1f}",
+            "backfill peak RSS, process tree (MiB)": f"{b_rss:.0f}",
+            "daily run, 2 vehicle-days + models (s)": f"{d_s:.1f}",
+            "daily run again (s)": f"{d2_s:.1f}",
+            "daily run peak RSS (MiB)": f"{d_rss:.0f}",
+            "exit codes": f"{b_rc}/{d_rc}",
+        }
+        for k, v in col.items():
+            rows.setdefault(k, []).append(v)
+        print(f"workers={w}: " + ", ".join(f"{k} {v}" for k, v in col.items()), flush=True)
 
     print()
-    print(f"{'measure':<44}{'value':>14}")
-    print(f"{'backfill wall time (s)':<44}{backfill_s:>14.1f}")
-    print(f"{'runs launched by the backfill':<44}{len(runs):>14d}")
-    print(f"{'vehicle-day partitions in the backfill':<44}{partitions:>14d}")
-    print(f"{'partitions per second':<44}{partitions / backfill_s:>14.1f}")
-    print(f"{'daily run (2 vehicle-days + models) (s)':<44}{daily_s:>14.1f}")
-    print(f"{'backfill / daily run':<44}{backfill_s / daily_s:>14.1f}")
-    print(f"{'target: backfill under 300 s':<44}{'met' if backfill_s < 300 else 'NOT met':>14}")
-    print(f"(outputs in {work})")
+    print(f"{'measure':<44}" + "".join(f"{f'workers={w}':>14}" for w in args.workers))
+    for k, vals in rows.items():
+        print(f"{k:<44}" + "".join(f"{v:>14}" for v in vals))
+    first = float(rows["backfill wall (s)"][0])
+    print(f"{'backfill speed-up vs the first column':<44}" + "".join(
+        f"{first / float(v):>13.2f}x" for v in rows["backfill wall (s)"]
+    ))  # fmt: skip
+    print(f"(landing {landing}; HOMEs in {work})")
 
 
 if __name__ == "__main__":

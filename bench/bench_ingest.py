@@ -1,7 +1,7 @@
 """Benchmark: read-decode-resample of a full-rate Leaf vehicle-day (candump -L, gzip).
 
 Prints side by side, from one run:
-  ours        build_telemetry_day (inflate + SWAR parse + decode + streamed 1 Hz resample + derive)
+  ours        build_telemetry_day (inflate + compiled scan + decode + streamed 1 Hz resample + derive)
   reference   python-can's LogReader + cantools decode_message per frame (on the first N frames)
   inflate     decompressing the same file only: ISA-L (what ours uses) and zlib
 and the ratios, plus the peak memory (max RSS) of ours in a fresh child process.

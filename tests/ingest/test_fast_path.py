@@ -1,4 +1,4 @@
-"""The fast path (SWAR parse + streamed aggregation) against the simple path (regex per line, the
+"""The fast path (compiled scan + streamed aggregation) against the simple path (regex per line, the
 whole day in memory) on logs with every defect the rules handle. No timing here: see the bench."""
 
 from __future__ import annotations
