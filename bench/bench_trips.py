@@ -1,6 +1,6 @@
-"""Benchmark: telemetry_1hz Parquet -> trips and all segments, one vehicle over two years, then a fleet.
+"""Benchmark: telemetry_1hz Parquet -> trips and all segments, one vehicle over two years.
 
-    .venv/bin/python bench/bench_trips.py [--home /tmp/ev-energy-bench] [--fleet 20] [--daily]
+    .venv/bin/python bench/bench_trips.py [--home /tmp/ev-energy-bench] [--daily]
 
 Setup (timed separately, cached in --home): simulate one Leaf over 2013-2014 at 1 Hz
 (``pipelines.simulate.simulate``) and ingest every day into the lake (``build_telemetry_day`` +
@@ -9,11 +9,10 @@ Setup (timed separately, cached in --home): simulate one Leaf over 2013-2014 at 
 1. the two-year vehicle as the assets build it: one SQL pass per table over its 730 days
    (``build_trips_range`` then ``build_segments_range``, what ``pipelines.warehouse.stage`` runs);
 2. optionally (``--daily``) the same day by day (``build_trips`` + ``build_segments`` per day), the
-   cost of the daily schedule's path when used for a backfill;
-3. a fleet of ``--fleet`` vehicles, one range pass each into one warehouse, to show how the cost
-   grows with vehicles. The fleet lake is made by cloning the simulated vehicle's partitions under
-   new vehicle ids (``--fleet-mode clone``, seconds); ``--fleet-mode sim`` simulates and ingests a real
-   fleet instead (hours on two cores: the ingest, not this stage, is the cost).
+   cost of the daily schedule's path when used for a backfill.
+
+A fleet (separately simulated cars, routes, drivers and upload days, through ``ev-energy run``) is
+``bench/bench_fleet.py``; it replaces the clone of this vehicle's lake under 20 ids that was here.
 
 Prints one line per measurement and a JSON summary.
 """
@@ -83,30 +82,6 @@ def setup_sim_lake(base: Path, vehicles: int, start: date, end: date, seed: int)
     print(f"setup: simulate {t_sim:.1f} s, ingest {time.perf_counter() - t0:.1f} s ({base})", flush=True)
     done.write_text("ok\n")
     return lake
-
-
-def clone_fleet(src_lake: Path, vehicle_id: str, dst_lake: Path, n: int) -> None:
-    """Copy one vehicle's partitions under ``n`` vehicle ids (fleet00..) in one DuckDB pass."""
-    if (dst_lake / "clone.done").exists():
-        return
-    shutil.rmtree(dst_lake, ignore_errors=True)
-    con = duckdb.connect()
-    src = sorted(str(p) for p in (src_lake / "telemetry_1hz" / f"vehicle={vehicle_id}").glob("*/*.parquet"))
-    con.execute(
-        "CREATE TEMP TABLE one AS SELECT * EXCLUDE (vehicle) FROM read_parquet($files, hive_partitioning = true)",
-        {"files": src},
-    )
-    (dst_lake / "telemetry_1hz").mkdir(parents=True, exist_ok=True)
-    out = str(dst_lake / "telemetry_1hz")
-    con.execute(
-        "CREATE TEMP TABLE fleet AS SELECT * REPLACE ('fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle_id),"
-        " 'fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle FROM one CROSS JOIN range($n) AS r(i)",
-        {"n": n},
-    )
-    # COPY cannot take a prepared parameter for its target; the path is ours (the bench's --home).
-    con.execute(f"COPY fleet TO '{out}' (FORMAT parquet, PARTITION_BY (vehicle, date), OVERWRITE_OR_IGNORE)")
-    con.close()
-    (dst_lake / "clone.done").write_text("ok\n")
 
 
 def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
@@ -206,8 +181,6 @@ def bench_daily(home: Path, lake: Path, vehicle_id: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--home", type=Path, default=Path("/tmp/ev-energy-bench"))
-    ap.add_argument("--fleet", type=int, default=20)
-    ap.add_argument("--fleet-mode", choices=["clone", "sim"], default="clone")
     ap.add_argument("--daily", action="store_true", help="also time the day-by-day path")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -224,21 +197,6 @@ def main() -> None:
         summary["one_vehicle_daily"] = bench_daily(base / "one", one_lake, vid)
         print("one vehicle, day by day:", summary["one_vehicle_daily"], flush=True)
 
-    if args.fleet:
-        if args.fleet_mode == "sim":
-            fleet_lake = setup_sim_lake(
-                base / "fleet_sim", args.fleet, date(2013, 1, 1), date(2014, 12, 31), args.seed
-            )
-        else:
-            fleet_lake = base / "fleet" / "lake"
-            t0 = time.perf_counter()
-            clone_fleet(one_lake, vid, fleet_lake, args.fleet)
-            print(f"setup: cloned {args.fleet} vehicles in {time.perf_counter() - t0:.1f} s", flush=True)
-        summary["fleet"] = {
-            "mode": args.fleet_mode,
-            **bench_range(fleet_lake.parent, fleet_lake, _vehicles(fleet_lake)),
-        }
-        print(f"fleet of {args.fleet}:", summary["fleet"], flush=True)
     print(json.dumps(summary, indent=2))
 
 

@@ -41,7 +41,7 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
 
     import polars as pl
 
-    from pipelines.ingest import stage
+    from pipelines import workers
 
     submitted: list[date] = []
 
@@ -50,7 +50,9 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
             submitted.append(args[2])
             return super().submit(fn, *args, **kwargs)
 
-    monkeypatch.setattr(stage, "ProcessPoolExecutor", CountingPool)
+    pools: dict = {}
+    monkeypatch.setattr(workers, "ProcessPoolExecutor", CountingPool)
+    monkeypatch.setattr(workers, "_POOLS", pools)
     landing, _ = sim_week
     days = [date(2013, 1, 6) + timedelta(days=i) for i in range(8)]  # the week and the day before
     log = logging.getLogger("test_pool")
@@ -58,6 +60,8 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
     assert submitted == []
     two = ingest_vehicle_days(landing, tmp_path / "two", {"leaf01": days}, "r2", log, batch_days=3, workers=2)
     assert submitted == days  # every day was built by a worker, in order
+    for pool in pools.values():
+        pool.shutdown()
     assert one.with_data == two.with_data >= 6 and one.rows == two.rows > 0
     assert (one.quarantined, one.warnings, one.passed) == (two.quarantined, two.warnings, two.passed)
     files = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one" / "lake").rglob("*.parquet"))
@@ -67,3 +71,30 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
     for f in files:
         if "quarantine" not in str(f):
             assert pl.read_parquet(tmp_path / "one" / f).equals(pl.read_parquet(tmp_path / "two" / f)), f
+
+
+def test_the_file_index_read_by_workers_equals_the_one_read_here(
+    tmp_path: Path, sim_week: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pipelines import workers
+    from pipelines.ingest import discover, read_vehicle_config
+
+    landing, _ = sim_week
+    vd = landing / "leaf01"
+    cfg = read_vehicle_config(vd)
+    monkeypatch.setenv("EV_ENERGY_INGEST_WORKERS", "1")
+    here = discover.build_index(vd, cfg, tmp_path / "one.json")
+    monkeypatch.setenv("EV_ENERGY_INGEST_WORKERS", "2")
+    monkeypatch.setattr(discover, "POOL_MIN_FILES", 2)
+    asked: list[int] = []
+
+    def pool_of(n: int):  # type: ignore[no-untyped-def]
+        asked.append(n)
+        return workers.shared_pool(n)
+
+    monkeypatch.setattr(discover, "shared_pool", pool_of)
+    pooled = discover.build_index(vd, cfg, tmp_path / "two.json")
+    assert asked == [2]  # the files were read by the pool's workers
+    assert len(here) >= 10 and pooled == here
+    assert (tmp_path / "one.json").read_text() == (tmp_path / "two.json").read_text()
+    assert all(e.start_us is not None for e in here if e.format == "candump")

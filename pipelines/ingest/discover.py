@@ -10,15 +10,19 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from datetime import date, datetime, timedelta
+from functools import partial
 from pathlib import Path
 from zoneinfo import ZoneInfo
 
+from pipelines import settings
 from pipelines.ingest.config import VehicleConfig
 from pipelines.ingest.errors import IngestError
 from pipelines.ingest.formats import registry
 from pipelines.layout import upload_files
 from pipelines.storage import atomic_write_text
+from pipelines.workers import shared_pool
 
+POOL_MIN_FILES = 32  # fewer new files are read in this process: starting workers would cost more
 INDEX_VERSION = 2  # 2: spans are the bulk of the timestamps (frames.bulk_span)
 
 
@@ -51,8 +55,8 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
                 cache = data.get("files", {})
         except (OSError, ValueError):
             cache = {}
-    entries: list[FileEntry] = []
-    changed = False
+    entries: list[FileEntry | None] = []
+    todo: list[tuple[int, Path, str, int, int]] = []  # files to (re)read: slot, path, name, size, mtime
     for p in list_files(vehicle_dir):
         name = p.relative_to(vehicle_dir).as_posix()
         st = p.stat()
@@ -60,22 +64,38 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
         if c and c.get("size") == st.st_size and c.get("mtime_ns") == st.st_mtime_ns:
             entries.append(FileEntry(**c))
             continue
-        changed = True
-        fmt, note = registry.sniff(p)
-        e = FileEntry(name, st.st_size, st.st_mtime_ns, fmt, note=note)
-        span = registry.get(fmt).span if fmt is not None else None
-        if span is not None:
-            try:
-                e.start_us, e.end_us = span(p, vehicle_dir, config.tz)
-            except Exception as exc:  # a broken file is reported at build time, not here
-                e.note = exc.message if isinstance(exc, IngestError) else f"time span unreadable: {exc}"
-        entries.append(e)
+        todo.append((len(entries), p, name, st.st_size, st.st_mtime_ns))
+        entries.append(None)
+    changed = bool(todo)
+    workers = settings.ingest_workers()
+    job = partial(index_entry, vehicle_dir=vehicle_dir, tz=config.tz)
+    cols = [list(c) for c in zip(*(t[1:] for t in todo), strict=True)] if todo else [[]] * 4
+    if workers > 1 and len(todo) >= POOL_MIN_FILES:  # a backfill's first look: every upload is new
+        read = shared_pool(workers).map(job, *cols, chunksize=8)
+    else:
+        read = map(job, *cols)
+    for (slot, *_), e in zip(todo, read, strict=True):
+        entries[slot] = e
+    done = [e for e in entries if e is not None]
     # Rewrite the index only when it changed: a backfill reads it hundreds of times.
-    if index_path is not None and (changed or len(cache) != len(entries)):
-        _write_json(
-            Path(index_path), {"version": INDEX_VERSION, "files": {e.name: asdict(e) for e in entries}}
-        )
-    return entries
+    if index_path is not None and (changed or len(cache) != len(done)):
+        _write_json(Path(index_path), {"version": INDEX_VERSION, "files": {e.name: asdict(e) for e in done}})
+    return done
+
+
+def index_entry(
+    p: Path, name: str, size: int, mtime_ns: int, *, vehicle_dir: Path, tz: ZoneInfo
+) -> FileEntry:
+    """One file's index entry: its format (by content) and the UTC span of its data."""
+    fmt, note = registry.sniff(p)
+    e = FileEntry(name, size, mtime_ns, fmt, note=note)
+    span = registry.get(fmt).span if fmt is not None else None
+    if span is not None:
+        try:
+            e.start_us, e.end_us = span(p, vehicle_dir, tz)
+        except Exception as exc:  # a broken file is reported at build time, not here
+            e.note = exc.message if isinstance(exc, IngestError) else f"time span unreadable: {exc}"
+    return e
 
 
 def _write_json(path: Path, obj: dict) -> None:

@@ -4,7 +4,8 @@ A backfill hands the asset hundreds of partitions at once. They are processed in
 pass per batch, then written), so memory stays bounded by a batch, not by the whole history.
 
 The days are built in a pool of worker processes (``EV_ENERGY_INGEST_WORKERS``, default the
-cores): a day's build is CPU-bound (inflate, scan, decode) and independent of the others. Each
+cores; ``pipelines.workers``, started once per process and kept for the next call): a day's build is CPU-bound (inflate,
+scan, decode) and independent of the others. Each
 worker builds one day at a time with the bounded-memory stream engine, and at most two days per
 worker are in flight, so memory stays bounded per worker. Only the built tables come back: the
 GX pass, the Parquet writes and the quarantine stay in this process, one batch after another.
@@ -14,10 +15,10 @@ A run with few days builds them here (starting workers costs more than it saves)
 from __future__ import annotations
 
 import logging
-import multiprocessing
 from collections import deque
 from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import date
@@ -39,6 +40,7 @@ from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
+from pipelines.workers import drop_pool, shared_pool
 
 BATCH_DAYS = 31
 POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
@@ -96,16 +98,19 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
 
 @contextmanager
 def _pool(workers: int, n_days: int) -> Iterator[ProcessPoolExecutor | None]:
-    """Worker processes for ``n_days`` builds, or None to build them in this process; shut down after."""
+    """The shared worker pool for ``n_days`` builds, or None to build them in this process.
+
+    A pool a crashed worker broke is dropped (the stage fails with the cause); the next call starts
+    a fresh one.
+    """
     if workers < 2 or n_days < POOL_MIN_DAYS:
         yield None
         return
-    # forkserver, not fork: this process runs Dagster's and polars' threads, which a forked child
-    # would inherit mid-lock; the server imports the ingest code once and forks each worker from it
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["pipelines.ingest.build"])
-    with ProcessPoolExecutor(max_workers=min(workers, n_days), mp_context=ctx) as pool:
-        yield pool
+    try:
+        yield shared_pool(workers)
+    except BrokenProcessPool:
+        drop_pool(workers)
+        raise
 
 
 def _built_days(
