@@ -9,6 +9,11 @@ peak RSS <= 1 GiB. Reuses simulated data when --landing already holds it.
 
     .venv/bin/python bench/bench_backfill.py                              # simulates the default first
     .venv/bin/python bench/bench_backfill.py --landing /tmp/sim/landing --workers 1 2
+    .venv/bin/python bench/bench_backfill.py --landing /tmp/sim/landing --stage-days 120   # the stage alone
+
+``--stage-days N`` times only the telemetry stage (``ingest_vehicle_days``: index, build, GX, write)
+over the first N vehicle-days, once per worker count, fresh HOME each, in this process: the part
+the pool changes, without Dagster's per-partition bookkeeping and the other stages around it.
 """
 
 from __future__ import annotations
@@ -27,26 +32,35 @@ REPO = Path(__file__).resolve().parents[1]
 EV_ENERGY = Path(sys.executable).with_name("ev-energy")
 
 
+def _pss_kib(pid: int) -> int:
+    """Proportional set size of a process (KiB): its pages, shared ones split among their users."""
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        pass
+    return 0
+
+
 def _tree_rss_mib(pid: int) -> float:
-    """RSS (MiB) of ``pid`` and every process below it, from /proc."""
+    """Memory (MiB) of ``pid`` and every process below it, from /proc: the sum of their PSS, so the
+    pages a forkserver shares with its workers are counted once, not once per process."""
     children: dict[int, list[int]] = {}
-    rss: dict[int, int] = {}
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
         try:
-            stat = (d / "stat").read_text()
-            ppid = int(stat.rsplit(")", 1)[1].split()[1])
-            rss[int(d.name)] = int((d / "statm").read_text().split()[1])
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
         except (OSError, ValueError, IndexError):
             continue
         children.setdefault(ppid, []).append(int(d.name))
     total, todo = 0, [pid]
     while todo:
         p = todo.pop()
-        total += rss.get(p, 0)
+        total += _pss_kib(p)
         todo += children.get(p, [])
-    return total * os.sysconf("SC_PAGE_SIZE") / 2**20
+    return total / 1024
 
 
 def run_measured(args: list[str], env: dict[str, str]) -> tuple[float, float, int]:
@@ -73,6 +87,33 @@ def run_measured(args: list[str], env: dict[str, str]) -> tuple[float, float, in
     return wall, peak, proc.returncode
 
 
+def bench_stage(landing: Path, work: Path, n_days: int, worker_counts: list[int]) -> None:
+    """The telemetry stage alone over the first ``n_days`` of each vehicle, per worker count."""
+    import logging
+    import shutil
+
+    from pipelines.ingest.stage import ingest_vehicle_days
+    from pipelines.landing import days_with_data
+
+    quiet = logging.getLogger("bench_stage")
+    quiet.setLevel(logging.CRITICAL)
+    found = days_with_data(landing, work / "probe", None)
+    days = {v: d[:n_days] for v, d in found.items()}
+    print(f"{'workers':>8}{'vehicle-days':>14}{'stage s':>10}{'s / day':>10}{'speed-up':>10}")
+    first = None
+    for w in worker_counts:
+        home = work / f"stage_w{w}"
+        shutil.rmtree(home, ignore_errors=True)
+        os.environ["EV_ENERGY_INGEST_WORKERS"] = str(w)  # the index reads its worker count from settings
+        t = time.perf_counter()
+        res = ingest_vehicle_days(landing, home, days, None, quiet, workers=w)
+        s = time.perf_counter() - t
+        first = first or s
+        print(
+            f"{w:>8}{res.partitions:>14}{s:>10.1f}{s / res.partitions:>10.3f}{first / s:>9.2f}x", flush=True
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -84,6 +125,7 @@ def main() -> None:
         "--workers", type=int, nargs="+", default=[1, 2], help="ingest worker counts to compare"
     )
     parser.add_argument("--work", type=Path, help="folder for the HOMEs (default: a temporary one)")
+    parser.add_argument("--stage-days", type=int, help="time the telemetry stage alone over this many days")
     args = parser.parse_args()
 
     sys.path.insert(0, str(REPO))
@@ -99,6 +141,9 @@ def main() -> None:
         simulate(landing, work / "truth", start=args.start, end=args.end, progress=False)
         print(f"simulated {args.start}..{args.end} in {time.perf_counter() - started:.1f} s")
 
+    if args.stage_days:
+        bench_stage(landing, work, args.stage_days, args.workers)
+        return
     rows: dict[str, list[str]] = {}
     for w in args.workers:
         home = work / f"home_w{w}"

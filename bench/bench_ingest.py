@@ -99,8 +99,12 @@ def bench_inflate(path: Path, module) -> float:
 
 
 def load_kernel() -> float:
-    """Seconds a fresh process spends loading (or, the first time on a machine, compiling) the scan."""
-    from pipelines.ingest.formats import candump_scan
+    """Seconds a fresh process spends loading (or, the first time on a machine, compiling) the scan;
+    0 for a checkout without it (the same bench run against older code)."""
+    try:
+        from pipelines.ingest.formats import candump_scan
+    except ImportError:
+        return 0.0
 
     t = time.perf_counter()
     candump_scan.scan(np.frombuffer(b"(1.1) a 1#\n", np.uint8), candump_scan.wanted_lut(None))
