@@ -216,9 +216,10 @@ def _run_all(
     log_path = layout.run_log(name)
     log_path.parent.mkdir(parents=True, exist_ok=True)
     summary = RunSummary(name=name, log_path=log_path)
-    # What the landing index left out (folders, files, days before the first partition), named in the
-    # summary beside what ingest refused later.
-    summary.refused += [str(r) for r in days.refused]
+    # What the landing index left out (folders, days before the first partition, files of a vehicle
+    # with no day to ingest), named in the summary beside what ingest refuses (it names the files of
+    # the vehicles it reads itself).
+    summary.refused += [str(r) for r in days.refused if r.file is None or not days.get(r.vehicle_id)]
     defs = build_definitions(landing, home)
     for run_id in release_dead_runs(instance):
         console.print(

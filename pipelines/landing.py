@@ -169,11 +169,13 @@ def file_days(landing_root: Path, home: Path, vehicle_id: str) -> dict[str, list
 
 @dataclass(frozen=True)
 class RefusedDays:
-    """A vehicle folder, or one of its days, that cannot be processed, and why (``day`` None: all of it)."""
+    """A vehicle folder, one of its days or one of its files that cannot be processed, and why (``day``
+    None: all of it; ``file`` set: only that file)."""
 
     vehicle_id: str
     day: date | None
     reason: str
+    file: str | None = None
 
     def __str__(self) -> str:
         return f"{self.vehicle_id}{'' if self.day is None else ' ' + self.day.isoformat()}: {self.reason}"
@@ -238,7 +240,7 @@ def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = 
             refused.append(RefusedDays(vehicle_id, None, f"cannot index the folder ({exc})"))
             continue
         refused += [
-            RefusedDays(vehicle_id, None, f"file {e.name} refused: {_refusal(e)}")
+            RefusedDays(vehicle_id, None, f"file {e.name} refused: {_refusal(e)}", file=e.name)
             for e in index
             if e.format is None or (e.start_us is None and (e.note is not None or _dated(e.format)))
         ]
