@@ -1,6 +1,6 @@
-"""Benchmark: telemetry_1hz Parquet -> trips and all segments, one vehicle over two years, then a fleet.
+"""Benchmark: telemetry_1hz Parquet -> trips and all segments, one vehicle over two years.
 
-    .venv/bin/python bench/bench_trips.py [--home /tmp/ev-energy-bench] [--fleet 20] [--daily]
+    .venv/bin/python bench/bench_trips.py [--home /tmp/ev-energy-bench] [--daily]
 
 Setup (timed separately, cached in --home): simulate one Leaf over 2013-2014 at 1 Hz
 (``pipelines.simulate.simulate``) and ingest every day into the lake (``build_telemetry_day`` +
@@ -9,11 +9,10 @@ Setup (timed separately, cached in --home): simulate one Leaf over 2013-2014 at 
 1. the two-year vehicle as the assets build it: one SQL pass per table over its 730 days
    (``build_trips_range`` then ``build_segments_range``, what ``pipelines.warehouse.stage`` runs);
 2. optionally (``--daily``) the same day by day (``build_trips`` + ``build_segments`` per day), the
-   cost of the daily schedule's path when used for a backfill;
-3. a fleet of ``--fleet`` vehicles, one range pass each into one warehouse, to show how the cost
-   grows with vehicles. The fleet lake is made by cloning the simulated vehicle's partitions under
-   new vehicle ids (``--fleet-mode clone``, seconds); ``--fleet-mode sim`` simulates and ingests a real
-   fleet instead (hours on two cores: the ingest, not this stage, is the cost).
+   cost of the daily schedule's path when used for a backfill.
+
+A fleet (separately simulated cars, routes, drivers and upload days, through ``ev-energy run``) is
+``bench/bench_fleet.py``; it replaces the clone of this vehicle's lake under 20 ids that was here.
 
 Prints one line per measurement and a JSON summary.
 """
@@ -85,30 +84,6 @@ def setup_sim_lake(base: Path, vehicles: int, start: date, end: date, seed: int)
     return lake
 
 
-def clone_fleet(src_lake: Path, vehicle_id: str, dst_lake: Path, n: int) -> None:
-    """Copy one vehicle's partitions under ``n`` vehicle ids (fleet00..) in one DuckDB pass."""
-    if (dst_lake / "clone.done").exists():
-        return
-    shutil.rmtree(dst_lake, ignore_errors=True)
-    con = duckdb.connect()
-    src = sorted(str(p) for p in (src_lake / "telemetry_1hz" / f"vehicle={vehicle_id}").glob("*/*.parquet"))
-    con.execute(
-        "CREATE TEMP TABLE one AS SELECT * EXCLUDE (vehicle) FROM read_parquet($files, hive_partitioning = true)",
-        {"files": src},
-    )
-    (dst_lake / "telemetry_1hz").mkdir(parents=True, exist_ok=True)
-    out = str(dst_lake / "telemetry_1hz")
-    con.execute(
-        "CREATE TEMP TABLE fleet AS SELECT * REPLACE ('fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle_id),"
-        " 'fleet' || lpad(CAST(i AS VARCHAR), 2, '0') AS vehicle FROM one CROSS JOIN range($n) AS r(i)",
-        {"n": n},
-    )
-    # COPY cannot take a prepared parameter for its target; the path is ours (the bench's --home).
-    con.execute(f"COPY fleet TO '{out}' (FORMAT parquet, PARTITION_BY (vehicle, date), OVERWRITE_OR_IGNORE)")
-    con.close()
-    (dst_lake / "clone.done").write_text("ok\n")
-
-
 def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
     """One range pass per vehicle into a fresh build db; returns counts and seconds."""
     shutil.rmtree(home / ".build", ignore_errors=True)
@@ -148,19 +123,43 @@ def bench_range(home: Path, lake: Path, vehicles: list[str]) -> dict:
     }
 
 
+def pair_with_truth(con: duckdb.DuckDBPyConnection, truth: Path) -> None:
+    """Temp tables ``truth`` (the simulator's trips) and ``pairs`` (true and detected trips that overlap,
+    with the relative distance and energy errors) on a connection to a warehouse."""
+    con.execute(
+        "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}
+    )
+    con.execute(
+        "CREATE TEMP TABLE pairs AS SELECT t.trip_id AS true_id, w.trip_id AS found_id, t.label,"
+        " w.distance_km / t.distance_km - 1 AS km_err, w.energy_kwh / t.energy_kwh - 1 AS kwh_err"
+        " FROM truth AS t JOIN trips AS w"
+        " ON w.vehicle_id = t.vehicle_id AND w.start_ts <= t.end_ts AND w.end_ts >= t.start_ts"
+    )
+
+
+def repeatability(home: Path, lake: Path, vehicle_id: str) -> dict:
+    """Build the vehicle's trips and segments twice into fresh homes; rows of the second that differ
+    from the first in any value (compared bit for bit, ``pipelines.integrity.compare_homes``)."""
+    from pipelines.integrity import compare_homes
+
+    homes = [home.parent / f"{home.name}_repeat{i}" for i in (1, 2)]
+    seconds = []
+    for h in homes:
+        shutil.rmtree(h, ignore_errors=True)
+        seconds.append(bench_range(h, lake, [vehicle_id])["build_s"])
+    diff = compare_homes(homes[0], homes[1], ("trips", "segments"))
+    return {
+        "build_s": seconds,
+        **{f"{t}_rows": a for t, (a, _, _) in diff.items()},
+        **{f"{t}_differ": d for t, (_, _, d) in diff.items()},
+    }
+
+
 def accuracy(home: Path, truth: Path) -> dict:
     """Detected trips of the published warehouse against the simulator's truth."""
     con = duckdb.connect(str(Warehouse(home).published_path), read_only=True)
     try:
-        con.execute(
-            "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}
-        )
-        con.execute(
-            "CREATE TEMP TABLE pairs AS SELECT t.trip_id AS true_id, w.trip_id AS found_id, t.label,"
-            " w.distance_km / t.distance_km - 1 AS km_err, w.energy_kwh / t.energy_kwh - 1 AS kwh_err"
-            " FROM truth AS t JOIN trips AS w"
-            " ON w.vehicle_id = t.vehicle_id AND w.start_ts <= t.end_ts AND w.end_ts >= t.start_ts"
-        )
+        pair_with_truth(con, truth)
         row = con.execute(
             """
             SELECT
@@ -206,10 +205,13 @@ def bench_daily(home: Path, lake: Path, vehicle_id: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--home", type=Path, default=Path("/tmp/ev-energy-bench"))
-    ap.add_argument("--fleet", type=int, default=20)
-    ap.add_argument("--fleet-mode", choices=["clone", "sim"], default="clone")
     ap.add_argument("--daily", action="store_true", help="also time the day-by-day path")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--repeat",
+        action="store_true",
+        help="build the vehicle twice more; count rows that differ in any bit",
+    )
     args = ap.parse_args()
     base = args.home.resolve()
     summary: dict = {}
@@ -220,25 +222,13 @@ def main() -> None:
     print("one vehicle, two years, one pass:", summary["one_vehicle"], flush=True)
     summary["accuracy_vs_truth"] = accuracy(base / "one", base / "one" / "truth")
     print("accuracy vs truth:", summary["accuracy_vs_truth"], flush=True)
+    if args.repeat:
+        summary["repeatability"] = repeatability(base / "one", one_lake, vid)
+        print("two more builds of the same lake:", summary["repeatability"], flush=True)
     if args.daily:
         summary["one_vehicle_daily"] = bench_daily(base / "one", one_lake, vid)
         print("one vehicle, day by day:", summary["one_vehicle_daily"], flush=True)
 
-    if args.fleet:
-        if args.fleet_mode == "sim":
-            fleet_lake = setup_sim_lake(
-                base / "fleet_sim", args.fleet, date(2013, 1, 1), date(2014, 12, 31), args.seed
-            )
-        else:
-            fleet_lake = base / "fleet" / "lake"
-            t0 = time.perf_counter()
-            clone_fleet(one_lake, vid, fleet_lake, args.fleet)
-            print(f"setup: cloned {args.fleet} vehicles in {time.perf_counter() - t0:.1f} s", flush=True)
-        summary["fleet"] = {
-            "mode": args.fleet_mode,
-            **bench_range(fleet_lake.parent, fleet_lake, _vehicles(fleet_lake)),
-        }
-        print(f"fleet of {args.fleet}:", summary["fleet"], flush=True)
     print(json.dumps(summary, indent=2))
 
 

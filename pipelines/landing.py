@@ -19,7 +19,15 @@ from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 
 from pipelines import settings
-from pipelines.ingest import IngestError, build_index, discover_days, local_days, read_vehicle_config
+from pipelines.ingest import (
+    FileEntry,
+    IngestError,
+    build_index,
+    discover_days,
+    local_days,
+    read_vehicle_config,
+)
+from pipelines.ingest.formats import registry
 from pipelines.layout import VEHICLE_ID_RE, HomeLayout, LandingLayout, upload_files
 from pipelines.storage import atomic_write_text
 
@@ -161,11 +169,13 @@ def file_days(landing_root: Path, home: Path, vehicle_id: str) -> dict[str, list
 
 @dataclass(frozen=True)
 class RefusedDays:
-    """A vehicle folder, or one of its days, that cannot be processed, and why (``day`` None: all of it)."""
+    """A vehicle folder, one of its days or one of its files that cannot be processed, and why (``day``
+    None: all of it; ``file`` set: only that file)."""
 
     vehicle_id: str
     day: date | None
     reason: str
+    file: str | None = None
 
     def __str__(self) -> str:
         return f"{self.vehicle_id}{'' if self.day is None else ' ' + self.day.isoformat()}: {self.reason}"
@@ -177,6 +187,19 @@ class LandingDays(dict[str, list[date]]):
     def __init__(self, days: Mapping[str, list[date]], refused: list[RefusedDays]) -> None:
         super().__init__(days)
         self.refused = refused
+
+
+def _dated(fmt: str) -> bool:
+    """Whether files of ``fmt`` carry their own time span (the TUM overview sheet does not)."""
+    return registry.get(fmt).span is not None
+
+
+def _refusal(entry: FileEntry) -> str:
+    if entry.note:
+        return entry.note
+    # Recognised, but not one time-stamped record found (a cut header, a container with no frames):
+    # without this the file was silently left out.
+    return "not a known format" if entry.format is None else f"no time-stamped {entry.format} data in it"
 
 
 def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = None) -> LandingDays:
@@ -217,9 +240,9 @@ def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = 
             refused.append(RefusedDays(vehicle_id, None, f"cannot index the folder ({exc})"))
             continue
         refused += [
-            RefusedDays(vehicle_id, None, f"file {e.name} refused: {e.note or 'not a known format'}")
+            RefusedDays(vehicle_id, None, f"file {e.name} refused: {_refusal(e)}", file=e.name)
             for e in index
-            if e.format is None or (e.start_us is None and e.note is not None)
+            if e.format is None or (e.start_us is None and (e.note is not None or _dated(e.format)))
         ]
         early = [d for d in found_days if d < first_day]
         refused += [

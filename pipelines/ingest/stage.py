@@ -2,30 +2,50 @@
 
 A backfill hands the asset hundreds of partitions at once. They are processed in batches (one GX
 pass per batch, then written), so memory stays bounded by a batch, not by the whole history.
+
+The days are built in a pool of worker processes (``EV_ENERGY_INGEST_WORKERS``, default the
+cores; ``pipelines.workers``, started once per process and kept for the next call): a day's build is CPU-bound (inflate,
+scan, decode) and independent of the others. Each
+worker builds one day at a time with the bounded-memory stream engine, and at most two days per
+worker are in flight, so memory stays bounded per worker. Only the built tables come back: the
+GX pass, the Parquet writes and the quarantine stay in this process, one batch after another.
+A run with few days builds them here (starting workers costs more than it saves).
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable
+from collections import deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
 from typing import Any
 
+from pipelines import settings
 from pipelines.ingest import (
     IngestError,
+    IngestResult,
+    VehicleConfig,
     build_index,
     build_telemetry_day,
     read_vehicle_config,
     write_partition,
 )
+from pipelines.ingest.discover import FileEntry
 from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
+from pipelines.storage import clean_temporaries
+from pipelines.workers import drop_pool, shared_pool
 
 BATCH_DAYS = 31
+POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
+IN_FLIGHT_PER_WORKER = 2  # days submitted ahead per worker: busy while this process writes, bounded
 
 
 @dataclass
@@ -77,6 +97,51 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
         yield days[i : i + size]
 
 
+@contextmanager
+def _pool(workers: int, n_days: int) -> Iterator[ProcessPoolExecutor | None]:
+    """The shared worker pool for ``n_days`` builds, or None to build them in this process.
+
+    A pool a crashed worker broke is dropped (the stage fails with the cause); the next call starts
+    a fresh one.
+    """
+    if workers < 2 or n_days < POOL_MIN_DAYS:
+        yield None
+        return
+    try:
+        yield shared_pool(workers)
+    except BrokenProcessPool:
+        drop_pool(workers)
+        raise
+
+
+def _built_days(
+    pool: ProcessPoolExecutor | None,
+    workers: int,
+    vehicle_dir: Path,
+    config: VehicleConfig,
+    days: list[date],
+    entries: list[FileEntry],
+) -> Iterator[IngestResult]:
+    """The builds of ``days`` in their order; in ``pool`` a bounded window of them runs ahead."""
+    if pool is None:
+        for day in days:
+            yield build_telemetry_day(vehicle_dir, config, day, entries=entries)
+        return
+    window: deque[Future] = deque()
+    todo = iter(days)
+    limit = IN_FLIGHT_PER_WORKER * workers
+    try:
+        for day in todo:
+            window.append(pool.submit(build_telemetry_day, vehicle_dir, config, day, entries=entries))
+            if len(window) >= limit:
+                yield window.popleft().result()
+        while window:
+            yield window.popleft().result()
+    finally:
+        for f in window:  # a consumer that stopped early (an exception): no work left behind
+            f.cancel()
+
+
 def ingest_vehicle_days(
     landing_dir: Path,
     home: Path,
@@ -84,73 +149,83 @@ def ingest_vehicle_days(
     run_id: str | None,
     log: logging.Logger | Any,
     batch_days: int = BATCH_DAYS,
+    workers: int | None = None,
 ) -> TelemetryStageResult:
     """Build every vehicle-day, validate each batch in one GX pass, write it, update the quarantine.
 
     ``landing_dir``: the landing zone (read-only); ``home``: the pipeline's HOME (lake and file index
-    under it, see ``pipelines.layout``).
+    under it, see ``pipelines.layout``); ``workers``: processes that build days (default
+    ``settings.ingest_workers()``; 1 builds them in this process).
     """
-    layout = HomeLayout(Path(home))
-    lake_root = layout.lake.root
-    result = TelemetryStageResult()
-    logged: set[str] = set()
-    for vehicle_id, days in days_by_vehicle.items():
-        vehicle_dir = landing_dir / vehicle_id
-        try:
-            config = read_vehicle_config(vehicle_dir)
-            entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-        except (IngestError, OSError) as exc:  # one vehicle that cannot be read never stops the others
-            reason = str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
-            result.refused[vehicle_id] = reason
-            log.error(f"{vehicle_id}: refused: {reason}")
-            continue
-        for batch in _batches(days, batch_days):
-            tables, reports, errors = {}, {}, {}
-            for day in batch:
-                built = build_telemetry_day(vehicle_dir, config, day, entries=entries)
-                tables[(vehicle_id, day)] = built.table
-                reports[(vehicle_id, day)] = built.report
-                for issue in built.issues:
-                    if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
-                        errors.setdefault((vehicle_id, day), []).append(str(issue))
-                    # A file that belongs to no day in particular (an unreadable README beside the logs)
-                    # is reported by every day's build: say it once per run, not once per day.
-                    if f"{vehicle_id}:{issue}" in logged:
-                        continue
-                    logged.add(f"{vehicle_id}:{issue}")
-                    text = f"{vehicle_id} {day}: {issue}"
-                    if issue.severity == "error":
-                        log.error(text)
-                    else:
-                        result.warnings.append(text)
-                        log.warning(text)
-            verdict = judge_partitions(tables, reports, run_id=run_id)
-            for (v, d), table in tables.items():
-                write_partition(lake_root, v, d, table, reports[(v, d)])
-            # An ingest error quarantines a day only when it left the day without data: an unreadable
-            # file beside good ones is named in the log, but must not hold back what the good files make.
-            entries_q = verdict.quarantined + [
-                quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
-                for (v, d), msgs in errors.items()
-                if tables[(v, d)].num_rows == 0
-            ]
-            quarantine.update(lake_root, validated=tables.keys(), entries=entries_q)
-            result.partitions += len(tables)
-            result.with_data += sum(t.num_rows > 0 for t in tables.values())
-            result.rows += sum(t.num_rows for t in tables.values())
-            result.passed += verdict.passed
-            result.suite_errors += [f.describe() for f in verdict.outcome.failures]
-            result.flagged.update(
-                {
-                    f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
-                    for (v, d), t in tables.items()
-                    if t.num_rows
-                }
-            )
-            result.failures.update(verdict.outcome.partition_failures)
-            for e in entries_q:
-                key = f"{e.vehicle_id}|{e.date}"
-                result.quarantined[key] = (
-                    f"{result.quarantined[key]}; {e.reason}" if key in result.quarantined else e.reason
+    workers = settings.ingest_workers() if workers is None else workers
+    with _pool(workers, sum(len(d) for d in days_by_vehicle.values())) as pool:
+        layout = HomeLayout(Path(home))
+        lake_root = layout.lake.root
+        # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
+        # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).
+        for path in clean_temporaries(layout.written_trees, folders=[layout.root]):
+            log.info(f"removed {path}, a temporary file a killed run left")
+        result = TelemetryStageResult()
+        logged: set[str] = set()
+        for vehicle_id, days in days_by_vehicle.items():
+            vehicle_dir = landing_dir / vehicle_id
+            try:
+                config = read_vehicle_config(vehicle_dir)
+                entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+            except (IngestError, OSError) as exc:  # one vehicle that cannot be read never stops the others
+                reason = (
+                    str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
                 )
-    return result
+                result.refused[vehicle_id] = reason
+                log.error(f"{vehicle_id}: refused: {reason}")
+                continue
+            builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
+            for batch in _batches(days, batch_days):
+                tables, reports, errors = {}, {}, {}
+                for day, built in zip(batch, builds, strict=False):
+                    tables[(vehicle_id, day)] = built.table
+                    reports[(vehicle_id, day)] = built.report
+                    for issue in built.issues:
+                        if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
+                            errors.setdefault((vehicle_id, day), []).append(str(issue))
+                        # A file that belongs to no day in particular (an unreadable README beside the logs)
+                        # is reported by every day's build: say it once per run, not once per day.
+                        if f"{vehicle_id}:{issue}" in logged:
+                            continue
+                        logged.add(f"{vehicle_id}:{issue}")
+                        text = f"{vehicle_id} {day}: {issue}"
+                        if issue.severity == "error":
+                            log.error(text)
+                        else:
+                            result.warnings.append(text)
+                            log.warning(text)
+                verdict = judge_partitions(tables, reports, run_id=run_id)
+                for (v, d), table in tables.items():
+                    write_partition(lake_root, v, d, table, reports[(v, d)])
+                # An ingest error quarantines a day only when it left the day without data: an unreadable
+                # file beside good ones is named in the log, but must not hold back what the good files make.
+                entries_q = verdict.quarantined + [
+                    quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
+                    for (v, d), msgs in errors.items()
+                    if tables[(v, d)].num_rows == 0
+                ]
+                quarantine.update(lake_root, validated=tables.keys(), entries=entries_q)
+                result.partitions += len(tables)
+                result.with_data += sum(t.num_rows > 0 for t in tables.values())
+                result.rows += sum(t.num_rows for t in tables.values())
+                result.passed += verdict.passed
+                result.suite_errors += [f.describe() for f in verdict.outcome.failures]
+                result.flagged.update(
+                    {
+                        f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
+                        for (v, d), t in tables.items()
+                        if t.num_rows
+                    }
+                )
+                result.failures.update(verdict.outcome.partition_failures)
+                for e in entries_q:
+                    key = f"{e.vehicle_id}|{e.date}"
+                    result.quarantined[key] = (
+                        f"{result.quarantined[key]}; {e.reason}" if key in result.quarantined else e.reason
+                    )
+        return result

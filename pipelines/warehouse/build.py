@@ -18,7 +18,7 @@ import duckdb
 
 from .lake import context_days, telemetry_files
 from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
-from .runner import run_sql, transaction
+from .runner import run_sql, single_threaded, transaction
 
 __all__ = [
     "build_segments",
@@ -56,14 +56,8 @@ def load_telemetry_steps(
     run_sql(
         con,
         "telemetry_steps",
-        {
-            "files": files,
-            "vehicle_id": vehicle_id,
-            "moving_kmh": p["moving_kmh"],
-            "moving_gps_kmh": p["moving_gps_kmh"],
-            "gap_s": p["gap_s"],
-            "lapse_s": p["lapse_s"],
-        },
+        # Every rule parameter: run_sql binds the ones the statement uses.
+        {**p, "files": files, "vehicle_id": vehicle_id},
     )
     row = con.execute("SELECT count(*) FROM telemetry_steps").fetchone()
     return int(row[0]) if row else 0
@@ -76,15 +70,7 @@ def _detect_trips(
     run_sql(
         con,
         "trips",
-        {
-            "vehicle_id": vehicle_id,
-            "timezone": timezone,
-            "days": days,
-            "standstill_s": p["standstill_s"],
-            "min_distance_km": p["min_distance_km"],
-            "min_moving_s": p["min_moving_s"],
-            "frame_shortfall": p["frame_shortfall"],
-        },
+        {**p, "vehicle_id": vehicle_id, "timezone": timezone, "days": days},
     )
 
 
@@ -128,10 +114,12 @@ def _rebuild(
     upload vanished loses its rows instead of keeping stale ones.
     """
     day_list = _days(days)
-    if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-        stage(day_list)
-    else:
-        _empty_staging(con, f"{table}_staging", table)
+    # The steps and the sums over them on one thread: a rebuild gives the same bits (single_threaded).
+    with single_threaded(con):
+        if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+            stage(day_list)
+        else:
+            _empty_staging(con, f"{table}_staging", table)
     n = _write(con, f"{table}_write", f"{table}_staging", vehicle_id, day_list)
     con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
     return n

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from pipelines.ingest.derive import MAX_INTEGRATE_GAP_S
+
 __all__ = ["DEFAULT_RULES", "SEGMENT_MINUTES", "TripRules"]
 
 #: Micro-trip block lengths, minutes (paper section 4.2).
@@ -30,6 +32,20 @@ class TripRules:
         min_moving_s: candidates with no more moving seconds than this are not trips, s.
         frame_shortfall: a second with fewer frames than this share of the trip's median frames per
             second counts its shortfall as dropped frames.
+        on_power_kw: the car is on (its idle seconds before leaving and after arriving belong to the
+            trip) where |battery power| is at least this, kW. A parked car draws nothing from the
+            traction pack (the 12 V battery feeds the logger); an on car at least its auxiliaries
+            (the simulated Leaf 0.35 kW, a real one 0.2-0.5 kW).
+        on_current_a: the same by |battery current|, A (0.5 A is about 0.18 kW at 360 V), for sources
+            whose power is missing on some rows.
+        ingest_bridge_s: ingest integrates steps up to this long (and fills impossible values from
+            their neighbours); longer steps up to ``gap_s`` are bridged by the trip SQL, s.
+        soc_window_s: a bridged lapse's energy is its SOC loss times the energy per SOC percent of the
+            logged steps within this many seconds either side, s.
+        soc_calibration_pct: ... where those steps lost at least this much SOC, % (the Leaf reports
+            0.1 % steps: 5 of them keep the ratio within about 2 %).
+        max_kwh_per_soc_pct: a ratio above this is no pack's (a 200 kWh pack is 2 kWh per %); the
+            trapezoid of the gap's ends is kept, kWh/%.
     """
 
     moving_kmh: float = 0.1
@@ -40,6 +56,13 @@ class TripRules:
     min_distance_km: float = 0.1
     min_moving_s: float = 30.0
     frame_shortfall: float = 0.9
+    on_power_kw: float = 0.2
+    on_current_a: float = 0.5
+    ingest_bridge_s: float = MAX_INTEGRATE_GAP_S
+    soc_bridge_s: float = 3.0
+    soc_window_s: float = 1800.0
+    soc_calibration_pct: float = 0.5
+    max_kwh_per_soc_pct: float = 2.0
 
     def params(self) -> dict[str, float]:
         """The thresholds as SQL parameters (``$moving_kmh`` ...)."""
