@@ -111,7 +111,8 @@ def derive(
     speed_can = df["speed_can_kmh"].cast(pl.Float64).to_numpy()
     use_can = ~np.isnan(speed_can) if has_can_speed else np.zeros(n, bool)
     speed = np.where(use_can, speed_can, speed_gps)
-    source = np.where(use_can, "can", np.where(np.isnan(speed_gps), None, "gps"))
+    # "" (no speed) as a string, not None: an all-None array is of object dtype, which polars cannot cast
+    source = np.where(use_can, "can", np.where(np.isnan(speed_gps), "", "gps"))
 
     v = np.nan_to_num(speed, nan=0.0)
     v_abs = np.abs(v)  # reversing (a signed, negative speed) covers distance too
@@ -157,7 +158,7 @@ def derive(
     return df.with_columns(
         pl.Series("speed_gps_kmh", speed_gps),
         pl.Series("speed_kmh", speed),
-        pl.Series("speed_source", source, dtype=pl.String),
+        pl.Series("speed_source", source, dtype=pl.String).replace("", None),
         pl.Series("alt_smooth_m", alt_smooth),
         pl.Series("step_distance_km", step_km),
         pl.Series("accel_mps2", accel),

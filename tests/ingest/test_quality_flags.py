@@ -98,3 +98,11 @@ def test_a_day_mostly_flagged_is_quarantined() -> None:
     quarantined, shares = _judge(df, "unknown")
     assert shares["flagged_share"] > 0.6
     assert len(quarantined) == 1 and "quality_ok" in quarantined[0].reason
+
+
+def test_a_day_with_no_speed_at_all_derives_null_speed_sources() -> None:
+    """A damaged file can decode to power without any speed (fuzz: an MF4 bit flip): every second's
+    speed source is null, not a crash."""
+    n = 120
+    df = derive(_day(np.full(n, 5.0), np.full(n, np.nan), np.full(n, 15.0)), 1.0, True, UNKNOWN)
+    assert df.height == n and df["speed_source"].null_count() == n
