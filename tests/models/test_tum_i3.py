@@ -52,7 +52,7 @@ def test_tum_trips_fit_and_report(tmp_path, tum_dir):
                 fit["status"] == "not_estimable"
                 and fit["why"] == f"{fit['n']} rows for {len(terms)} parameters"
             )
-    if files >= 20:
+    if len(files) >= 20:
         assert (every["status"] == "too_few_trips").all()
     text = render_year(out.coefficients, None)
     assert "too_few_trips" in text and "Model 2 hybrid" in text
