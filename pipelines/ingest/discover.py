@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
-from datetime import date, datetime, timedelta
+from datetime import UTC, date, datetime, timedelta
 from functools import partial
 from pathlib import Path
 from zoneinfo import ZoneInfo
@@ -83,6 +83,19 @@ def build_index(vehicle_dir: Path, config: VehicleConfig, index_path: Path | Non
     return done
 
 
+# Data can only come from a real logger's clock: a span outside these years is garbage (a bit flip in
+# a binary time base, a counter read as a timestamp), and Python's dates end at year 9999 anyway.
+PLAUSIBLE_US = (
+    int(datetime(1990, 1, 1, tzinfo=UTC).timestamp() * 1e6),
+    int(datetime(2100, 1, 1, tzinfo=UTC).timestamp() * 1e6),
+)
+
+
+def plausible_span(start_us: int, end_us: int) -> bool:
+    """Whether a file's UTC span lies within :data:`PLAUSIBLE_US` (and starts before it ends)."""
+    return PLAUSIBLE_US[0] <= start_us <= end_us < PLAUSIBLE_US[1]
+
+
 def index_entry(
     p: Path, name: str, size: int, mtime_ns: int, *, vehicle_dir: Path, tz: ZoneInfo
 ) -> FileEntry:
@@ -95,6 +108,12 @@ def index_entry(
             e.start_us, e.end_us = span(p, vehicle_dir, tz)
         except Exception as exc:  # a broken file is reported at build time, not here
             e.note = exc.message if isinstance(exc, IngestError) else f"time span unreadable: {exc}"
+        if e.start_us is not None and e.end_us is not None and not plausible_span(e.start_us, e.end_us):
+            e.note = (
+                f"timestamps out of range ({e.start_us / 1e6:.0f} to {e.end_us / 1e6:.0f} s since 1970): "
+                "not a logger's clock"
+            )
+            e.start_us = e.end_us = None
     return e
 
 
@@ -111,7 +130,10 @@ def day_bounds_us(day: date, tz: ZoneInfo) -> tuple[int, int]:
 
 
 def local_days(start_us: int, end_us: int, tz: ZoneInfo) -> list[date]:
-    """Local calendar days touched by a UTC span (µs, inclusive)."""
+    """Local calendar days touched by a UTC span (µs, inclusive); none for a span no logger's clock
+    gives (an index written before :func:`index_entry` checked spans may hold one)."""
+    if not plausible_span(start_us, end_us):
+        return []
     first = datetime.fromtimestamp(start_us / 1e6, tz).date()
     last = datetime.fromtimestamp(end_us / 1e6, tz).date()
     if (last - first).days > 366:  # a clock gone wild: the span is not trusted beyond its ends

@@ -172,3 +172,16 @@ def test_bad_crc_frames_dropped_and_counted(landing: Path) -> None:
     r = _build(landing)
     assert r.report["frames_dropped"]["bad_crc"] == len(bad)
     assert np.isfinite(pl.from_arrow(r.table)["battery_power_kw"].to_numpy()).all()
+
+
+def test_a_file_whose_clock_is_no_loggers_is_refused_by_name(landing: Path, tmp_path: Path) -> None:
+    """Timestamps of the year 33 000 (a bit flip in a binary time base, fuzz: MF4): no day, no crash,
+    the file refused with its reason; the good file beside it still gives its day."""
+    from pipelines.landing import days_with_data
+
+    write_text(landing / "good.log", candump_lines(make_drive(T0, 120, seed=1)))
+    write_text(landing / "wild.log", candump_lines(make_drive(1e12, 120, seed=1)))
+    found = days_with_data(landing.parent, tmp_path / "home")
+    assert found["leaf01"] == [DAY]
+    (refused,) = [r for r in found.refused if r.file == "wild.log"]
+    assert "timestamps out of range" in refused.reason
