@@ -13,6 +13,7 @@ import dagster as dg
 
 from pipelines import settings
 from pipelines.layout import HomeLayout, LandingLayout
+from pipelines.objectstore import ObjectPath
 from pipelines.warehouse import Warehouse
 
 
@@ -44,21 +45,21 @@ class Home(dg.ConfigurableResource):
 
     @property
     def layout(self) -> HomeLayout:
-        return HomeLayout(Path(self.home))
+        return HomeLayout(settings.home_location(self.home))
 
     @property
-    def lake_root(self) -> Path:
+    def lake_root(self) -> Path | ObjectPath:
         return self.layout.lake.root
 
     def warehouse(self) -> Warehouse:
         """The warehouse of this HOME (a private build database, published atomically)."""
-        return Warehouse(Path(self.home))
+        return Warehouse(self.layout.root)
 
 
 def build_resources(
-    landing: Path | None = None, home: Path | None = None
+    landing: Path | None = None, home: Path | ObjectPath | None = None
 ) -> dict[str, dg.ConfigurableResource]:
     """The resources of the code location, from arguments or else the environment."""
     landing_root = str((landing or settings.landing_dir()).resolve())
-    home_root = str((home or settings.home_dir()).resolve())
+    home_root = str(settings.home_location(home) if home else settings.home_dir())
     return {"landing": LandingZone(root=landing_root), "home": Home(home=home_root)}

@@ -100,7 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     run.add_argument("--landing", type=Path, required=True, help="the landing zone (read-only)")
-    run.add_argument("--home", type=Path, required=True, help="outputs: lake/, warehouse.duckdb, published/")
+    run.add_argument(
+        "--home",
+        type=_home,
+        required=True,
+        help="outputs: lake/, warehouse.duckdb, published/ (a folder, or s3://bucket/prefix: docs/deploy.md)",
+    )
     run.add_argument("--vehicle", action="append", help="only this vehicle (repeatable)")
     run.add_argument("--start", type=_date, help="first day to (re)build (default: first day with data)")
     run.add_argument("--end", type=_date, help="last day to (re)build (default: last day with data)")
@@ -297,6 +302,13 @@ def _predict(args: argparse.Namespace) -> int:
     else:
         print(result.to_text())  # warnings are its last lines
     return 0
+
+
+def _home(value: str) -> object:
+    """``--home``: a folder, or an ``s3://bucket/prefix`` with this environment's endpoint and local folder."""
+    from pipelines import settings  # late: see the module docstring
+
+    return settings.home_location(value)
 
 
 def _sql(args: argparse.Namespace) -> int:

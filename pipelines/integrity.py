@@ -79,7 +79,7 @@ def _check_file(path: Path) -> None:
 
 def check_home(home: Path) -> HomeState:
     """Open and read to the end every file a reader of ``home`` may open; list corruptions and temporaries."""
-    layout = HomeLayout(Path(home))
+    layout = HomeLayout(home)
     state = HomeState()
     if layout.warehouse.exists():
         state.files_checked += 1
@@ -87,7 +87,10 @@ def check_home(home: Path) -> HomeState:
             state.trips = _check_warehouse(layout.warehouse)
         except Exception as exc:  # any failure to read it is what this check reports
             state.corruptions[str(layout.warehouse)] = f"{type(exc).__name__}: {exc}"
-    for tree in (layout.lake.root, layout.published_dir, layout.state_dir):
+    # An object-store lake has no temporary objects to find (a write is one PUT), and reading it back
+    # whole is the integration test's business, not this local crash check's.
+    trees = [t for t in (layout.lake.root, layout.published_dir, layout.state_dir) if isinstance(t, Path)]
+    for tree in trees:
         for dirpath, _dirs, files in os.walk(tree):
             for name in sorted(files):
                 path = Path(dirpath) / name
@@ -99,7 +102,7 @@ def check_home(home: Path) -> HomeState:
                     _check_file(path)
                 except Exception as exc:  # as above: reported, not raised
                     state.corruptions[str(path)] = f"{type(exc).__name__}: {exc}"
-    for folder in (layout.root, layout.build_dir):
+    for folder in (layout.local_root, layout.build_dir):
         if Path(folder).is_dir():
             state.temporaries += [str(e.path) for e in os.scandir(folder) if TEMP_NAME_RE.match(e.name)]
     return state

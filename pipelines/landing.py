@@ -115,7 +115,7 @@ def ingested_files(
 
 def record_ingested(home: Path, vehicle_id: str, files: dict[str, str]) -> None:
     """Add ``files`` (name -> fingerprint) to what ``ev-energy run`` ingested for one vehicle."""
-    path = HomeLayout(Path(home)).ingested(vehicle_id)
+    path = HomeLayout(home).ingested(vehicle_id)
     record = {**load_ingested(home, [vehicle_id]).get(vehicle_id, {}), **files}
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(record, indent=1, sort_keys=True))
@@ -123,7 +123,7 @@ def record_ingested(home: Path, vehicle_id: str, files: dict[str, str]) -> None:
 
 def load_ingested(home: Path, vehicles: list[str]) -> Fingerprints:
     """What ``ev-energy run`` ingested, per vehicle (vehicles it never ran are absent)."""
-    layout = HomeLayout(Path(home))
+    layout = HomeLayout(home)
     out: Fingerprints = {}
     for vehicle_id in vehicles:
         try:
@@ -162,7 +162,7 @@ def file_days(landing_root: Path, home: Path, vehicle_id: str) -> dict[str, list
     config = read_vehicle_config(vehicle_dir)
     return {
         entry.name: local_days(entry.start_us, entry.end_us, config.tz)
-        for entry in build_index(vehicle_dir, config, HomeLayout(Path(home)).file_index(vehicle_id))
+        for entry in build_index(vehicle_dir, config, HomeLayout(home).file_index(vehicle_id))
         if entry.start_us is not None and entry.end_us is not None
     }
 
@@ -211,7 +211,7 @@ def days_with_data(landing_root: Path, home: Path, vehicles: list[str] | None = 
     other vehicles and days are returned as found.
     """
     landing = LandingLayout(Path(landing_root))
-    layout = HomeLayout(Path(home))
+    layout = HomeLayout(home)
     found = landing.vehicle_ids()
     refused: list[RefusedDays] = []
     if vehicles:

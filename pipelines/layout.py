@@ -13,14 +13,22 @@ HOME/warehouse.duckdb                    the published copy analysts open read-o
 HOME/published/                          coefficient tables, fits, predictions, report.html
 HOME/logs/<run>.log                      the full log of one `ev-energy run`
 ```
+
+HOME may be an object store (``EV_ENERGY_HOME=s3://bucket/prefix``, a
+:class:`pipelines.objectstore.ObjectPath`): then ``lake/`` and ``published/`` are objects under it, and
+what must stay on a POSIX disk (``.state``, ``.build``, ``.dagster``, ``logs``, ``warehouse.duckdb``)
+lives in its local folder (``EV_ENERGY_WAREHOUSE``), laid out the same way.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from datetime import date
 from pathlib import Path, PurePosixPath
+
+from pipelines.objectstore import ObjectPath, is_uri
 
 VEHICLE_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 VEHICLE_CONFIG = "vehicle.toml"
@@ -71,47 +79,79 @@ class LandingLayout:
 
 @dataclass(frozen=True)
 class LakeLayout:
-    """The Parquet lake, ``HOME/lake``: Hive-partitioned telemetry, ingest reports, quarantine."""
+    """The Parquet lake, ``HOME/lake``: Hive-partitioned telemetry, ingest reports, quarantine.
 
-    root: Path
+    ``root``: a local folder or an object-store prefix (both spell children with ``/``).
+    """
+
+    root: Path | ObjectPath
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", as_location(self.root))
 
     @property
-    def telemetry_root(self) -> Path:
-        return Path(self.root) / "telemetry_1hz"
+    def telemetry_root(self) -> Path | ObjectPath:
+        return self.root / "telemetry_1hz"
 
-    def vehicle_telemetry(self, vehicle_id: str) -> Path:
+    def vehicle_telemetry(self, vehicle_id: str) -> Path | ObjectPath:
         return self.telemetry_root / f"vehicle={vehicle_id}"
 
-    def partition(self, vehicle_id: str, day: date) -> Path:
+    def partition(self, vehicle_id: str, day: date) -> Path | ObjectPath:
         return self.vehicle_telemetry(vehicle_id) / f"date={day.isoformat()}" / "part-0.parquet"
 
-    def report(self, vehicle_id: str, day: date) -> Path:
+    def report(self, vehicle_id: str, day: date) -> Path | ObjectPath:
         return (
-            Path(self.root)
-            / "ingest_reports"
-            / f"vehicle={vehicle_id}"
-            / f"date={day.isoformat()}"
-            / "report.json"
+            self.root / "ingest_reports" / f"vehicle={vehicle_id}" / f"date={day.isoformat()}" / "report.json"
         )
 
-    def quarantine(self, asset: str = "telemetry_1hz") -> Path:
-        return Path(self.root) / "quarantine" / f"{asset}.parquet"
+    def quarantine(self, asset: str = "telemetry_1hz") -> Path | ObjectPath:
+        return self.root / "quarantine" / f"{asset}.parquet"
+
+
+def as_location(value: str | os.PathLike[str] | ObjectPath) -> Path | ObjectPath:
+    """A local ``Path`` for a path or a string, the object itself for an object-store location."""
+    if isinstance(value, ObjectPath):
+        return value
+    if is_uri(value):
+        # Its endpoint and local folder come from the environment: pipelines.settings.home_location.
+        raise ValueError(f"{value} is an object-store URI: build it with settings.home_location")
+    return Path(value)
 
 
 @dataclass(frozen=True)
 class HomeLayout:
-    """Everything the pipeline writes, under one ``HOME``."""
+    """Everything the pipeline writes, under one ``HOME`` (a local folder or an object-store prefix)."""
 
-    root: Path
+    root: Path | ObjectPath
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", as_location(self.root))
+
+    @property
+    def remote(self) -> bool:
+        """Whether HOME is an object store (then only the lake and published/ live there)."""
+        return not isinstance(self.root, Path)
+
+    @property
+    def local_root(self) -> Path:
+        """Where the files that need a POSIX disk live: HOME itself, or a remote HOME's local folder."""
+        if isinstance(self.root, Path):
+            return self.root
+        if self.root.local is None:
+            raise ValueError(
+                f"HOME {self.root} is an object store: set EV_ENERGY_WAREHOUSE to a local folder for "
+                "the warehouse, its build copy, the file index and the logs"
+            )
+        return self.root.local
 
     @property
     def lake(self) -> LakeLayout:
-        return LakeLayout(Path(self.root) / "lake")
+        return LakeLayout(self.root / "lake")
 
     @property
     def state_dir(self) -> Path:
         """Private bookkeeping: the landing zone's file index."""
-        return Path(self.root) / ".state"
+        return self.local_root / ".state"
 
     @property
     def file_index_dir(self) -> Path:
@@ -127,11 +167,11 @@ class HomeLayout:
     @property
     def dagster_home(self) -> Path:
         """The default Dagster instance: the command line and the UI record their runs here."""
-        return Path(self.root) / ".dagster"
+        return self.local_root / ".dagster"
 
     @property
     def build_dir(self) -> Path:
-        return Path(self.root) / ".build"
+        return self.local_root / ".build"
 
     @property
     def build_db(self) -> Path:
@@ -145,20 +185,24 @@ class HomeLayout:
     @property
     def warehouse(self) -> Path:
         """The published warehouse analysts open read-only."""
-        return Path(self.root) / "warehouse.duckdb"
+        return self.local_root / "warehouse.duckdb"
 
     @property
-    def published_dir(self) -> Path:
-        return Path(self.root) / "published"
+    def published_dir(self) -> Path | ObjectPath:
+        return self.root / "published"
 
     @property
     def logs_dir(self) -> Path:
-        return Path(self.root) / "logs"
+        return self.local_root / "logs"
 
     @property
     def written_trees(self) -> list[Path]:
-        """The folders the pipeline writes files into through temporary files (searched recursively)."""
-        return [self.lake.root, self.published_dir, self.state_dir, self.build_dir]
+        """The local folders the pipeline writes files into through temporary files (searched recursively).
+
+        An object store has no temporary objects (a write is one PUT), so a remote lake is not listed.
+        """
+        trees = [self.state_dir, self.build_dir]
+        return trees if self.remote else [self.lake.root, self.published_dir, *trees]
 
     def run_log(self, name: str) -> Path:
         """The full log of one `ev-energy run` (Dagster's records and the pipeline's warnings)."""

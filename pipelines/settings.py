@@ -6,13 +6,18 @@ a container without edits. Defaults put everything under the working directory's
 | variable | default | meaning |
 |---|---|---|
 | ``EV_ENERGY_LANDING`` | ``./data/landing`` | raw uploads, ``<landing>/<vehicle_id>/`` (read-only to us) |
-| ``EV_ENERGY_HOME`` | ``./data/home`` | outputs: ``lake/``, ``warehouse.duckdb``, ``published/`` |
+| ``EV_ENERGY_HOME`` | ``./data/home`` | outputs: ``lake/``, ``warehouse.duckdb``, ``published/``; or ``s3://bucket/prefix`` for the lake and ``published/`` |
+| ``EV_ENERGY_WAREHOUSE`` | ``./data/warehouse`` | with an ``s3://`` HOME: the local folder of ``warehouse.duckdb``, its build copy, the file index, logs |
+| ``EV_ENERGY_S3_ENDPOINT`` | ``AWS_ENDPOINT_URL``, else AWS | the S3 endpoint URL of an ``s3://`` HOME (credentials: ``AWS_ACCESS_KEY_ID``, ``AWS_SECRET_ACCESS_KEY``) |
 | ``EV_ENERGY_TIMEZONE`` | ``Europe/Brussels`` | default local time zone of vehicles and schedules |
 | ``EV_ENERGY_START_DATE`` | ``2010-12-01`` | first day of the daily partitions (a literal, not read from data) |
 | ``EV_ENERGY_EXPECTATIONS`` | ``<repo>/expectations`` | the GX suites and analyst decisions |
 | ``EV_ENERGY_SHARED`` | ``<repo>/../shared`` | the team's shared reference data (tests only) |
 | ``EV_ENERGY_STALE_AFTER_HOURS`` | ``72`` | a vehicle silent this long fails the freshness check |
 | ``EV_ENERGY_EXECUTOR`` | ``multiprocess`` | the UI's executor: multiprocess, in_process, k8s, celery |
+| ``EV_ENERGY_INSTANCE`` | ``sqlite`` | the Dagster instance a new ``DAGSTER_HOME`` is seeded with: ``sqlite`` (one machine) or ``postgres`` (``deploy/dagster-postgres.yaml``: Postgres, queued runs launched on Celery workers) |
+| ``EV_ENERGY_CELERY_BROKER`` | ``redis://127.0.0.1:6379/0`` | the Celery broker of the run launcher, the workers and ``EV_ENERGY_EXECUTOR=celery`` |
+| ``EV_ENERGY_CELERY_BACKEND`` | a Redis broker's database 1, else ``rpc://`` | the Celery result backend (run monitoring reads task states there) |
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process) |
 | ``EV_ENERGY_SHARDS`` | ``16`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy |
@@ -27,10 +32,15 @@ from datetime import date, timedelta
 from pathlib import Path
 
 from pipelines.layout import HomeLayout
+from pipelines.objectstore import ObjectPath, is_uri
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 # The instance configuration a new DAGSTER_HOME starts from (SQLite, pools, no first-visit dialog).
 DAGSTER_YAML = REPO_ROOT / "deploy" / "dagster.yaml"
+# The same for a cluster: runs, events and pools in PostgreSQL, runs queued and launched on Celery.
+DAGSTER_POSTGRES_YAML = REPO_ROOT / "deploy" / "dagster-postgres.yaml"
+INSTANCES = {"sqlite": DAGSTER_YAML, "postgres": DAGSTER_POSTGRES_YAML}
+DEFAULT_BROKER = "redis://127.0.0.1:6379/0"
 
 
 def _path(name: str, default: Path) -> Path:
@@ -42,8 +52,31 @@ def landing_dir() -> Path:
     return _path("EV_ENERGY_LANDING", Path.cwd() / "data" / "landing")
 
 
-def home_dir() -> Path:
-    return _path("EV_ENERGY_HOME", Path.cwd() / "data" / "home")
+def home_dir() -> Path | ObjectPath:
+    """``EV_ENERGY_HOME``: a local folder (default ``./data/home``) or an ``s3://bucket/prefix``."""
+    raw = os.environ.get("EV_ENERGY_HOME")
+    return home_location(raw) if raw else (Path.cwd() / "data" / "home").resolve()
+
+
+def home_location(value: str | os.PathLike[str] | ObjectPath) -> Path | ObjectPath:
+    """A HOME from its spelling: an ``s3://`` URI becomes an object-store location with the endpoint
+    (``EV_ENERGY_S3_ENDPOINT``) and local folder (``EV_ENERGY_WAREHOUSE``) of this environment; anything
+    else is a local path."""
+    if isinstance(value, ObjectPath):
+        return value
+    if is_uri(value):
+        return ObjectPath(value, local=warehouse_dir(), endpoint=s3_endpoint())
+    return Path(value).expanduser().resolve()
+
+
+def warehouse_dir() -> Path:
+    """``EV_ENERGY_WAREHOUSE`` (default ``./data/warehouse``): the local side of an object-store HOME."""
+    return _path("EV_ENERGY_WAREHOUSE", Path.cwd() / "data" / "warehouse")
+
+
+def s3_endpoint() -> str | None:
+    """``EV_ENERGY_S3_ENDPOINT``, else the standard ``AWS_ENDPOINT_URL``, else None (AWS itself)."""
+    return os.environ.get("EV_ENERGY_S3_ENDPOINT") or os.environ.get("AWS_ENDPOINT_URL") or None
 
 
 def expectations_dir() -> Path:
@@ -88,6 +121,33 @@ def executor_name() -> str:
     return os.environ.get("EV_ENERGY_EXECUTOR", "multiprocess")
 
 
+def instance_kind() -> str:
+    """``EV_ENERGY_INSTANCE`` (default ``sqlite``): which ``deploy/`` yaml seeds a new ``DAGSTER_HOME``."""
+    kind = os.environ.get("EV_ENERGY_INSTANCE", "sqlite")
+    if kind not in INSTANCES:
+        raise ValueError(f"EV_ENERGY_INSTANCE must be one of {', '.join(INSTANCES)}; got {kind!r}")
+    return kind
+
+
+def celery_broker() -> str:
+    """``EV_ENERGY_CELERY_BROKER`` (default ``redis://127.0.0.1:6379/0``): never Celery's own default,
+    RabbitMQ on localhost, which nothing here runs."""
+    return os.environ.get("EV_ENERGY_CELERY_BROKER") or DEFAULT_BROKER
+
+
+def celery_backend() -> str:
+    """``EV_ENERGY_CELERY_BACKEND``, else database 1 of a Redis broker (else ``rpc://``, Celery's
+    result channel over an AMQP broker)."""
+    raw = os.environ.get("EV_ENERGY_CELERY_BACKEND")
+    if raw:
+        return raw
+    broker = celery_broker()
+    if broker.startswith(("redis://", "rediss://")):
+        base, _, db = broker.rpartition("/")
+        return f"{base}/1" if db.isdigit() and "//" in base else f"{broker.rstrip('/')}/1"
+    return "rpc://"
+
+
 def log_level() -> str:
     """``EV_ENERGY_LOG_LEVEL`` (default WARNING): Dagster's console log level for ``ev-energy run --verbose``."""
     return os.environ.get("EV_ENERGY_LOG_LEVEL", "WARNING").upper()
@@ -109,18 +169,19 @@ def ingest_workers() -> int:
     return workers
 
 
-def dagster_home(home: Path | None = None) -> Path:
+def dagster_home(home: Path | ObjectPath | None = None) -> Path:
     """``DAGSTER_HOME`` if set, else ``<home>/.dagster`` (``home``: else ``EV_ENERGY_HOME``).
 
     One default for ``ev-energy run`` and ``scripts/ui.sh``, so the UI shows what the command line did.
     """
-    return _path("DAGSTER_HOME", HomeLayout(Path(home) if home else home_dir()).dagster_home)
+    return _path("DAGSTER_HOME", HomeLayout(home_location(home) if home else home_dir()).dagster_home)
 
 
-def prepare_dagster_home(home: Path | None = None) -> Path:
-    """The instance folder of :func:`dagster_home`, created and seeded with ``deploy/dagster.yaml``."""
+def prepare_dagster_home(home: Path | ObjectPath | None = None) -> Path:
+    """The instance folder of :func:`dagster_home`, created and seeded with the ``deploy/`` yaml of
+    ``EV_ENERGY_INSTANCE`` (``dagster.yaml``, or ``dagster-postgres.yaml`` for a cluster)."""
     path = dagster_home(home)
     path.mkdir(parents=True, exist_ok=True)
     if not (path / "dagster.yaml").exists():
-        shutil.copy(DAGSTER_YAML, path / "dagster.yaml")
+        shutil.copy(INSTANCES[instance_kind()], path / "dagster.yaml")
     return path

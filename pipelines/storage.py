@@ -1,4 +1,8 @@
-"""Atomic file writes: a crash leaves the previous version or nothing, never a partial file."""
+"""Atomic file writes: a crash leaves the previous version or nothing, never a partial file.
+
+Locally: a temporary file beside the target, fsync, rename. In an object store
+(:class:`pipelines.objectstore.ObjectPath`): a local temporary file, then one PUT of the whole object.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +13,27 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from pipelines.objectstore import ObjectPath
+
 # Every temporary file the pipeline writes is named ``.<target>.<pid>.<random>.tmp`` (atomic_path) or
 # ``.<target>.tmp-<pid>`` (the warehouse copy): the pid says whether its writer can still rename it.
 TEMP_NAME_RE = re.compile(r"^\..+\.(?:(?P<pid>\d+)\.[^.]+\.tmp|tmp-(?P<pid2>\d+))$")
 
 
 @contextlib.contextmanager
-def atomic_path(target: Path) -> Iterator[Path]:
+def atomic_path(target: Path | ObjectPath) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success fsync it and rename it over ``target``.
 
     The temporary file lives in the target's folder so the rename stays on one file system
-    (``os.replace`` is atomic only there). On error the temporary file is removed.
+    (``os.replace`` is atomic only there). On error the temporary file is removed. For an object
+    the temporary file is local and, on success, uploaded as the object in one PUT.
     """
+    if isinstance(target, ObjectPath):
+        with tempfile.TemporaryDirectory(prefix="ev-energy-put-") as folder:
+            tmp = Path(folder) / target.name
+            yield tmp
+            target.upload(tmp)
+        return
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
@@ -37,7 +50,7 @@ def atomic_path(target: Path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
-def atomic_write_text(target: Path, text: str) -> Path:
+def atomic_write_text(target: Path | ObjectPath, text: str) -> Path | ObjectPath:
     """Write ``text`` to ``target`` through :func:`atomic_path`; returns ``target``."""
     with atomic_path(target) as tmp:
         tmp.write_text(text)

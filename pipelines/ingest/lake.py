@@ -11,6 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipelines.layout import LakeLayout
+from pipelines.objectstore import ObjectPath
 from pipelines.storage import atomic_path, atomic_write_text
 
 INGEST_VERSION = "ingest-2"
@@ -120,17 +121,19 @@ def to_table(df: pl.DataFrame, source_files: list[str]) -> pa.Table:
     return pa.Table.from_arrays(cols, schema=schema)
 
 
-def partition_path(lake_root: Path, vehicle_id: str, day: date) -> Path:
+def partition_path(lake_root: Path | ObjectPath, vehicle_id: str, day: date) -> Path | ObjectPath:
     """``lake_root/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet`` (see :class:`LakeLayout`)."""
-    return LakeLayout(Path(lake_root)).partition(vehicle_id, day)
+    return LakeLayout(lake_root).partition(vehicle_id, day)
 
 
-def report_path(lake_root: Path, vehicle_id: str, day: date) -> Path:
+def report_path(lake_root: Path | ObjectPath, vehicle_id: str, day: date) -> Path | ObjectPath:
     """``lake_root/ingest_reports/vehicle=<id>/date=<D>/report.json`` (see :class:`LakeLayout`)."""
-    return LakeLayout(Path(lake_root)).report(vehicle_id, day)
+    return LakeLayout(lake_root).report(vehicle_id, day)
 
 
-def write_partition(lake_root: Path, vehicle_id: str, day: date, table: pa.Table, report: dict) -> Path:
+def write_partition(
+    lake_root: Path | ObjectPath, vehicle_id: str, day: date, table: pa.Table, report: dict
+) -> Path | ObjectPath:
     """Atomically write (replace) one vehicle-day partition and its ingest report.
 
     The Parquet file goes to a temporary file in the same folder and is renamed over the old one,

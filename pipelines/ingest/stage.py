@@ -159,7 +159,7 @@ def ingest_vehicle_days(
     """
     workers = settings.ingest_workers() if workers is None else workers
     with _pool(workers, sum(len(d) for d in days_by_vehicle.values())) as pool:
-        layout = HomeLayout(Path(home))
+        layout = HomeLayout(home)
         lake_root = layout.lake.root
         # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
         # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).

@@ -96,8 +96,8 @@ def run_models_stage(
 
     ``masses``: each vehicle's mass in kg (``pipelines.vehicles.masses``), for the physics check.
     """
-    warehouse = Warehouse(Path(home))
-    published_dir = HomeLayout(Path(home)).published_dir
+    warehouse = Warehouse(home)
+    published_dir = HomeLayout(home).published_dir
     with warehouse.connect() as con:
         trips = read_table(con, "trips")
         segments = read_table(con, "segments")

@@ -16,6 +16,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipelines.layout import LakeLayout
+from pipelines.objectstore import ObjectPath
 from pipelines.storage import atomic_path
 
 SCHEMA = pa.schema(
@@ -39,18 +40,22 @@ class QuarantineEntry:
     run_id: str | None = None
 
 
-def quarantine_path(lake_root: Path, asset: str = "telemetry_1hz") -> Path:
+def quarantine_path(lake_root: Path | ObjectPath, asset: str = "telemetry_1hz") -> Path | ObjectPath:
     """The quarantine table of ``asset`` in the lake (it may not exist yet)."""
-    return LakeLayout(Path(lake_root)).quarantine(asset)
+    return LakeLayout(lake_root).quarantine(asset)
 
 
-def load(lake_root: Path, asset: str = "telemetry_1hz") -> pa.Table:
+def load(lake_root: Path | ObjectPath, asset: str = "telemetry_1hz") -> pa.Table:
+    """The quarantine table of ``asset`` (empty when there is none), from a local or object-store lake."""
     path = quarantine_path(lake_root, asset)
-    return pq.read_table(path) if path.exists() else SCHEMA.empty_table()
+    if not path.exists():
+        return SCHEMA.empty_table()
+    with path.open("rb") as handle:
+        return pq.read_table(handle)
 
 
 def update(
-    lake_root: Path,
+    lake_root: Path | ObjectPath,
     validated: Iterable[tuple[str, date]],
     entries: Iterable[QuarantineEntry],
     asset: str = "telemetry_1hz",

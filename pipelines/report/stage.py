@@ -15,6 +15,7 @@ import pandas as pd
 from pipelines.layout import HomeLayout
 from pipelines.models.api import ModelOutputs
 from pipelines.models.stage import OUTPUT_TABLES
+from pipelines.objectstore import register
 from pipelines.quality import quarantine
 from pipelines.report.html import build_report, figures_markdown, report_pngs
 from pipelines.storage import atomic_write_text
@@ -31,8 +32,9 @@ def build_model_report(
 
     ``masses``: each vehicle's mass (``pipelines.vehicles.masses``), for the physics table.
     """
-    layout = HomeLayout(Path(home))
+    layout = HomeLayout(home)
     with duckdb.connect(str(layout.warehouse), read_only=True) as con:
+        register(con, layout.root)  # the telemetry view of an object-store lake reads s3://
         outputs = ModelOutputs(**{name: read_table(con, name) for name in OUTPUT_TABLES})
         trips = read_table(con, "trips")
         segments = read_table(con, "segments")

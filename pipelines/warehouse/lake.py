@@ -6,28 +6,21 @@ from collections.abc import Iterable
 from datetime import date, timedelta
 from pathlib import Path
 
-import duckdb
-
 from pipelines.layout import LakeLayout
-from pipelines.quality.quarantine import quarantine_path
+from pipelines.objectstore import ObjectPath
+from pipelines.quality import quarantine
 
 __all__ = ["context_days", "quarantined_days", "telemetry_files"]
 
 
-def quarantined_days(lake_root: Path, vehicle_id: str) -> set[date]:
+def quarantined_days(lake_root: Path | ObjectPath, vehicle_id: str) -> set[date]:
     """Local days of ``vehicle_id`` recorded in the quarantine (empty when there is none)."""
-    path = quarantine_path(lake_root)
-    if not path.is_file():
-        return set()
-    con = duckdb.connect()
-    try:
-        rows = con.execute(
-            "SELECT DISTINCT CAST(date AS DATE) FROM read_parquet($path) WHERE vehicle_id = $vehicle_id",
-            {"path": str(path), "vehicle_id": vehicle_id},
-        ).fetchall()
-    finally:
-        con.close()
-    return {r[0] for r in rows}
+    table = quarantine.load(lake_root)
+    return {
+        row["date"]
+        for row in table.select(["vehicle_id", "date"]).to_pylist()
+        if row["vehicle_id"] == vehicle_id
+    }
 
 
 def context_days(days: Iterable[date]) -> list[date]:
@@ -42,9 +35,10 @@ def context_days(days: Iterable[date]) -> list[date]:
     return sorted(out)
 
 
-def telemetry_files(lake_root: Path, vehicle_id: str, days: Iterable[date]) -> list[str]:
-    """Absolute paths of the existing, non-quarantined Parquet files of ``vehicle_id`` on ``days``."""
-    root = LakeLayout(Path(lake_root).resolve()).vehicle_telemetry(vehicle_id)
+def telemetry_files(lake_root: Path | ObjectPath, vehicle_id: str, days: Iterable[date]) -> list[str]:
+    """Absolute paths (or ``s3://`` URIs) of the existing, non-quarantined Parquet files of
+    ``vehicle_id`` on ``days``."""
+    root = LakeLayout(LakeLayout(lake_root).root.resolve()).vehicle_telemetry(vehicle_id)
     bad = quarantined_days(lake_root, vehicle_id)
     files: list[str] = []
     for d in sorted(set(days)):

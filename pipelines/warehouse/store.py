@@ -29,6 +29,7 @@ import duckdb
 import pandas as pd
 
 from pipelines.layout import HomeLayout, LakeLayout
+from pipelines.objectstore import ObjectPath, register
 from pipelines.quality.quarantine import quarantine_path
 from pipelines.storage import temp_path
 
@@ -63,15 +64,18 @@ def _sql_string(value: str) -> str:
     return "'" + value.replace("'", "''") + "'"
 
 
-def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path) -> None:
+def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path | ObjectPath) -> None:
     """(Re)create the ``telemetry`` view over ``lake_root/telemetry_1hz/**/*.parquet``.
 
     Hive partitioning gives the ``date`` column (local day); quarantined vehicle-days are left out
     through a copy of the quarantine list (``telemetry_quarantine``) taken now, so the view needs no
     quarantine file at query time. The glob is absolute, so the view works from any working
     directory, including in the published copy. With no Parquet file yet the view is empty but typed.
+    An object-store lake gives an ``s3://`` glob: a reader needs it registered
+    (``pipelines.objectstore.register``, or httpfs with a secret), see docs/deploy.md.
     """
-    lake_root = Path(lake_root).resolve()
+    lake_root = LakeLayout(lake_root).root.resolve()
+    register(con, lake_root)
     qpath = quarantine_path(lake_root)
     if qpath.is_file():
         run_sql(con, "telemetry_quarantine", {"path": str(qpath)})
@@ -100,25 +104,30 @@ def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path) -> N
 class Warehouse:
     """The warehouse of one ``HOME``: build database, published copy, and the lock between them."""
 
-    def __init__(self, home: Path, lock_timeout_s: float = 600.0) -> None:
-        """``home``: the pipeline's HOME; ``lock_timeout_s``: how long connect() waits for the lock."""
-        self.home = Path(home).resolve()
+    def __init__(self, home: Path | ObjectPath, lock_timeout_s: float = 600.0) -> None:
+        """``home``: the pipeline's HOME; ``lock_timeout_s``: how long connect() waits for the lock.
+
+        With an object-store HOME the DuckDB files live in its local folder (``EV_ENERGY_WAREHOUSE``)
+        and the connections read the lake through fsspec.
+        """
+        self.layout = HomeLayout(HomeLayout(home).root.resolve())
+        self.home = self.layout.local_root
         self.lock_timeout_s = lock_timeout_s
 
     @property
     def build_path(self) -> Path:
         """``home/.build/warehouse.duckdb``: the pipeline's private database."""
-        return HomeLayout(self.home).build_db
+        return self.layout.build_db
 
     @property
     def published_path(self) -> Path:
         """``home/warehouse.duckdb``: the copy analysts open read-only."""
-        return HomeLayout(self.home).warehouse
+        return self.layout.warehouse
 
     @property
     def lock_path(self) -> Path:
         """Advisory lock serialising writers of the build database and publish."""
-        return HomeLayout(self.home).build_lock
+        return self.layout.build_lock
 
     @contextlib.contextmanager
     def _lock(self, timeout_s: float) -> Iterator[None]:
@@ -151,11 +160,12 @@ class Warehouse:
             try:
                 ensure_schema(con)
                 install_macros(con)
+                register(con, self.layout.root)
                 yield con
             finally:
                 con.close()
 
-    def refresh_telemetry_view(self, con: duckdb.DuckDBPyConnection, lake_root: Path) -> None:
+    def refresh_telemetry_view(self, con: duckdb.DuckDBPyConnection, lake_root: Path | ObjectPath) -> None:
         """See :func:`refresh_telemetry_view`."""
         refresh_telemetry_view(con, lake_root)
 
