@@ -138,21 +138,38 @@ def pair_with_truth(con: duckdb.DuckDBPyConnection, truth: Path) -> None:
 
 
 def repeatability(home: Path, lake: Path, vehicle_id: str) -> dict:
-    """Build the vehicle's trips and segments twice into fresh homes; rows of the second that differ
-    from the first in any value (compared bit for bit, ``pipelines.integrity.compare_homes``)."""
-    from pipelines.integrity import compare_homes
+    """Build the vehicle's trips and segments twice on one DuckDB thread (as the pipeline does) and twice
+    on all threads, into fresh homes; rows that differ between the two builds of each (compared bit for
+    bit, ``pipelines.integrity.compare_homes``), and the seconds of each build side by side: what
+    repeatability costs."""
+    import contextlib
 
-    homes = [home.parent / f"{home.name}_repeat{i}" for i in (1, 2)]
-    seconds = []
-    for h in homes:
-        shutil.rmtree(h, ignore_errors=True)
-        seconds.append(bench_range(h, lake, [vehicle_id])["build_s"])
-    diff = compare_homes(homes[0], homes[1], ("trips", "segments"))
-    return {
-        "build_s": seconds,
-        **{f"{t}_rows": a for t, (a, _, _) in diff.items()},
-        **{f"{t}_differ": d for t, (_, _, d) in diff.items()},
-    }
+    from pipelines.integrity import compare_homes
+    from pipelines.warehouse import build as build_module
+
+    out: dict = {}
+    for mode in ("one_thread", "all_threads"):
+        homes = [home.parent / f"{home.name}_repeat_{mode}{i}" for i in (1, 2)]
+        seconds = []
+        pinned = build_module.single_threaded
+        if mode == "all_threads":  # the build as it was before single_threaded: DuckDB's default threads
+            build_module.single_threaded = lambda con: contextlib.nullcontext(con)
+        try:
+            for h in homes:
+                shutil.rmtree(h, ignore_errors=True)
+                seconds.append(bench_range(h, lake, [vehicle_id])["build_s"])
+        finally:
+            build_module.single_threaded = pinned
+        diff = compare_homes(homes[0], homes[1], ("trips", "segments"))
+        out[mode] = {
+            "build_s": seconds,
+            **{f"{t}_rows": a for t, (a, _, _) in diff.items()},
+            **{f"{t}_differ": d for t, (_, _, d) in diff.items()},
+        }
+    out["one_thread_over_all_threads"] = round(
+        min(out["one_thread"]["build_s"]) / min(out["all_threads"]["build_s"]), 2
+    )
+    return out
 
 
 def accuracy(home: Path, truth: Path) -> dict:
@@ -210,7 +227,7 @@ def main() -> None:
     ap.add_argument(
         "--repeat",
         action="store_true",
-        help="build the vehicle twice more; count rows that differ in any bit",
+        help="build the vehicle twice on one thread and twice on all; rows that differ in any bit, seconds",
     )
     args = ap.parse_args()
     base = args.home.resolve()

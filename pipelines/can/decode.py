@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
-import cantools
 import numpy as np
 
 from pipelines.can.crc import crc8_rows
@@ -77,6 +76,11 @@ class DecodedMessage:
 @lru_cache(maxsize=8)
 def load_signal_table(dbc_path: Path = LEAF_DBC) -> dict[int, MessageSpec]:
     """Parse a DBC with cantools into the table the vectorised decoder uses."""
+    # Imported here: cantools pulls in python-can and asammdf (about 2 s), which every process that
+    # loads the Dagster definitions (the UI's code server, each step of a multiprocess run, the sensor's
+    # ticks) would pay without decoding a frame.
+    import cantools
+
     db = cantools.database.load_file(str(dbc_path))
     table: dict[int, MessageSpec] = {}
     for msg in db.messages:

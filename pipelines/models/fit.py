@@ -17,9 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-import statsmodels.api as sm
 from scipy.optimize import nnls
-from statsmodels.stats.outliers_influence import variance_inflation_factor
 
 from pipelines.models.terms import (
     MODEL_TERMS,
@@ -140,6 +138,8 @@ def trip_error_variance(
 
 def _vifs(x: pd.DataFrame) -> dict[str, float]:
     """Variance inflation factor of every non-constant term (computed with the intercept in the design)."""
+    from statsmodels.stats.outliers_influence import variance_inflation_factor  # why: see fit_ols
+
     values = x.to_numpy(float)
     out: dict[str, float] = {}
     for i, term in enumerate(x.columns):
@@ -220,6 +220,11 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     ``status`` is ``ok``; ``too_few_trips`` (fewer than five trips per parameter: estimated but not sound);
     ``not_estimable`` (no more rows than parameters, or a singular design: nothing estimated).
     """
+    # Imported here, not at the top: statsmodels takes seconds to import, and every process that loads
+    # the Dagster definitions (the UI's code server, each step of a multiprocess run, a sensor tick)
+    # imports this module without fitting anything.
+    from statsmodels.regression.linear_model import OLS
+
     x_all = design_matrix(model, rows)
     y_all = pd.to_numeric(rows["energy_kwh"], errors="coerce").astype(float)
     ok = x_all.notna().all(axis=1) & y_all.notna() & np.isfinite(y_all)
@@ -242,7 +247,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     if np.linalg.matrix_rank(x.to_numpy(float)) < p:
         return empty_fit(model, rows, "not_estimable", "; ".join(["singular design", *notes]))
 
-    res = sm.OLS(y.to_numpy(float), x.to_numpy(float)).fit()
+    res = OLS(y.to_numpy(float), x.to_numpy(float)).fit()
     hc3 = res.get_robustcov_results(cov_type="HC3")
     micro = is_micro(model)
     se_cluster = p_cluster = None
