@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/crash_check.py                   # 100 kills on 3 simulated days
     .venv/bin/python bench/crash_check.py --kills 20 --seed 1 --work /tmp/crash
+    .venv/bin/python bench/crash_check.py --rerun-every 3    # two of three kills hit a recovering run
 
 Simulates a small landing (``pipelines.simulate``), runs the pipeline once cleanly (the reference) and
 once more in the home under test (so it has a published state to lose). Then, ``--kills`` times: starts
@@ -12,7 +13,10 @@ when a temporary file was present, i.e. mid-write). After each kill it checks th
 may open (the published warehouse, every lake Parquet file, ``published/``, the private state) reads to
 the end (``pipelines.integrity.check_home``), then runs to the end again and compares all the output
 tables with the clean run's, value for value (``pipelines.integrity.compare_homes``, as bench/compare_runs.py, rtol 0), and checks that no
-temporary file is left. Prints one line per kill and a summary table; exits 1 on any corruption, any
+temporary file is left. With ``--rerun-every K`` only every K-th kill is followed by a run to the end;
+the runs between are killed again while they recover from the kill before (the integrity check still
+follows every kill), which costs a third of the time at K = 3 and tests recovery from repeated crashes.
+Prints one line per kill and a summary table; exits 1 on any corruption, any
 rerun that differs or fails, or any leftover temporary file.
 """
 
@@ -132,6 +136,13 @@ def main() -> int:
     ap.add_argument("--days", type=int, default=3, help="simulated days (default 3)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the kill moments and the simulation")
     ap.add_argument("--work", type=Path, help="working folder (default: a new temporary folder)")
+    ap.add_argument(
+        "--rerun-every",
+        type=int,
+        default=1,
+        help="run to the end and compare after every K-th kill (default 1); the runs between are killed "
+        "again mid-recovery, every kill still followed by the integrity check",
+    )
     args = ap.parse_args()
 
     work = args.work or Path(tempfile.mkdtemp(prefix="crash_check_"))
@@ -153,6 +164,7 @@ def main() -> int:
     code, _ = run_to_end(landing, home)
     if code != 0:
         raise SystemExit(f"the first run of the home under test failed ({code})")
+    startup_s = max(1.0, clean_s - work_s)
     print(f"work {work}; clean run {clean_s:.1f} s, {work_s:.1f} s of it after the log opened")
 
     rng = random.Random(args.seed)
@@ -160,16 +172,27 @@ def main() -> int:
     corruptions, differing, failed_reruns, leftovers, rerun_s = 0, 0, 0, 0, []
     for i in range(args.kills):
         early = rng.random() < 0.1
-        delay = rng.uniform(0, clean_s - work_s) if early else rng.uniform(0, work_s * 1.05)
+        delay = rng.uniform(0, startup_s) if early else rng.uniform(0, work_s * 1.05)
         where = kill_once(landing, home, delay, after_log=not early)
         landed[where] += 1
         state = check_home(home)
         corruptions += len(state.corruptions)
+        if (i + 1) % args.rerun_every and i + 1 < args.kills:
+            print(
+                f"kill {i + 1:>3}: {delay:5.1f} s after {'start' if early else 'log opened'}  {where:<32} "
+                f"files {state.files_checked:>3} whole {'yes' if state.whole else 'NO'}  "
+                f"temporaries {len(state.temporaries)}  (next run killed too)",
+                flush=True,
+            )
+            for path, why in state.corruptions.items():
+                print(f"    corrupt: {path}: {why}")
+            continue
         code, seconds = run_to_end(landing, home)
         rerun_s.append(seconds)
-        # A rerun reuses the file index and the unchanged fits, so it is quicker than the clean run:
-        # the next kill moment is drawn over the span the reruns actually take.
+        # A rerun reuses the file index and the unchanged fits, so it is quicker than the clean run, and
+        # a loaded machine slows both parts: the next kill moments are drawn over what the reruns take.
         work_s = log_span_s(newest_log(home))
+        startup_s = max(1.0, seconds - work_s)
         after = check_home(home)
         corruptions += len(after.corruptions)
         leftovers += len(after.temporaries)
@@ -179,7 +202,7 @@ def main() -> int:
         differing += code == 0 and not identical
         problems = [*state.corruptions.items(), *after.corruptions.items()]
         print(
-            f"kill {i + 1:>3}: +{delay:5.1f} s{' from start' if early else ' from log'}  {where:<32} "
+            f"kill {i + 1:>3}: {delay:5.1f} s after {'start' if early else 'log opened'}  {where:<32} "
             f"files {state.files_checked:>3} whole {'yes' if state.whole else 'NO'}  "
             f"temporaries {len(state.temporaries)} -> {len(after.temporaries)}  "
             f"rerun {'exit ' + str(code) if code else 'identical' if identical else 'DIFFERS'}",
@@ -195,9 +218,8 @@ def main() -> int:
     for where, n in sorted(landed.items()):
         print(f"  {'landed in ' + where:<38}{n:>8}")
     print(f"{'corrupt files after a kill (want 0)':<40}{corruptions:>8}")
-    print(
-        f"{'reruns identical to the clean run':<40}{args.kills - differing - failed_reruns:>8} of {args.kills}"
-    )
+    reruns = len(rerun_s)
+    print(f"{'reruns identical to the clean run':<40}{reruns - differing - failed_reruns:>8} of {reruns}")
     print(f"{'reruns that failed (want 0)':<40}{failed_reruns:>8}")
     print(f"{'temporary files left after rerun (want 0)':<40}{leftovers:>8}")
     if rerun_s:
