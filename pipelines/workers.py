@@ -4,11 +4,21 @@ Building vehicle-days and dating new uploads are CPU-bound (inflate, scan, decod
 file by file and day by day, so both cores take them. ``ev-energy run`` calls the telemetry stage
 once per vehicle and indexes each vehicle's folder before that: one pool serves them all, and a
 started worker has already imported the ingest code and loaded the scan kernel.
+
+A worker dies with the process that started it. Its task queue holds both ends of its own pipe, so
+a worker whose run was killed alone (the OOM killer takes the largest process, ``kill PID``) never
+reads end-of-file and would wait for a task forever, a few hundred MiB each; a watcher thread in
+every worker ends it when the owner is gone. What it was writing is a temporary file named with its
+pid, which the next run removes (``pipelines.storage``).
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
+import select
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 _POOLS: dict[int, ProcessPoolExecutor] = {}  # by worker count
@@ -22,8 +32,42 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         # would inherit mid-lock; the server imports the ingest code once and forks each worker
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(["pipelines.ingest.build"])
-        pool = _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        pool = _POOLS[workers] = ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=exit_with, initargs=(os.getpid(),)
+        )
     return pool
+
+
+def exit_with(owner_pid: int) -> None:
+    """Worker initializer: end this process as soon as ``owner_pid`` has exited.
+
+    The worker's parent is the fork server, not the owner, so neither ``getppid`` nor a parent-death
+    signal sees the owner go; a pidfd (Linux 5.3+) becomes readable when it exits, else poll.
+    """
+
+    def watch() -> None:
+        try:
+            fd = os.pidfd_open(owner_pid)
+        except (AttributeError, OSError):  # not Linux, an old kernel, or the owner is already gone
+            fd = None
+        if fd is not None:
+            select.select([fd], [], [])
+        else:
+            while _alive(owner_pid):
+                time.sleep(1.0)
+        os._exit(70)  # nobody will read this worker's results: stop now, skip the pool's clean-up
+
+    threading.Thread(target=watch, name="exit-with-owner", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, owned by someone else
+        return True
+    return True
 
 
 def drop_pool(workers: int) -> None:

@@ -128,3 +128,40 @@ def test_check_home_finds_a_cut_parquet_and_a_half_csv(tmp_path: Path) -> None:
     (layout.published_dir / "coefficients.csv").write_text("a,b\n1,2\n3,")
     state = check_home(tmp_path)
     assert set(state.corruptions) == {str(part), str(layout.published_dir / "coefficients.csv")}
+
+
+OWNER = """
+import os, sys, time
+from pipelines.workers import shared_pool
+pool = shared_pool(2)
+# two tasks that overlap, so both workers start
+list(pool.map(time.sleep, [0.5, 0.5]))
+print(" ".join(str(pid) for pid in pool._processes), flush=True)
+time.sleep(600)
+"""
+
+
+def _running(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads process states from /proc")
+def test_ingest_workers_end_when_their_run_is_killed_alone() -> None:
+    # SIGKILL to the run's process only (the OOM killer's way), not its group: its pool workers must
+    # not wait for tasks forever.
+    owner = subprocess.Popen([sys.executable, "-c", OWNER], stdout=subprocess.PIPE, text=True)
+    try:
+        workers = [int(p) for p in owner.stdout.readline().split()]
+        assert len(workers) == 2 and all(_running(p) for p in workers)
+        owner.kill()
+        owner.wait()
+        deadline = time.monotonic() + 30
+        while any(_running(p) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_running(p) for p in workers), f"workers {workers} outlived their run"
+    finally:
+        owner.kill()
