@@ -5,7 +5,13 @@
   serialized by the ``warehouse`` concurrency pool.
 - ``in_process``: every step in the run's process (what ``ev-energy run`` uses; least overhead).
 - ``k8s``: each step as a Kubernetes job (``pip install dagster-k8s``, configured in the run config).
-- ``celery``: steps on Celery workers (``pip install dagster-celery``).
+- ``celery``: each step a Celery task on the workers of ``assets.worker``, through the broker of
+  ``EV_ENERGY_CELERY_BROKER`` (Redis; never Celery's default of RabbitMQ on localhost). Steps must then
+  share storage: an ``s3://`` HOME (docs/deploy.md). The ``warehouse`` pool still holds one writer.
+
+A cluster distributes whole runs instead (``deploy/dagster-postgres.yaml``: ``CeleryRunLauncher``), with
+``in_process`` or ``multiprocess`` inside each run: a run is one shard-day or one vehicle's range and
+its steps depend on each other, so step-level distribution buys little.
 """
 
 from __future__ import annotations
@@ -27,7 +33,10 @@ def executor_from_env() -> dg.ExecutorDefinition:
     if name == "k8s":
         return _optional("dagster_k8s", "k8s_job_executor", "dagster-k8s")
     if name == "celery":
-        return _optional("dagster_celery", "celery_executor", "dagster-celery")
+        celery = _optional("dagster_celery", "celery_executor", "dagster-celery")
+        return celery.configured(
+            {"broker": settings.celery_broker(), "backend": settings.celery_backend()}, name="celery"
+        )
     raise ValueError(f"EV_ENERGY_EXECUTOR must be one of {', '.join(EXECUTORS)}; got {name!r}")
 
 

@@ -163,7 +163,7 @@ def ingest_vehicle_days(
         lake_root = layout.lake.root
         # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
         # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).
-        for path in clean_temporaries(layout.written_trees, folders=[layout.root]):
+        for path in clean_temporaries(layout.written_trees, folders=[layout.local_root]):
             log.info(f"removed {path}, a temporary file a killed run left")
         result = TelemetryStageResult()
         logged: set[str] = set()
