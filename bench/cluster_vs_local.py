@@ -3,7 +3,8 @@
     .venv/bin/python bench/cluster_vs_local.py [--vehicles 20] [--days 3] [--workers 2]
 
 Simulates the fleet once, then runs it twice and prints both timings side by side, and whether the two
-warehouses agree table by table (``pipelines.integrity.compare_homes``, to the bit):
+warehouses agree table by table (``pipelines.integrity.compare_homes``: trips and segments to the bit,
+the model tables to ``--rtol``, default 0 = to the bit):
 
 - **local**: ``ev-energy run`` (``assets.runner.run_pipeline``): in-process, SQLite instance, HOME on disk.
 - **cluster**: a Postgres instance, the daemon's QueuedRunCoordinator, CeleryRunLauncher over Redis to
@@ -38,6 +39,7 @@ from pipelines.integrity import compare_homes  # noqa: E402
 from pipelines.simulate import simulate  # noqa: E402
 
 BUCKET = "ev-energy-bench"
+MODEL_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
 
 
 def main() -> int:
@@ -47,6 +49,12 @@ def main() -> int:
     ap.add_argument("--days", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2, help="Celery worker processes (default 2: the cores)")
     ap.add_argument("--start", type=date.fromisoformat, default=date(2013, 3, 4))
+    ap.add_argument(
+        "--rtol",
+        type=float,
+        default=0.0,
+        help="relative tolerance of the model tables' floats (default 0: bits); trips and segments always bits",
+    )
     args = ap.parse_args()
     start, end = args.start, args.start + timedelta(days=args.days - 1)
 
@@ -84,7 +92,9 @@ def main() -> int:
                 up_s = time.perf_counter() - t0
                 runs, cluster_s = run_fleet(cluster, [(v, start, end) for v in vehicles])
             ok = all(r.status.value == "SUCCESS" for r in runs)
-            differ = compare_homes(work / "local", settings.home_location(env["EV_ENERGY_HOME"]))
+            remote = settings.home_location(env["EV_ENERGY_HOME"])
+            differ = compare_homes(work / "local", remote, tables=("trips", "segments"))
+            differ |= compare_homes(work / "local", remote, tables=MODEL_TABLES, rtol=args.rtol)
 
     vehicle_days = args.vehicles * args.days
     print(f"fleet: {args.vehicles} vehicles x {args.days} days ({start}..{end}), {vehicle_days} vehicle-days")
@@ -96,9 +106,9 @@ def main() -> int:
     print(f"{'per vehicle-day, s':<34}{local_s / vehicle_days:>12.2f}{cluster_s / vehicle_days:>12.2f}")
     print(f"{'cluster set-up (not counted), s':<34}{'':>12}{servers_s + up_s:>12.1f}")
     for table, (n_a, n_b, d) in differ.items():
-        print(
-            f"  {table:<13} {n_a:>7} rows | {n_b:>7} rows | {'identical' if d == 0 else f'{d} rows differ'}"
-        )
+        rtol = args.rtol if table in MODEL_TABLES else 0.0
+        verdict = "identical" if d == 0 else f"{d} rows differ"
+        print(f"  {table:<13} {n_a:>7} rows | {n_b:>7} rows | {verdict} (rtol {rtol:g})")
     return 0 if ok and all(d == 0 for _, _, d in differ.values()) else 1
 
 

@@ -48,19 +48,6 @@ class Cluster:
         """The Postgres instance (the ``DAGSTER_PG_*`` variables must be in this process's environment)."""
         return dg.DagsterInstance.from_config(str(self.dagster_home))
 
-    def dagster(self, *args: str, timeout: float = 300) -> str:
-        done = subprocess.run(
-            [str(VENV_BIN / "dagster"), *args],
-            cwd=REPO,
-            env=self.env,
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-        )
-        if done.returncode != 0:
-            raise RuntimeError(f"dagster {' '.join(args)} failed: {done.stderr[-2000:]}")
-        return done.stdout
-
     def start(self, name: str, args: list[str]) -> subprocess.Popen:
         log = open(self.logs / f"{name}.log", "w")  # noqa: SIM115 (kept open for the process)
         proc = subprocess.Popen(
@@ -143,8 +130,6 @@ def running_cluster(env: dict[str, str], root: Path, workers: int = 2) -> Iterat
     logs.mkdir()
     cluster = Cluster(env, home, logs)
     try:
-        for sensor in SENSORS:
-            cluster.dagster("sensor", "stop", "-w", str(WORKSPACE), sensor)
         cluster.start(
             "worker",
             [
@@ -163,6 +148,25 @@ def running_cluster(env: dict[str, str], root: Path, workers: int = 2) -> Iterat
                 f"ev-energy-{uuid.uuid4().hex[:6]}@%h",
             ],
         )
+        # The daemon must not see the sensors running; the worker boots meanwhile. The schema is made
+        # first, here, so the two commands below do not both create the same tables.
+        cluster.instance().dispose()
+        # Side by side: each command loads the code location (tens of seconds on a loaded machine).
+        stops = [
+            subprocess.Popen(
+                [str(VENV_BIN / "dagster"), "sensor", "stop", "-w", str(WORKSPACE), sensor],
+                cwd=REPO,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for sensor in SENSORS
+        ]
+        for stop in stops:
+            _, err = stop.communicate(timeout=300)
+            if stop.returncode != 0:
+                raise RuntimeError(f"{' '.join(stop.args[1:4])} failed: {err[-2000:]}")
         cluster.start("daemon", [str(VENV_BIN / "dagster-daemon"), "run", "-w", str(WORKSPACE)])
         yield cluster
     finally:

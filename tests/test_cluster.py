@@ -3,7 +3,8 @@
 Two simulated Leafs over two days run twice: in-process with everything on local disk (`ev-energy
 run`), and as a cluster would run them: a Postgres Dagster instance, runs queued by the daemon and
 launched on Celery workers through Redis, the lake and ``published/`` on an S3 endpoint (moto's server),
-the warehouse on the workers' local disk. Trips, segments and the models must be identical to the bit.
+the warehouse on the workers' local disk. Trips and segments must be identical to the bit, the model
+tables to a relative 1e-9 (their sums follow the order the workers finished in).
 
 The servers are started by the test itself (``tests/services.py``); without them it is skipped with the
 reason, except under ``CI=true``, where it must run.
@@ -27,10 +28,12 @@ from pipelines import settings
 from pipelines.integrity import compare_homes
 from pipelines.simulate import simulate
 
-pytestmark = pytest.mark.slow
+# Two full runs and a cluster's start: about 4 min on an idle 2-core machine, 10 at a load of 9.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1500)]
 
 START, END = date(2013, 3, 4), date(2013, 3, 5)
 BUCKET = "ev-energy-cluster"
+MODEL_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
 
 
 @pytest.fixture(scope="module")
@@ -76,9 +79,13 @@ def test_small_fleet_on_celery_and_s3_matches_the_local_run(
         assert all(CELERY_TASK_TAG in r.tags for r in runs)
 
     remote = settings.home_location(env["EV_ENERGY_HOME"])
-    differ = compare_homes(local_home, remote)
-    assert {t: d for t, (_, _, d) in differ.items() if d} == {}
-    assert differ["trips"][0] > 0 and differ["coefficients"][0] > 0
+    inputs = compare_homes(local_home, remote, tables=("trips", "segments"))
+    assert {t: d for t, (_, _, d) in inputs.items() if d} == {}
+    # The workers write the vehicles' trips in the order they finish, and the model stage reads them
+    # without ORDER BY: its sums may then differ in the last bits (docs/deploy.md), never more.
+    models = compare_homes(local_home, remote, tables=MODEL_TABLES, rtol=1e-9)
+    assert {t: d for t, (_, _, d) in models.items() if d} == {}
+    assert inputs["trips"][0] > 0 and models["coefficients"][0] > 0
 
     # The lake and the published files are objects in the bucket; nothing of them on the local disk.
     fs = s3fs.S3FileSystem(endpoint_url=s3.endpoint, key=s3.key, secret=s3.secret, skip_instance_cache=True)
