@@ -1,10 +1,10 @@
-"""The jobs: the per-day stages over a set of vehicle-days, the model stage, and the freshness check."""
+"""The jobs: the per-day stages over a set of shard-days, the model stage, and the freshness check."""
 
 import dagster as dg
 
 from assets.landing import vehicles_uploading
 from assets.models import model_fits, report
-from assets.partitions import vehicle_day_partitions
+from assets.partitions import shard_day_partitions
 from assets.telemetry import telemetry_1hz
 from assets.trips import segments, trips
 
@@ -15,8 +15,9 @@ FRESHNESS_JOB = "vehicle_freshness"
 vehicle_days_job = dg.define_asset_job(
     VEHICLE_DAYS_JOB,
     selection=dg.AssetSelection.assets(telemetry_1hz, trips, segments),
-    partitions_def=vehicle_day_partitions,
-    description="Raw dumps → telemetry_1hz → trips → segments for a set of vehicle-days (one or many per run).",
+    partitions_def=shard_day_partitions,
+    description="Raw dumps → telemetry_1hz → trips → segments over shard-days (one or many per run), "
+    "for the vehicles the run config names (none: every vehicle of the shards).",
 )
 
 models_job = dg.define_asset_job(

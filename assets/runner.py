@@ -1,8 +1,10 @@
 """Run the whole pipeline in-process through Dagster: the same jobs the UI and the daemon run.
 
-Vehicles found under the landing zone are registered as dynamic partitions; each vehicle's days
-are materialized in one run over a partition range (asset bodies take many partition keys at once),
-then the model stage runs once over the warehouse. ``ev-energy run`` calls :func:`run_pipeline`.
+Vehicles found under the landing zone join the vehicle registry; the vehicles of each shard are
+materialized in one run over a range of shard-days (asset bodies take many partition keys at once)
+with those vehicles in the run's vehicle filter, then the model stage runs once over the warehouse.
+``ev-energy run --vehicle V --start A --end B`` is one run over ``A|shard(V)``..``B|shard(V)`` for V
+alone. ``ev-energy run`` calls :func:`run_pipeline`.
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextC
 
 from assets.definitions import build_definitions
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
-from assets.partitions import VEHICLE, partition_range_tags
+from assets.partitions import VEHICLE, VEHICLE_TAG, partition_range_tags, vehicle_filter_config
 from pipelines import settings
+from pipelines.fleet import select_vehicle_days, shards_with_vehicles
 from pipelines.landing import (
     LandingDays,
     days_with_data,
@@ -230,50 +233,66 @@ def _run_all(
     # sensor picks it up again.
     before = fingerprint_landing(landing, list(days))
 
-    plan = []
+    spans = {}
     for vehicle_id, vehicle_days in days.items():
         if not vehicle_days and not (start and end):
             console.print(f"[yellow]{vehicle_id}: no data found, skipped[/yellow]")
             continue
-        # An explicit range is rebuilt whole: days without data are real, empty partitions, and
-        # rebuilding them clears what a deleted upload left behind.
+        # An explicit range is rebuilt whole: a day in it without data now but processed before is
+        # rebuilt empty, which clears what a deleted upload left behind.
         first, last = (start or vehicle_days[0]), (end or vehicle_days[-1])
         if last < first:
             console.print(f"[yellow]{vehicle_id}: nothing between {first} and {last}, skipped[/yellow]")
             continue
-        plan.append((vehicle_id, first, last))
-    summary.vehicles = [v for v, _, _ in plan]
+        spans[vehicle_id] = (first, last)
+    summary.vehicles = list(spans)
+    # One run per shard over the union of its vehicles' spans, with those vehicles in its filter.
+    plan = [
+        (shard, min(spans[v][0] for v in members), max(spans[v][1] for v in members), members)
+        for shard, members in shards_with_vehicles(spans).items()
+    ]
 
     # Line-buffered: the log of a run that was killed shows how far it got.
     with open(log_path, "w", encoding="utf-8", buffering=1) as log, _progress(verbose) as progress:
         log.write(f"ev-energy run {name}: landing {landing}, home {home}\n")
         log.writelines(f"refused: {r}\n" for r in days.refused)  # whole, however many the summary shows
         watcher = RunWatcher(summary, progress, log)
-        total_days = sum((last - first).days + 1 for _, first, last in plan)
-        watcher.add_bar(INGEST, total_days)
-        watcher.add_bar(TRIPS, total_days)
+        selections = {
+            shard: select_vehicle_days(
+                landing,
+                home,
+                {shard: [first + timedelta(days=i) for i in range((last - first).days + 1)]},
+                members,
+            )
+            for shard, first, last, members in plan
+        }
+        watcher.add_bar(INGEST, sum(s.pairs for s in selections.values()))
+        watcher.add_bar(TRIPS, sum((last - first).days + 1 for _, first, last, _ in plan))
         watcher.add_bar(MODELS, len(MODEL_OUTPUTS) + 1)
         job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
-        for vehicle_id, first, last in plan:
-            log.write(f"{vehicle_id}: {first} to {last}\n")
+        for shard, first, last, members in plan:
+            log.write(f"shard {shard}: {first} to {last}, vehicles {', '.join(members)}\n")
             reports = [
-                layout.lake.report(vehicle_id, first + timedelta(days=i))
-                for i in range((last - first).days + 1)
+                layout.lake.report(vehicle_id, day)
+                for vehicle_id, vehicle_days in selections[shard].days.items()
+                for day in vehicle_days
             ]
+            tags = partition_range_tags(shard, first, last)
+            if len(members) == 1:
+                tags[VEHICLE_TAG] = members[0]
             with IngestWatch(progress, watcher.bars[INGEST], reports):
-                result = _execute(
-                    job, instance, watcher, verbose, partition_range_tags(vehicle_id, first, last)
-                )
+                result = _execute(job, instance, watcher, verbose, tags, vehicle_filter_config(members))
             summary.vehicle_days += (last - first).days + 1
             # Recorded when every stage ran, also when all the days were quarantined (the blocking
             # check stops the run, but the files were read and judged): the sensor need not redo them.
             if result.run_id not in watcher.failed:
-                record_ingested(
-                    home,
-                    vehicle_id,
-                    ingested_files(landing, home, vehicle_id, before[vehicle_id], first, last),
-                )
-        models = _execute(defs.resolve_job_def(MODELS_JOB), instance, watcher, verbose, {})
+                for vehicle_id in members:
+                    record_ingested(
+                        home,
+                        vehicle_id,
+                        ingested_files(landing, home, vehicle_id, before[vehicle_id], first, last),
+                    )
+        models = _execute(defs.resolve_job_def(MODELS_JOB), instance, watcher, verbose, {}, {})
         summary.seconds = time.perf_counter() - started
         summary.add_quarantine(layout.lake.root)
         log.write("\n".join(["", *summary.lines(), ""]))
@@ -326,7 +345,12 @@ def release_dead_runs(instance: dg.DagsterInstance) -> list[str]:
 
 
 def _execute(
-    job: dg.JobDefinition, instance: dg.DagsterInstance, watcher: RunWatcher, verbose: bool, tags: dict
+    job: dg.JobDefinition,
+    instance: dg.DagsterInstance,
+    watcher: RunWatcher,
+    verbose: bool,
+    tags: dict,
+    run_config: dict,
 ) -> dg.ExecuteInProcessResult:
     run_id = str(uuid.uuid4())  # known before the run starts, so its events can be followed
     watcher.summary.runs.append(run_id)
@@ -335,7 +359,7 @@ def _execute(
         instance=instance,
         run_id=run_id,
         tags={**tags, PROCESS_TAG: process_tag()},
-        run_config=_log_config(verbose),
+        run_config={**run_config, **_log_config(verbose)},
         raise_on_error=False,
     )
     if not result.success and run_id not in watcher.failed and run_id not in watcher.blocked:

@@ -1,4 +1,4 @@
-"""The schedules: yesterday's vehicle-days every morning, and the freshness check every hour."""
+"""The schedules: yesterday's shard-days every morning, and the freshness check every hour."""
 
 from datetime import date, datetime, timedelta
 from zoneinfo import ZoneInfo
@@ -6,8 +6,9 @@ from zoneinfo import ZoneInfo
 import dagster as dg
 
 from assets.jobs import freshness_job, vehicle_days_job
-from assets.partitions import VEHICLE, partition_range_tags
+from assets.partitions import VEHICLE, partition_range_tags, vehicle_filter_config
 from pipelines import settings
+from pipelines.fleet import shards_with_vehicles
 from pipelines.landing import rebuild_window
 
 DAILY_CRON = "0 4 * * *"
@@ -16,15 +17,21 @@ TIMEZONE = settings.default_timezone()
 
 
 def daily_run_requests(vehicles: list[str], today: date) -> list[dg.RunRequest]:
-    """One run per vehicle over yesterday and the day before (see ``pipelines.landing.rebuild_window``)."""
+    """One run per shard that has vehicles, over yesterday and the day before
+    (``pipelines.landing.rebuild_window``), for every vehicle of the shard (an empty filter)."""
     yesterday = today - timedelta(days=1)
     first, last = rebuild_window(yesterday, yesterday)
     return [
         dg.RunRequest(
-            run_key=f"daily:{vehicle_id}:{yesterday.isoformat()}",
-            tags={**partition_range_tags(vehicle_id, first, last), "ev_energy/trigger": "daily"},
+            run_key=f"daily:{shard}:{yesterday.isoformat()}",
+            run_config=vehicle_filter_config([]),
+            tags={
+                **partition_range_tags(shard, first, last),
+                "ev_energy/trigger": "daily",
+                "ev_energy/vehicles": str(len(members)),
+            },
         )
-        for vehicle_id in sorted(vehicles)
+        for shard, members in shards_with_vehicles(vehicles).items()
     ]
 
 
@@ -33,12 +40,13 @@ def daily_run_requests(vehicles: list[str], today: date) -> list[dg.RunRequest]:
     cron_schedule=DAILY_CRON,
     execution_timezone=TIMEZONE,
     job=vehicle_days_job,
-    description=f"Every day at 04:00 {TIMEZONE}: yesterday's telemetry, trips and segments for every "
-    "vehicle (then the models refit what changed, see the models_after_vehicle_days sensor).",
+    description=f"Every day at 04:00 {TIMEZONE}: yesterday's telemetry, trips and segments, one run per "
+    "shard with registered vehicles (then the models refit what changed, see the "
+    "models_after_vehicle_days sensor).",
     default_status=dg.DefaultScheduleStatus.RUNNING,
 )
 def daily_vehicle_days(context: dg.ScheduleEvaluationContext) -> list[dg.RunRequest] | dg.SkipReason:
-    """Yesterday for every registered vehicle, in the configured time zone."""
+    """Yesterday for every shard with a registered vehicle, in the configured time zone."""
     vehicles = context.instance.get_dynamic_partitions(VEHICLE)
     if not vehicles:
         return dg.SkipReason("no vehicles registered yet (the landing sensor registers them)")

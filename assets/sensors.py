@@ -1,7 +1,8 @@
 """The sensors: new files in the landing zone become runs; finished vehicle-day runs trigger the models.
 
-What changed and which days it touches is decided in ``pipelines.landing``; this module turns that
-plan into run requests and dynamic-partition requests.
+What changed and which days it touches is decided in ``pipelines.landing``, how that groups into
+shard-day runs in ``pipelines.fleet``; this module turns that plan into run requests (one per shard
+and span of days, naming the vehicles whose files changed) and registry requests (new vehicles).
 """
 
 import json
@@ -9,8 +10,9 @@ import json
 import dagster as dg
 
 from assets.jobs import models_job, vehicle_days_job
-from assets.partitions import partition_range_tags, vehicle_partitions
+from assets.partitions import partition_range_tags, vehicle_filter_config, vehicle_registry
 from assets.resources import Home, LandingZone
+from pipelines.fleet import shard_runs
 from pipelines.landing import (
     LandingPlan,
     days_touched,
@@ -23,21 +25,22 @@ from pipelines.landing import (
 
 
 def run_requests_for(plan: LandingPlan) -> list[dg.RunRequest]:
-    """One run per vehicle over the days its new files touch, and the day before (one run, many partitions)."""
-    requests = []
-    for vehicle_id, touched in sorted(plan.days.items()):
-        first, last = rebuild_window(touched[0], touched[-1])
-        requests.append(
-            dg.RunRequest(
-                run_key=f"landing:{vehicle_id}:{plan.files_digest(vehicle_id)}",
-                tags={
-                    **partition_range_tags(vehicle_id, first, last),
-                    "ev_energy/trigger": "landing_sensor",
-                    "ev_energy/files": str(len(plan.changed[vehicle_id])),
-                },
-            )
+    """One run per shard and span of days that the changed files touch (with the day before), for the
+    vehicles whose files changed; the run key hashes those files, so a tick seen twice runs once."""
+    windows = {v: rebuild_window(touched[0], touched[-1]) for v, touched in plan.days.items()}
+    return [
+        dg.RunRequest(
+            run_key=f"landing:{run.shard}:{run.digest}",
+            run_config=vehicle_filter_config(run.vehicles),
+            tags={
+                **partition_range_tags(run.shard, run.first, run.last),
+                "ev_energy/trigger": "landing_sensor",
+                "ev_energy/vehicles": str(len(run.vehicles)),
+                "ev_energy/files": str(sum(len(plan.changed[v]) for v in run.vehicles)),
+            },
         )
-    return requests
+        for run in shard_runs(windows, plan.changed)
+    ]
 
 
 @dg.sensor(
@@ -45,18 +48,19 @@ def run_requests_for(plan: LandingPlan) -> list[dg.RunRequest]:
     job=vehicle_days_job,
     minimum_interval_seconds=60,
     default_status=dg.DefaultSensorStatus.RUNNING,
-    description="Watches LANDING/<vehicle_id>/: registers new vehicles as partitions and requests one "
-    "run per vehicle for the days that newly arrived or changed files touch, once each (files "
+    description="Watches LANDING/<vehicle_id>/: registers new vehicles (the vehicle registry) and requests "
+    "one run per shard for the days that newly arrived or changed files touch, for the vehicles whose "
+    "files changed, once each (files "
     "`ev-energy run` already ingested, as recorded under HOME/.state/ingested/, count as seen).",
 )
 def landing_files(
     context: dg.SensorEvaluationContext, landing: LandingZone, home: Home
 ) -> dg.SensorResult | dg.SkipReason:
-    """New vehicles become partitions; new or changed uploads become one run per vehicle."""
+    """New vehicles join the registry; new or changed uploads become shard-day runs for their vehicles."""
     vehicles = landing.vehicle_ids()
     if not vehicles:
         return dg.SkipReason(f"no vehicle folders under {landing.path}")
-    registered = set(context.instance.get_dynamic_partitions(vehicle_partitions.name))
+    registered = set(context.instance.get_dynamic_partitions(vehicle_registry.name))
     plan = plan_landing(
         fingerprint_landing(landing.path, vehicles),
         load_cursor(context.cursor),
@@ -68,7 +72,7 @@ def landing_files(
         run_requests=run_requests_for(plan),
         cursor=json.dumps(plan.cursor, sort_keys=True),
         dynamic_partitions_requests=(
-            [vehicle_partitions.build_add_request(plan.new_vehicles)] if plan.new_vehicles else []
+            [vehicle_registry.build_add_request(plan.new_vehicles)] if plan.new_vehicles else []
         ),
     )
 

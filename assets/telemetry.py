@@ -3,9 +3,10 @@
 import dagster as dg
 
 from assets.landing import raw_dumps
-from assets.partitions import days_by_vehicle, vehicle_day_partitions
+from assets.partitions import VehicleFilter, days_by_shard, shard_day_partitions
 from assets.resources import Home, LandingZone
-from pipelines.ingest.stage import ingest_vehicle_days
+from pipelines import __version__
+from pipelines.fleet import QUARANTINED, REFUSED, ingest_shard_days
 
 EXPECTATIONS_CHECK = "telemetry_1hz_expectations"
 QUARANTINE_CHECK = "telemetry_1hz_quarantine"
@@ -13,7 +14,7 @@ QUARANTINE_CHECK = "telemetry_1hz_quarantine"
 
 @dg.asset(
     group_name="telemetry",
-    partitions_def=vehicle_day_partitions,
+    partitions_def=shard_day_partitions,
     deps=[raw_dumps],
     backfill_policy=dg.BackfillPolicy.single_run(),
     kinds={"parquet", "python"},
@@ -34,30 +35,43 @@ QUARANTINE_CHECK = "telemetry_1hz_quarantine"
             QUARANTINE_CHECK,
             asset="telemetry_1hz",
             blocking=False,
-            description="Warns when any partition of the run was quarantined; its metadata says which and why.",
+            description="Warns when any vehicle-day of the run was quarantined or refused; its metadata names "
+            "the vehicles and days (from the warehouse table vehicle_days) and why.",
         ),
     ],
 )
 def telemetry_1hz(
-    context: dg.AssetExecutionContext, landing: LandingZone, home: Home
+    context: dg.AssetExecutionContext, config: VehicleFilter, landing: LandingZone, home: Home
 ) -> dg.MaterializeResult:
     """1 Hz telemetry per vehicle and local day, as Hive-partitioned Parquet under
     `HOME/lake/telemetry_1hz/vehicle=<id>/date=<YYYY-MM-DD>/`.
+
+    Partitioned by local day × vehicle shard; the run config's `vehicles` names which vehicles of
+    the shards to process (none: all). Only the vehicle-days with data (or processed before) are
+    built, each replaced whole, and each one's outcome is recorded in the warehouse table
+    `vehicle_days` (status ok / quarantined / empty / refused, reason, files, run).
 
     CAN frames are CRC-checked and decoded against the vehicle's signal database, GPS joined by UTC,
     power taken as the mean of per-frame V·I, current stored + = discharge. Each partition's ingest
     report (frames read, dropped and why, lapses, GPS loss) sits beside it under `lake/ingest_reports/`.
     Bad input never fails the run: it is named (file, line) in the logs and in the quarantine.
     """
-    result = ingest_vehicle_days(
+    shard_run = ingest_shard_days(
         landing.path,
         home.layout.root,
-        days_by_vehicle(context.partition_keys),
+        days_by_shard(context.partition_keys),
+        config.vehicles,
         run_id=context.run_id,
+        code_version=__version__,
         log=context.log,
     )
+    result = shard_run.telemetry
+    quarantined = shard_run.vehicles_with(QUARANTINED)
+    refused = shard_run.vehicles_with(REFUSED)
     return dg.MaterializeResult(
         metadata={
+            "vehicles": len(shard_run.selection.run_days),
+            "vehicle_filter": dg.MetadataValue.json(config.vehicles),
             "partitions": result.partitions,
             "partitions_with_data": result.with_data,
             "rows": result.rows,
@@ -85,9 +99,13 @@ def telemetry_1hz(
             ),
             dg.AssetCheckResult(
                 check_name=QUARANTINE_CHECK,
-                passed=not result.quarantined,
+                passed=not quarantined and not refused,
                 severity=dg.AssetCheckSeverity.WARN,
-                metadata={"quarantined": dg.MetadataValue.json(result.quarantined)},
+                metadata={
+                    "quarantined": dg.MetadataValue.json(result.quarantined),
+                    "vehicles_quarantined": dg.MetadataValue.json(quarantined),
+                    "vehicles_refused": dg.MetadataValue.json(refused),
+                },
             ),
         ],
     )

@@ -2,9 +2,10 @@
 
 import dagster as dg
 
-from assets.partitions import days_by_vehicle, trips_telemetry_mapping, vehicle_day_partitions
+from assets.partitions import VehicleFilter, days_by_shard, shard_day_partitions, trips_telemetry_mapping
 from assets.resources import Home, LandingZone
 from pipelines import vehicles
+from pipelines.fleet import select_vehicle_days
 from pipelines.quality import ValidationOutcome
 from pipelines.warehouse import WarehouseStageResult, build_segments_stage, build_trips_stage
 
@@ -14,10 +15,10 @@ TRIPS_CHECK = "trips_expectations"
 SEGMENTS_CHECK = "segments_expectations"
 SEGMENTS_SUM_CHECK = "segments_sum_to_trips"
 
-# What every per-day warehouse asset shares: vehicle×day partitions, many of them per run, one writer.
+# What every per-day warehouse asset shares: shard-day partitions, many of them per run, one writer.
 PER_DAY_WAREHOUSE_ASSET = {
     "group_name": "trips",
-    "partitions_def": vehicle_day_partitions,
+    "partitions_def": shard_day_partitions,
     "backfill_policy": dg.BackfillPolicy.single_run(),
     "pool": WAREHOUSE_POOL,
     "kinds": {"duckdb", "sql"},
@@ -36,16 +37,21 @@ PER_DAY_WAREHOUSE_ASSET = {
         )
     ],
 )
-def trips(context: dg.AssetExecutionContext, landing: LandingZone, home: Home) -> dg.MaterializeResult:
+def trips(
+    context: dg.AssetExecutionContext, config: VehicleFilter, landing: LandingZone, home: Home
+) -> dg.MaterializeResult:
     """One row per detected trip (table `trips`), with the macro and hybrid regressors, energies
     (net, traction, regenerated), SOC and the data-quality evidence the screening weighs.
 
     A trip belongs to the local day it starts on and reads that day's and the next day's telemetry,
     so a drive past midnight stays whole. Quarantined telemetry partitions are left out. Each
-    vehicle-day is replaced in one transaction; trip ids are stable across reruns.
+    vehicle-day is replaced in one transaction; trip ids are stable across reruns. Only the
+    vehicles of the run's filter (none named: every vehicle of its shards) are touched.
     The rule that cuts trips is `sql/trips.sql`, shown in full in this materialization's metadata.
     """
-    by_vehicle = days_by_vehicle(context.partition_keys)
+    by_vehicle = select_vehicle_days(
+        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles
+    ).days
     result = build_trips_stage(
         home.warehouse(), home.lake_root, by_vehicle, vehicles.timezones(landing.path, by_vehicle)
     )
@@ -72,13 +78,18 @@ def trips(context: dg.AssetExecutionContext, landing: LandingZone, home: Home) -
         ),
     ],
 )
-def segments(context: dg.AssetExecutionContext, home: Home) -> dg.MaterializeResult:
+def segments(
+    context: dg.AssetExecutionContext, config: VehicleFilter, landing: LandingZone, home: Home
+) -> dg.MaterializeResult:
     """Consecutive 2, 5 and 10-minute blocks of every trip from its start (table `segments`), with
     the micro regressors (CMF⁺ and CMF⁻ apart); the last, shorter block is kept and flagged
     `partial`, so a trip's segments add up to the trip. The rule is `sql/segments.sql`, shown in full
     in this materialization's metadata.
     """
-    result = build_segments_stage(home.warehouse(), home.lake_root, days_by_vehicle(context.partition_keys))
+    by_vehicle = select_vehicle_days(
+        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles
+    ).days
+    result = build_segments_stage(home.warehouse(), home.lake_root, by_vehicle)
     offending = result.offending
     return dg.MaterializeResult(
         metadata=_metadata(result, {"segments_written": result.written}),

@@ -118,6 +118,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_predict_parser(sub)
     _add_sql_parser(sub)
+    shard = sub.add_parser(
+        "shard-of",
+        help="a vehicle's shard, and the launchpad config that backfills it alone in the UI",
+        description="Print a vehicle's partition shard (EV_ENERGY_SHARDS), the shard-day range of its "
+        "backfill and the run config that limits the run to it: what `ev-energy run --vehicle V "
+        "--start A --end B` launches, for the UI's launchpad.",
+    )
+    shard.add_argument("vehicle", help="vehicle id (its landing folder)")
+    shard.add_argument("--start", type=_date, help="first day of the backfill")
+    shard.add_argument("--end", type=_date, help="last day of the backfill")
     return parser
 
 
@@ -201,6 +211,11 @@ def main(argv: list[str] | None = None) -> int:
             return _predict(args)
         if args.command == "sql":
             return _sql(args)
+        if args.command == "shard-of":
+            from pipelines.backfill import launchpad_text  # late: see the module docstring
+
+            print(launchpad_text(args.vehicle, args.start, args.end))
+            return 0
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

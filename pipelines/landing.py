@@ -283,14 +283,23 @@ def fleet_freshness(landing_root: Path, now: datetime | None = None) -> list[Veh
     return [vehicle_freshness(landing.vehicle_dir(v), now) for v in landing.vehicle_ids()]
 
 
-def freshness_table(rows: list[VehicleFreshness]) -> str:
-    """The freshness of every vehicle as a Markdown table (the check's metadata)."""
-    lines = ["| vehicle | newest upload (UTC) | age (h) | stale |", "|---|---|---|---|"]
+def freshness_table(rows: list[VehicleFreshness], latest: Mapping[str, Mapping] | None = None) -> str:
+    """The freshness of every vehicle as a Markdown table (the check's metadata); ``latest``: per
+    vehicle its newest ok day and last status from ``vehicle_days`` (absent: never ingested)."""
+    latest = latest or {}
+    lines = [
+        "| vehicle | newest upload (UTC) | age (h) | stale | last day ok | last day's status |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
+        state = latest.get(r.vehicle_id, {})
+        ingested = f"{state.get('last_ok_day') or '-'} | {state.get('last_status') or '-'}"
         if r.newest_upload is None or r.age is None:
-            lines.append(f"| {r.vehicle_id} | never | - | yes |")
+            lines.append(f"| {r.vehicle_id} | never | - | yes | {ingested} |")
         else:
             hours = r.age.total_seconds() / 3600
             stale = "yes" if r.stale else "no"
-            lines.append(f"| {r.vehicle_id} | {r.newest_upload:%Y-%m-%d %H:%M} | {hours:.1f} | {stale} |")
+            lines.append(
+                f"| {r.vehicle_id} | {r.newest_upload:%Y-%m-%d %H:%M} | {hours:.1f} | {stale} | {ingested} |"
+            )
     return "\n".join(lines)

@@ -110,3 +110,23 @@ def test_sql_names_a_missing_warehouse(tmp_path: Path, capsys: pytest.CaptureFix
         err
         == f"ev-energy sql: no warehouse at {tmp_path / 'warehouse.duckdb'} (run `ev-energy run` first, or give --home)\n"
     )
+
+
+def test_shard_of_prints_the_launchpad_run_of_one_vehicle(capsys: pytest.CaptureFixture[str]) -> None:
+    """What a UI user pastes is the run `ev-energy run --vehicle` launches: same range, same config."""
+    import json
+    from datetime import date
+
+    from assets.partitions import vehicle_backfill
+
+    assert main(["shard-of", "leaf01", "--start", "2014-01-01", "--end", "2014-03-31"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    tags, config = vehicle_backfill("leaf01", date(2014, 1, 1), date(2014, 3, 31))
+    assert out[0] == "vehicle leaf01: shard s12"
+    start, end = tags["dagster/asset_partition_range_start"], tags["dagster/asset_partition_range_end"]
+    assert (
+        out[1]
+        == f"partition range (job vehicle_days): {start} ... {end}"
+        == ("partition range (job vehicle_days): 2014-01-01|s12 ... 2014-03-31|s12")
+    )
+    assert json.loads(out[-1]) == config

@@ -21,8 +21,10 @@ def describe(defs: dg.Definitions) -> dict:
     for key in sorted(graph.get_all_asset_keys(), key=lambda k: k.to_user_string()):
         node = graph.get(key)
         partitions = node.partitions_def
+        dims = getattr(partitions, "partitions_defs", None)
         assets[key.to_user_string()] = {
             "partitions": type(partitions).__name__ if partitions else None,
+            "dimensions": [d.name for d in dims] if dims else None,
             "deps": sorted(k.to_user_string() for k in node.parent_keys),
             "materializable": node.is_materializable,
             "checks": sorted(c.name for c in node.check_keys),
@@ -88,8 +90,21 @@ def test_definitions_read_no_data_at_load(tmp_path: Path) -> None:
     assert not (tmp_path / ".state").exists(), "loading the definitions must not index the landing zone"
 
 
-def test_vehicle_day_partitions_are_vehicle_by_date() -> None:
-    from assets.partitions import vehicle_day_partitions
+def test_partitions_are_date_by_shard_with_the_configured_shards() -> None:
+    """Shard-day partitions: a key per local day and shard, never per vehicle; the shards come from
+    EV_ENERGY_SHARDS at load (fixed at deploy), read in a fresh interpreter."""
+    from assets.partitions import shard_day_key, shard_day_partitions
 
-    names = [d.name for d in vehicle_day_partitions.partitions_defs]
-    assert names == ["date", "vehicle"]
+    assert [d.name for d in shard_day_partitions.partitions_defs] == ["date", "shard"]
+    shards = shard_day_partitions.get_partitions_def_for_dimension("shard").get_partition_keys()
+    assert shards == [f"s{i:02d}" for i in range(16)]
+    from datetime import date
+
+    assert str(shard_day_key("s03", date(2013, 1, 5))) == "2013-01-05|s03"
+    env = {**os.environ, "EV_ENERGY_SHARDS": "4"}
+    code = (
+        "from assets.partitions import shard_day_partitions as p; "
+        "print(p.get_partitions_def_for_dimension('shard').get_partition_keys())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "['s00', 's01', 's02', 's03']"

@@ -13,13 +13,15 @@ import duckdb
 import pyarrow.parquet as pq
 import pytest
 
-from assets.partitions import VEHICLE, vehicle_day_key
+from assets.partitions import shard_day_key
 from assets.resources import build_resources
 from assets.telemetry import EXPECTATIONS_CHECK, telemetry_1hz
 from assets.trips import segments, trips
 from pipelines.quality import telemetry as telemetry_quality
+from pipelines.shards import shard_key, shard_of
 
 VEHICLE_ID = "leaf01"
+SHARD = shard_key(shard_of(VEHICLE_ID))
 
 
 def _landing_copy(src: Path, dst: Path, days: list[date]) -> Path:
@@ -48,7 +50,6 @@ def _corrupt_crc(log: Path) -> None:
 
 def _materialize(landing: Path, home: Path, keys: list[str]) -> dg.ExecuteInProcessResult:
     with dg.instance_for_test() as instance:
-        instance.add_dynamic_partitions(VEHICLE, [VEHICLE_ID])
         tags = {
             "dagster/asset_partition_range_start": keys[0],
             "dagster/asset_partition_range_end": keys[-1],
@@ -90,7 +91,7 @@ def test_a_run_whose_only_day_is_quarantined_succeeds(
 ) -> None:
     # A quarantine is data, not a failure: the check holds, trips run, the quarantined day gives none.
     landing, _, bad = two_days
-    result = _materialize(landing, tmp_path / "home", [str(vehicle_day_key(VEHICLE_ID, bad))])
+    result = _materialize(landing, tmp_path / "home", [str(shard_day_key(SHARD, bad))])
     assert result.success
     [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
     assert check.passed
@@ -107,7 +108,7 @@ def test_check_blocks_when_the_suite_cannot_judge(
     monkeypatch.setattr(
         telemetry_quality, "validation_frame", lambda *a: whole(*a).drop(columns=["speed_kmh"])
     )
-    result = _materialize(landing, tmp_path / "home", [str(vehicle_day_key(VEHICLE_ID, good))])
+    result = _materialize(landing, tmp_path / "home", [str(shard_day_key(SHARD, good))])
     [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
     assert not check.passed
     planned_trips = [e for e in result.get_step_success_events() if e.step_key in ("trips", "segments")]
@@ -117,7 +118,7 @@ def test_check_blocks_when_the_suite_cannot_judge(
 def test_check_lets_a_good_partition_through(two_days: tuple[Path, date, date], tmp_path: Path) -> None:
     landing, good, _ = two_days
     home = tmp_path / "home"
-    result = _materialize(landing, home, [str(vehicle_day_key(VEHICLE_ID, good))])
+    result = _materialize(landing, home, [str(shard_day_key(SHARD, good))])
     assert result.success
     [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == EXPECTATIONS_CHECK]
     assert check.passed
@@ -129,7 +130,7 @@ def test_one_bad_day_is_quarantined_and_the_other_flows(
 ) -> None:
     landing, good, bad = two_days
     home = tmp_path / "home"
-    keys = [str(vehicle_day_key(VEHICLE_ID, d)) for d in (good, bad)]
+    keys = [str(shard_day_key(SHARD, d)) for d in (good, bad)]
     result = _materialize(landing, home, keys)
     assert result.success
     quarantine = pq.read_table(home / "lake" / "quarantine" / "telemetry_1hz.parquet").to_pylist()
@@ -164,7 +165,7 @@ def test_one_run_over_many_partitions_equals_one_run_per_partition(
         ts for ts in crossing if ts.astimezone(ZoneInfo("Europe/Brussels")).date() in days
     ]
     copy = _landing_copy(landing, tmp_path / "landing", days)
-    keys = [str(vehicle_day_key(VEHICLE_ID, d)) for d in days]
+    keys = [str(shard_day_key(SHARD, d)) for d in days]
 
     together = tmp_path / "together"
     assert _materialize(copy, together, keys).success

@@ -3,7 +3,6 @@ of the files it ingested (issue 15)."""
 
 from __future__ import annotations
 
-import gzip
 import os
 import shutil
 from collections import Counter
@@ -14,6 +13,7 @@ from zoneinfo import ZoneInfo
 import dagster as dg
 import pyarrow.parquet as pq
 import pytest
+from ingest.leafgen import corrupt_crc
 
 from pipelines.cli import main
 from pipelines.runlog import RunSummary, refused_file, warning_kind
@@ -50,19 +50,6 @@ def test_summary_is_short_however_many_warnings(tmp_path: Path) -> None:
     assert not summary.success and "FAILED" in summary.lines()[0] and "boom" in summary.markdown()
 
 
-def _corrupt_crc(log: Path) -> None:
-    """Flip the CRC byte of every other 0x1DB frame: over the share the suite allows, so the day fails."""
-    with gzip.open(log, "rt") as fh:
-        lines = fh.read().splitlines()
-    out, seen = [], 0
-    for line in lines:
-        if " 1DB#" in line and (seen := seen + 1) % 2 == 0:
-            line = f"{line[:-2]}{int(line[-2:], 16) ^ 0xFF:02X}"
-        out.append(line)
-    with gzip.open(log, "wt") as fh:
-        fh.write("\n".join(out) + "\n")
-
-
 def small_landing(sim_week: tuple[Path, Path], dst: Path, n_days: int = 2) -> tuple[Path, list[date]]:
     """The first ``n_days`` driving days of the simulated week (copies, mtimes kept)."""
     landing, truth = sim_week
@@ -95,7 +82,7 @@ def test_a_quarantined_day_exits_0_with_a_summary_and_the_sensor_requests_nothin
     sim_week: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str], start_2013: None
 ) -> None:
     landing, (_good, bad) = small_landing(sim_week, tmp_path / "landing")
-    _corrupt_crc(landing / VEHICLE_ID / f"{VEHICLE_ID}_{bad.isoformat()}.log.gz")
+    corrupt_crc(landing / VEHICLE_ID / f"{VEHICLE_ID}_{bad.isoformat()}.log.gz")
     home = tmp_path / "home"
 
     assert main(["run", "--landing", str(landing), "--home", str(home)]) == 0
@@ -162,7 +149,7 @@ def test_a_vehicle_whose_only_day_is_quarantined_exits_0(
 ) -> None:
     """Issue 12: the blocking check stops that vehicle's run, but the pipeline ran: exit 0."""
     landing, [day] = small_landing(sim_week, tmp_path / "landing", n_days=1)
-    _corrupt_crc(landing / VEHICLE_ID / f"{VEHICLE_ID}_{day.isoformat()}.log.gz")
+    corrupt_crc(landing / VEHICLE_ID / f"{VEHICLE_ID}_{day.isoformat()}.log.gz")
     home = tmp_path / "home"
     assert main(["run", "--landing", str(landing), "--home", str(home)]) == 0
     out = capsys.readouterr().out

@@ -62,6 +62,8 @@ class TelemetryStageResult:
     refused: dict[str, str] = field(default_factory=dict)  # vehicle -> why none of its days was built
     suite_errors: list[str] = field(default_factory=list)  # table-level failures and raised expectations
     flagged: dict[str, float] = field(default_factory=dict)  # "vehicle|date" -> share of seconds flagged
+    # (vehicle, day) -> (rows written, the upload files it was built from): the vehicle_days rows
+    built: dict[tuple[str, date], tuple[int, list[str]]] = field(default_factory=dict)
 
     @property
     def contract_held(self) -> bool:
@@ -223,6 +225,12 @@ def ingest_vehicle_days(
                     }
                 )
                 result.failures.update(verdict.outcome.partition_failures)
+                result.built.update(
+                    {
+                        key: (t.num_rows, list(reports[key].get("files_read") or []))
+                        for key, t in tables.items()
+                    }
+                )
                 for e in entries_q:
                     key = f"{e.vehicle_id}|{e.date}"
                     result.quarantined[key] = (

@@ -246,3 +246,17 @@ def leafspy_corpus(vehicle_dir: Path, days: int = 30, seed: int = 0, tz: str = "
         name = f"Log_U6012345_{day:%y%m%d}_{k:04X}.csv"
         (vehicle_dir / name).write_text("\n".join(lines) + "\n")
     return {"data_lines": data_lines, "distance_km": distance_km, "days": dates}
+
+
+def corrupt_crc(log: Path) -> None:
+    """Flip the CRC byte of every other 0x1DB frame of a gzip candump log: over the share the telemetry
+    suite allows (5 %), so the day is quarantined for ``crc_pass_rate``."""
+    with gzip.open(log, "rt") as fh:
+        lines = fh.read().splitlines()
+    out, seen = [], 0
+    for line in lines:
+        if " 1DB#" in line and (seen := seen + 1) % 2 == 0:
+            line = f"{line[:-2]}{int(line[-2:], 16) ^ 0xFF:02X}"
+        out.append(line)
+    with gzip.open(log, "wt") as fh:
+        fh.write("\n".join(out) + "\n")
