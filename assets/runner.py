@@ -246,11 +246,16 @@ def _run_all(
             continue
         spans[vehicle_id] = (first, last)
     summary.vehicles = list(spans)
-    # One run per shard over the union of its vehicles' spans, with those vehicles in its filter.
-    plan = [
-        (shard, min(spans[v][0] for v in members), max(spans[v][1] for v in members), members)
-        for shard, members in shards_with_vehicles(spans).items()
-    ]
+    # One run per shard over the union of its vehicles' spans, with those vehicles in its filter. Runs
+    # go in the order of their first vehicle: the model stage reads trips in the order they were
+    # written, so a fleet of one vehicle per shard writes them as before and fits the same to the bit.
+    plan = sorted(
+        (
+            (shard, min(spans[v][0] for v in members), max(spans[v][1] for v in members), members)
+            for shard, members in shards_with_vehicles(spans).items()
+        ),
+        key=lambda p: p[3][0],
+    )
 
     # Line-buffered: the log of a run that was killed shows how far it got.
     with open(log_path, "w", encoding="utf-8", buffering=1) as log, _progress(verbose) as progress:

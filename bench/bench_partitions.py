@@ -24,19 +24,22 @@ import os
 import shutil
 import tempfile
 import time
+import warnings
 from datetime import date, timedelta
 from pathlib import Path
 
 os.environ.setdefault("EV_ENERGY_START_DATE", "2013-01-01")  # before assets reads it at import
 os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("EV_ENERGY_INGEST_WORKERS", "1")
+# Dagster's beta and deprecation notes on every import: the figures are what this prints.
+warnings.filterwarnings("ignore")
 
-import dagster as dg
+import dagster as dg  # noqa: E402 (after the settings and the warnings filter above)
 
-from assets.definitions import build_definitions
-from assets.jobs import VEHICLE_DAYS_JOB
-from assets.partitions import VEHICLE, daily_partitions, shard_day_partitions, vehicle_backfill
-from pipelines.simulate import simulate
+from assets.definitions import build_definitions  # noqa: E402 (after the settings and the warnings filter above)
+from assets.jobs import VEHICLE_DAYS_JOB  # noqa: E402 (after the settings and the warnings filter above)
+from assets.partitions import VEHICLE, daily_partitions, shard_day_partitions, vehicle_backfill  # noqa: E402 (after the settings and the warnings filter above)
+from pipelines.simulate import simulate  # noqa: E402 (after the settings and the warnings filter above)
 
 START = date(2013, 3, 4)
 QUIET = {"loggers": {"console": {"config": {"log_level": "CRITICAL"}}}}  # figures only on the terminal
@@ -107,7 +110,7 @@ def measure(root: Path, source: Path, n: int, days: int) -> dict[str, float | in
         tags, run_config = vehicle_backfill("leaf01", START, START + timedelta(days=days - 1))
         result, out["backfill_s"] = _timed(
             lambda: job.execute_in_process(
-                instance=inst, tags=tags, run_config=run_config, raise_on_error=False
+                instance=inst, tags=tags, run_config={**run_config, **QUIET}, raise_on_error=False
             )
         )
         out["backfill_ok"] = int(result.success)
