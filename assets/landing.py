@@ -6,7 +6,7 @@ from assets.partitions import shard_day_partitions
 from assets.resources import Home, LandingZone
 from pipelines import settings
 from pipelines.landing import fleet_freshness, freshness_table
-from pipelines.warehouse.vehicle_days import latest_vehicle_days
+from pipelines.warehouse.vehicle_days import last_day_not_ok, latest_vehicle_days
 
 FRESHNESS_CHECK = "vehicles_uploading"
 
@@ -37,11 +37,6 @@ def vehicles_uploading(landing: LandingZone, home: Home) -> dg.AssetCheckResult:
     rows = fleet_freshness(landing.path)
     stale = [r.vehicle_id for r in rows if r.stale]
     latest = latest_vehicle_days(home.layout.warehouse)
-    not_ok = {
-        v: f"{d['last_day']}: {d['last_status']}" + (f" ({d['last_reason']})" if d["last_reason"] else "")
-        for v, d in latest.items()
-        if d["last_status"] != "ok"
-    }
     return dg.AssetCheckResult(
         passed=not stale,
         severity=dg.AssetCheckSeverity.WARN,
@@ -49,7 +44,7 @@ def vehicles_uploading(landing: LandingZone, home: Home) -> dg.AssetCheckResult:
             "vehicles": len(rows),
             "stale_vehicles": dg.MetadataValue.json(stale),
             "threshold_hours": settings.stale_after().total_seconds() / 3600,
-            "last_day_not_ok": dg.MetadataValue.json(not_ok),
+            "last_day_not_ok": dg.MetadataValue.json(last_day_not_ok(latest)),
             "uploads": dg.MetadataValue.md(freshness_table(rows, latest)),
         },
     )

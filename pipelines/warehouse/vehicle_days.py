@@ -19,6 +19,7 @@ from .store import Warehouse
 __all__ = [
     "VehicleDayRow",
     "Warehouse",
+    "last_day_not_ok",
     "latest_vehicle_days",
     "read_run_vehicle_days",
     "write_vehicle_days",
@@ -95,3 +96,12 @@ def latest_vehicle_days(published: Path) -> dict[str, dict]:
         cur = run_sql(con, "vehicle_days_latest")
         names = [d[0] for d in cur.description]
         return {r[0]: dict(zip(names[1:], r[1:], strict=True)) for r in cur.fetchall()}
+
+
+def last_day_not_ok(latest: dict[str, dict]) -> dict[str, str]:
+    """vehicle -> "<day>: <status> (<reason>)" for the vehicles whose latest processed day is not ok."""
+    return {
+        v: f"{d['last_day']}: {d['last_status']}" + (f" ({d['last_reason']})" if d["last_reason"] else "")
+        for v, d in latest.items()
+        if d["last_status"] != "ok"
+    }
