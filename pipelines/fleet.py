@@ -86,7 +86,7 @@ def select_vehicle_days(
     for r in landing_days.refused:
         if r.day is None and r.file is None:
             selection.refused[r.vehicle_id] = r.reason
-    lake = HomeLayout(Path(home)).lake
+    lake = HomeLayout(home).lake
     for vehicle_id in candidates:
         run_days = days_by_shard[shard_key(shard_of(vehicle_id))]
         selection.run_days[vehicle_id] = run_days
@@ -198,10 +198,10 @@ def ingest_shard_days(
     selection = select_vehicle_days(landing_root, home, days_by_shard, vehicles)
     for vehicle_id, reason in selection.refused.items():
         log.error(f"{vehicle_id}: refused: {reason}")
-    result = ingest_vehicle_days(Path(landing_root), Path(home), selection.days, run_id=run_id, log=log)
+    result = ingest_vehicle_days(Path(landing_root), home, selection.days, run_id=run_id, log=log)
     result.refused.update(selection.refused)
     rows = vehicle_day_rows(landing_root, selection, result, run_id, code_version)
-    warehouse = Warehouse(Path(home))
+    warehouse = Warehouse(home)
     write_vehicle_days(warehouse, rows)
     return ShardIngestResult(result, selection, read_run_vehicle_days(warehouse, run_id))
 

@@ -25,7 +25,7 @@ import dagster as dg
 from services import S3, VENV_BIN, Postgres
 
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
-from assets.partitions import VEHICLE, partition_range_tags
+from assets.partitions import VEHICLE, vehicle_backfill
 from pipelines import settings
 
 REPO = Path(__file__).resolve().parents[1]
@@ -56,11 +56,12 @@ class Cluster:
         self.procs.append(proc)
         return proc
 
-    def launch(self, job: str, tags: dict[str, str]) -> subprocess.Popen:
+    def launch(self, job: str, tags: dict[str, str], config: dict | None = None) -> subprocess.Popen:
         """Queue one run of ``job`` (``dagster job launch``: the daemon dequeues it, Celery runs it)."""
         args = [str(VENV_BIN / "dagster"), "job", "launch", "-w", str(WORKSPACE), "-j", job]
+        args += ["--tags", json.dumps(tags)] + (["--config-json", json.dumps(config)] if config else [])
         return subprocess.Popen(
-            [*args, "--tags", json.dumps(tags)],
+            args,
             cwd=REPO,
             env=self.env,
             stdout=subprocess.PIPE,
@@ -174,15 +175,16 @@ def running_cluster(env: dict[str, str], root: Path, workers: int = 2) -> Iterat
 
 
 def run_fleet(cluster: Cluster, plan: list[tuple[str, date, date]]) -> tuple[list[dg.DagsterRun], float]:
-    """What `ev-energy run` does, on the cluster: one vehicle_days run per vehicle range, then the models
-    run once they all finished. Returns every run and the seconds from the first launch to the last end."""
+    """`ev-energy run` on the cluster: one vehicle_days run per vehicle (its shard-days, filtered to it),
+    then the models run once they all finished. Returns every run and the seconds from the first launch to the last end."""
     cluster.instance().add_dynamic_partitions(VEHICLE, [v for v, _, _ in plan])
     batch = uuid.uuid4().hex[:12]
     started = time.perf_counter()
-    launches = [
-        cluster.launch(VEHICLE_DAYS_JOB, {**partition_range_tags(v, first, last), BATCH_TAG: batch})
-        for v, first, last in plan
-    ]
+    launches = []
+    for vehicle, first, last in plan:
+        # The one-vehicle backfill of `ev-energy run --vehicle`: its shard's days, only that vehicle.
+        tags, config = vehicle_backfill(vehicle, first, last)
+        launches.append(cluster.launch(VEHICLE_DAYS_JOB, {**tags, BATCH_TAG: batch}, config))
     for proc in launches:
         _, err = proc.communicate(timeout=300)
         if proc.returncode != 0:
