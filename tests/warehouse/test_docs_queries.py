@@ -29,6 +29,15 @@ def published(wh: Warehouse, lake: Path) -> tuple[Path, str]:
             {"t": excluded, "k": excluded.replace(excluded[-7:], "000000Z")},
         )
         con.execute("INSERT INTO trip_notes (trip_id, note) VALUES ($t, 'tunnel')", {"t": excluded})
+        # What the ingest stage records: the vehicle's last day quarantined.
+        con.execute(
+            "INSERT INTO vehicle_days BY NAME SELECT * FROM (VALUES"
+            " ('v1', $d, 's00', 'ok', NULL, 86400, 2, 'ab', 'r1', '0', now()),"
+            " ('v1', $n, 's00', 'quarantined', 'crc_pass_rate', 86400, 2, 'cd', 'r1', '0', now()))"
+            " AS t(vehicle_id, date, shard, status, reason, rows, files, files_fingerprint, run_id,"
+            " code_version, recorded_at)",
+            {"d": D, "n": D_NEXT},
+        )
     return wh.publish(), excluded
 
 
