@@ -50,10 +50,20 @@ def ensure_schema(con: duckdb.DuckDBPyConnection) -> None:
 
 
 def read_table(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:
-    """A whole table of the main schema as a DataFrame; empty when the table does not exist yet."""
+    """A whole table of the main schema as a DataFrame, in primary-key order; empty when the table does
+    not exist yet.
+
+    Key order, not storage order: rows land in the order the writers finished (vehicles in parallel,
+    a shard-day run before another), and a fit's floating-point sums, its screening and its folds
+    follow the row order, so the same rows in another order gave other model tables in the last bits.
+    """
     exists = run_sql(con, "table_exists", {"name": name}).fetchone()[0]
-    # The name is checked against the catalogue above, so quoting it as an identifier is safe.
-    return con.execute(f'SELECT * FROM "{name}"').df() if exists else pd.DataFrame()
+    if not exists:
+        return pd.DataFrame()
+    key = run_sql(con, "table_key", {"name": name}).fetchone()[0]
+    # The name and the key columns come from the catalogue, so quoting them as identifiers is safe.
+    order = " ORDER BY " + ", ".join(f'"{c}"' for c in key) if key else ""
+    return con.execute(f'SELECT * FROM "{name}"{order}').df()
 
 
 def _sql_string(value: str) -> str:

@@ -51,3 +51,43 @@ def test_rebuilds_are_identical_to_the_bit(week_lake: tuple[Path, dict], tmp_pat
         result = compare_homes(homes[0], other, ("trips", "segments"))
         assert result["trips"][0] > 10 and result["segments"][0] > 100
         assert {t: d for t, (_, _, d) in result.items()} == {"trips": 0, "segments": 0}
+
+
+def _models(home: Path) -> None:
+    from pipelines import settings
+    from pipelines.models.stage import run_models_stage
+
+    run_models_stage(
+        home,
+        settings.expectations_dir() / "screening_decisions.toml",
+        run_id="t",
+        code_version="t",
+        log=_Quiet(),
+        masses={},
+    )
+
+
+def test_model_tables_do_not_depend_on_the_order_rows_were_written(
+    week_lake: tuple[Path, dict], tmp_path: Path
+) -> None:
+    # Vehicles built in parallel and shard-day runs land their rows in the order they finish; the
+    # fits must see the same rows in the same order whatever that was.
+    lake, days = week_lake
+    homes = [tmp_path / "written_in_order", tmp_path / "written_reversed"]
+    for home in homes:
+        _build(home, lake, days)
+    wh = Warehouse(homes[1])
+    with wh.connect() as con:
+        for table, key in (("trips", "trip_id"), ("segments", "trip_id, segment_minutes, segment_index")):
+            con.execute(
+                f"CREATE TEMP TABLE shuffled AS SELECT * FROM {table} ORDER BY {key.replace(',', ' DESC,')} DESC"
+            )
+            con.execute(f"DELETE FROM {table}")
+            con.execute(f"INSERT INTO {table} SELECT * FROM shuffled")
+            con.execute("DROP TABLE shuffled")
+    wh.publish()
+    for home in homes:
+        _models(home)
+    result = compare_homes(homes[0], homes[1], ("coefficients", "predictions", "screening", "accuracy"))
+    assert result["predictions"][0] > 100
+    assert {t: d for t, (_, _, d) in result.items()} == dict.fromkeys(result, 0)
