@@ -36,6 +36,7 @@ examples:
       --distance-km 25 --duration-min 40 --ambient-c 5 --hvac-share 0.8 --climb-m 120 --descent-m 110
   ev-energy predict --coefficients data/home/published/fits.parquet --model hybrid --trace trip.csv --json
   ev-energy predict --home data/home --model micro_2min --trace trip.parquet --level 90 --level 95
+  ev-energy predict --home data/home --model extended --trace trip.csv --park-h 9 --soc-start-pct 80
 trace columns: time (ISO or seconds), speed_kmh, altitude_m (raw) or alt_smooth_m; optional ambient_c, hvac_on
 """
 
@@ -166,6 +167,17 @@ def _add_predict_parser(sub: argparse._SubParsersAction) -> None:
     pred.add_argument("--climb-m", type=float, help="macro: total climb, m")
     pred.add_argument("--descent-m", type=float, help="macro: total descent, m (positive)")
     pred.add_argument(
+        "--park-h", type=float, help="extended: hours the car stood before the trip (its warm-up)"
+    )
+    pred.add_argument(
+        "--soc-start-pct", type=float, help="extended: state of charge at departure, %% (regen availability)"
+    )
+    pred.add_argument(
+        "--net-elevation-m",
+        type=float,
+        help="extended: end minus start elevation, m (a map; default the trace's altitude)",
+    )
+    pred.add_argument(
         "--level",
         type=float,
         action="append",
@@ -265,6 +277,24 @@ def _predict(args: argparse.Namespace) -> int:
         raise ValueError(
             f"{', '.join(given)}: not with --trace (the trace gives distance, time, climb and descent)"
         )
+    extended = [
+        f
+        for f in ("--park-h", "--soc-start-pct", "--net-elevation-m")
+        if getattr(args, f[2:].replace("-", "_")) is not None
+    ]
+    if extended and args.model != "extended":
+        raise ValueError(f"{', '.join(extended)}: only for --model extended")
+    if args.model == "extended":
+        from pipelines.predict.inputs import extended_needs  # late: see the module docstring
+
+        # Before the fit is read: what a planned trip needs is the first thing to say.
+        extended_needs(
+            {
+                "park_h": args.park_h,
+                "soc_start_pct": args.soc_start_pct,
+                "net_elevation_m": args.net_elevation_m,
+            }
+        )
     if args.trace is None:
         if args.model != "macro":
             raise ValueError(f"--model {args.model} predicts from a speed profile: give --trace FILE")
@@ -288,7 +318,14 @@ def _predict(args: argparse.Namespace) -> int:
         )
     else:
         result = predict_trace(
-            fit, args.trace, ambient_c=args.ambient_c, hvac_share=args.hvac_share, levels=args.level
+            fit,
+            args.trace,
+            ambient_c=args.ambient_c,
+            hvac_share=args.hvac_share,
+            levels=args.level,
+            park_h=args.park_h,
+            soc_start_pct=args.soc_start_pct,
+            net_elevation_m=args.net_elevation_m,
         )
     if args.json:
         print(json.dumps(result.to_dict(), indent=2, default=str))

@@ -29,12 +29,20 @@ WITH raw AS (
     SELECT
         ts, source_trip, speed_kmh, step_distance_km, step_energy_kwh, battery_power_kw, battery_current_a,
         alt_smooth_m, ambient_c, hvac_on, soc_pct, coalesce(charging, false) AS charging,
-        gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source, quality_flags
-    -- quality_flags is new in ingest-2: the empty relation gives it (NULL) to a lake of older partitions
+        gps_fix, position_jump, speed_spike, is_lapse, lapse_s, n_frames, speed_source, quality_flags,
+        lat, lon, alt_m, alt_baro_m, charge_limit_kw
+    -- quality_flags is new in ingest-2: the empty relation gives it (NULL) to a lake of older partitions.
+    -- alt_baro_m (barometric or CAN altitude, m) is read where a source logs it; no format does yet,
+    -- so it is NULL and the trips' elevation falls back to GPS (sql/trip_places.sql). A speed trace
+    -- (ev-energy predict) has no position, raw altitude or charge limit: NULL too.
     FROM (
         FROM read_parquet($files, hive_partitioning = true, union_by_name = true)
         UNION ALL BY NAME
-        SELECT CAST(NULL AS INTEGER) AS quality_flags WHERE false
+        SELECT
+            CAST(NULL AS INTEGER) AS quality_flags, CAST(NULL AS DOUBLE) AS alt_baro_m,
+            CAST(NULL AS DOUBLE) AS lat, CAST(NULL AS DOUBLE) AS lon, CAST(NULL AS DOUBLE) AS alt_m,
+            CAST(NULL AS DOUBLE) AS charge_limit_kw
+        WHERE false
     )
     WHERE vehicle_id = $vehicle_id
 ),
@@ -204,6 +212,7 @@ SELECT
     ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,
     aero_step, dv2, climb_step, descent_step, ambient_c, hvac_on, soc_pct, charging, moving,
     breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames, quality_flags, car_on,
+    lat, lon, alt_m, alt_smooth_m, alt_baro_m, charge_limit_kw,
     -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
     -- event lies after the first and up to the second.
     sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count,

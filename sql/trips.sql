@@ -159,8 +159,28 @@ agg AS (
         count(*) FILTER (WHERE is_step AND speed_spike) AS speed_spikes,
         coalesce(sum(nominal_frames - n_frames)
             FILTER (WHERE n_frames < $frame_shortfall * nominal_frames), 0) AS dropped_frames,
-        avg(CASE WHEN coalesce(quality_flags, 0) <> 0 THEN 1.0 ELSE 0.0 END) AS flagged_share
-    FROM trip_rows
+        avg(CASE WHEN coalesce(quality_flags, 0) <> 0 THEN 1.0 ELSE 0.0 END) AS flagged_share,
+        -- The places the trip leaves and reaches: means over its first and last $endpoint_s seconds,
+        -- when the car stands there (raw GPS: the smoothing along distance does nothing at rest).
+        avg(lat) FILTER (WHERE at_start AND gps_fix) AS start_lat,
+        avg(lon) FILTER (WHERE at_start AND gps_fix) AS start_lon,
+        avg(alt_m) FILTER (WHERE at_start AND gps_fix) AS start_alt_m,
+        avg(lat) FILTER (WHERE at_end AND gps_fix) AS end_lat,
+        avg(lon) FILTER (WHERE at_end AND gps_fix) AS end_lon,
+        avg(alt_m) FILTER (WHERE at_end AND gps_fix) AS end_alt_m,
+        avg(alt_baro_m) FILTER (WHERE at_start) AS start_alt_baro_m,
+        avg(alt_baro_m) FILTER (WHERE at_end) AS end_alt_baro_m,
+        -- Share of the trip's time the BMS capped regeneration (charge limit below $regen_cap_kw):
+        -- near a full pack the brakes take what the motor may not give back.
+        sum(dt_s) FILTER (WHERE is_step AND charge_limit_kw < $regen_cap_kw)
+            / nullif(sum(dt_s) FILTER (WHERE is_step AND charge_limit_kw IS NOT NULL), 0) AS charge_cap_share
+    FROM (
+        SELECT
+            *,
+            ts <= start_ts + to_microseconds(CAST($endpoint_s * 1e6 AS BIGINT)) AS at_start,
+            ts >= end_ts - to_microseconds(CAST($endpoint_s * 1e6 AS BIGINT)) AS at_end
+        FROM trip_rows
+    )
     GROUP BY seq
 )
 SELECT
@@ -198,7 +218,32 @@ SELECT
     CAST(position_jumps AS INTEGER) AS position_jumps,
     CAST(speed_spikes AS INTEGER) AS speed_spikes,
     CAST(round(dropped_frames) AS INTEGER) AS dropped_frames,
-    flagged_share
+    flagged_share,
+    -- Inputs of the extended model (docs/models.md). Net elevation here is the barometric one where
+    -- logged, else the smoothed track's; sql/trip_places.sql replaces the track's by the parking
+    -- places' where both places are known, and fills park_h and warmup (they need the vehicle's
+    -- other trips).
+    start_lat,
+    start_lon,
+    end_lat,
+    end_lon,
+    start_alt_m,
+    end_alt_m,
+    start_alt_baro_m,
+    end_alt_baro_m,
+    net_elevation(start_alt_baro_m, end_alt_baro_m, NULL, NULL, climb_m, descent_m) AS net_elevation_m,
+    elevation_source(start_alt_baro_m, end_alt_baro_m, NULL, NULL) AS elevation_source,
+    hilliness_term(climb_m, descent_m) AS hilliness_m,
+    CAST(NULL AS DOUBLE) AS park_h,
+    CAST(NULL AS DOUBLE) AS warmup,
+    CAST(NULL AS DOUBLE) AS warmup_heat,
+    CAST(NULL AS DOUBLE) AS warmup_cool,
+    regen_cap_share(charge_cap_share, soc_start_pct) AS regen_cap_share,
+    CASE WHEN charge_cap_share IS NOT NULL THEN 'charge_limit' WHEN soc_start_pct IS NOT NULL THEN 'soc' END
+        AS regen_cap_source,
+    kinetic * regen_cap_share(charge_cap_share, soc_start_pct) AS regen_cap,
+    heating_term(mean_ambient_c, hvac_share, duration_h) AS heating,
+    cooling_term(mean_ambient_c, hvac_share, duration_h) AS cooling
 FROM agg
 WHERE distance_km > $min_distance_km
 ORDER BY start_ts;

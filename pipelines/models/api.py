@@ -20,7 +20,16 @@ from pipelines.models.screening import (
     screen_and_fit,
     trip_evidence,
 )
-from pipelines.models.terms import FIT_KEY, MODEL_TERMS, MODELS, fit_key_mask, to_pandas, units, with_year
+from pipelines.models.terms import (
+    FIT_KEY,
+    MODEL_TERMS,
+    MODELS,
+    fit_key_mask,
+    to_pandas,
+    units,
+    with_term_columns,
+    with_year,
+)
 from pipelines.models.validation import (
     LOTO_MAX_TRIPS,
     accuracy_by_subset,
@@ -109,7 +118,7 @@ def fit_all(
         method and subset (all, energy bins, temperature bands).
     """
     rules = rules or ScreeningRules()
-    trips_pd = with_year(trips)
+    trips_pd = with_term_columns(with_year(trips))
     seg_pd = to_pandas(segments) if segments is not None else None
     dec = _decisions(decisions)
     evidence = trip_evidence(trips_pd, rules)

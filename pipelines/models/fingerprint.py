@@ -20,7 +20,8 @@ from pipelines.models.terms import MODEL_TERMS, TRIP_RAW_COLUMNS, is_micro, term
 # Bump when a change in pipelines/models changes any published number for unchanged inputs.
 # 2: fits.input_ranges_json also holds the raw trip (and segment) inputs' ranges.
 # 3: fits.var_model_json, the variance model of a trip's error the prediction intervals use.
-MODELS_VERSION = "3"
+# 4: the extended model (model = extended) beside the paper's five, which are unchanged.
+MODELS_VERSION = "4"
 
 
 def _canonical(frame: pd.DataFrame, columns: list[str], sort: list[str]) -> bytes:

@@ -18,9 +18,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 import statsmodels.api as sm
+from scipy import stats
 from scipy.optimize import nnls
 from statsmodels.stats.outliers_influence import variance_inflation_factor
 
+from pipelines.models.folds import fold_of, week_folds
 from pipelines.models.terms import (
     MODEL_TERMS,
     VARIANCE_INPUTS,
@@ -28,6 +30,7 @@ from pipelines.models.terms import (
     is_micro,
     range_inputs,
     variance_inputs,
+    variance_names,
 )
 
 # "say fewer than five per parameter": below this many trips per estimated coefficient a fit is not sound.
@@ -113,7 +116,11 @@ def _trip_variance(resid: np.ndarray, trip_ids: np.ndarray) -> dict[str, float]:
 
 
 def trip_error_variance(
-    resid: np.ndarray, leverage: np.ndarray | None, trip_ids: np.ndarray, rows: pd.DataFrame
+    resid: np.ndarray,
+    leverage: np.ndarray | None,
+    trip_ids: np.ndarray,
+    rows: pd.DataFrame,
+    names: tuple[str, ...] = VARIANCE_INPUTS,
 ) -> dict[str, float] | None:
     """Variance of a whole trip's error as a non-negative linear function of the trip's size.
 
@@ -128,14 +135,63 @@ def trip_error_variance(
     if leverage is not None:
         e = e / np.sqrt(np.clip(1.0 - leverage, 1e-6, None))
     sums = e.groupby(level=0, sort=False).sum()
-    x = variance_inputs(rows.assign(trip_id=trip_ids)).reindex(sums.index)
+    x = variance_inputs(rows.assign(trip_id=trip_ids), names).reindex(sums.index)
     ok = x.notna().all(axis=1).to_numpy()
-    if ok.sum() <= len(VARIANCE_INPUTS):
+    if ok.sum() <= len(names):
         return None
     coef, _ = nnls(x.to_numpy(float)[ok], sums.to_numpy(float)[ok] ** 2)
     if not np.any(coef > 0):
         return None
-    return dict(zip(VARIANCE_INPUTS, map(float, coef), strict=True))
+    return dict(zip(names, map(float, coef), strict=True))
+
+
+# Models whose variance model is calibrated by cross-fitting (:func:`calibrated_variance`). The paper's
+# five keep theirs as published (their numbers must not move).
+CALIBRATED_MODELS: tuple[str, ...] = ("extended",)
+CALIBRATION_FOLDS = 5
+CALIBRATION_LEVEL = 0.99
+
+
+def calibrated_variance(
+    x: pd.DataFrame, y: pd.Series, rows: pd.DataFrame, var_model: dict[str, float], df: float
+) -> tuple[dict[str, float], float]:
+    """Scale a trip model's variance model so that cross-fitted errors fit its intervals.
+
+    Normalised cross-conformal: the fitted rows are split into :data:`CALIBRATION_FOLDS` folds blocked
+    by week (``folds.week_folds``; by trip where ``rows`` has no date); each fold is predicted by OLS on
+    the others, and its errors are divided by their predicted standard deviation (variance model plus
+    the fold fit's variance of the mean). The scale is the square of the :data:`CALIBRATION_LEVEL`
+    quantile of those |z| over the t quantile the interval uses, never below 1. Why: the leverage-scaled
+    residuals make the variance model unbiased for the mean square, but the extended model's errors
+    are heavier-tailed than normal (a capped regeneration, a cold start go one way), so a 99 % interval
+    from the mean square alone covered 0.958-0.967 of a year ahead's 2.5-5 kWh trips on the default data.
+    Returns the scaled coefficients and the scale.
+    """
+    names = tuple(var_model)
+    trip_ids = rows["trip_id"].to_numpy() if "trip_id" in rows else np.arange(len(rows))
+    folds = week_folds(rows, CALIBRATION_FOLDS) if "date" in rows else fold_of(trip_ids, CALIBRATION_FOLDS)
+    xv = x.to_numpy(float)
+    yv = y.to_numpy(float)
+    var = variance_inputs(rows.assign(trip_id=trip_ids), names).to_numpy(float) @ np.array(
+        [var_model[n] for n in names], float
+    )
+    z = np.full(len(yv), np.nan)
+    for f in np.unique(folds):
+        test, train = folds == f, folds != f
+        if train.sum() <= xv.shape[1] or np.linalg.matrix_rank(xv[train]) < xv.shape[1]:
+            continue
+        beta, *_ = np.linalg.lstsq(xv[train], yv[train], rcond=None)
+        resid = yv[train] - xv[train] @ beta
+        s2 = float(resid @ resid) / (train.sum() - xv.shape[1])
+        inv = np.linalg.pinv(xv[train].T @ xv[train])
+        mean_var = s2 * np.einsum("ij,jk,ik->i", xv[test], inv, xv[test])
+        z[test] = (yv[test] - xv[test] @ beta) / np.sqrt(var[test] + mean_var)
+    z = np.abs(z[np.isfinite(z)])
+    if len(z) < 10 * CALIBRATION_FOLDS:
+        return var_model, 1.0
+    t = stats.t.ppf(0.5 + CALIBRATION_LEVEL / 2.0, df)
+    scale = max(1.0, float(np.quantile(z, CALIBRATION_LEVEL) / t) ** 2)
+    return {n: c * scale for n, c in var_model.items()}, scale
 
 
 def _vifs(x: pd.DataFrame) -> dict[str, float]:
@@ -263,7 +319,11 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
 
     infl = res.get_influence()
     leverage = None if micro else np.asarray(infl.hat_matrix_diag)
-    var_model = trip_error_variance(np.asarray(res.resid), leverage, trip_ids, rows.loc[ok])
+    var_model = trip_error_variance(
+        np.asarray(res.resid), leverage, trip_ids, rows.loc[ok], variance_names(model)
+    )
+    if var_model is not None and model in CALIBRATED_MODELS and not micro:
+        var_model, _ = calibrated_variance(x, y, rows.loc[ok], var_model, float(res.df_resid))
     sd_y = float(np.std(y, ddof=1))
     sd_x = x.std(ddof=1).to_numpy()
     beta = np.where(np.array(terms) == "constant", np.nan, res.params * sd_x / sd_y)

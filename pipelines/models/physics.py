@@ -30,6 +30,15 @@ SIGNS = {
     "kinetic_neg": -1,
     "climb": 1,
     "descent": -1,
+    "duration": 1,
+    "warmup": 1,
+    "warmup_heat": 1,
+    "warmup_cool": 1,
+    "regen_cap": 1,
+    "heating": 1,
+    "cooling": 1,
+    "net_elevation": 1,
+    "hilliness": 1,
 }
 
 
@@ -72,19 +81,25 @@ def physics_checks(
                     "detail": "|B_descent| / B_climb, expected < 1",
                 }
             )
+        net, what, eta = None, "", float("nan")
+        m = mass_of(mass_kg, base["vehicle_id"])
+        potential = m * G / 3.6e6
         if "climb" in b and "descent" in b:
-            m = mass_of(mass_kg, base["vehicle_id"])
-            potential = m * G / 3.6e6
             net = (b["climb"] - b["descent"]) / 2.0
-            ratio = net / potential
+            what = "net slope (B_climb − B_descent)/2"
             eta = potential / b["climb"] if b["climb"] > 0 else float("nan")
+        elif "net_elevation" in b:
+            # The net + hilliness form: its net coefficient is the net slope itself.
+            net, what = b["net_elevation"], "net slope B_net_elevation"
+        if net is not None:
+            ratio = net / potential
             rows.append(
                 base
                 | {
                     "check": "climb_efficiency",
                     "passed": bool(net_range[0] <= ratio <= net_range[1]),
                     "value": float(ratio),
-                    "detail": f"net slope (B_climb − B_descent)/2 = {net:.2E} kWh/m over m·g/3.6e6 = "
+                    "detail": f"{what} = {net:.2E} kWh/m over m·g/3.6e6 = "
                     f"{potential:.2E} (m = {m:.0f} kg), expected in {net_range}; "
                     f"η = m·g/(3.6e6·B_climb) = {eta:.2f}",
                 }

@@ -24,7 +24,6 @@ from pipelines.models.predict import predict_energy
 from pipelines.models.terms import (
     FIT_KEY,
     MODEL_TERMS,
-    VARIANCE_INPUTS,
     design_matrix,
     range_inputs,
     trip_design,
@@ -261,8 +260,10 @@ class PublishedFit:
         missing; None for a fit without a variance model."""
         if not self.var_model:
             return None
-        x = variance_inputs(units(self.model, trips, segments)).reindex(trip_ids)
-        coef = np.array([self.var_model.get(name, 0.0) for name in VARIANCE_INPUTS], float)
+        # The inputs the fit's variance model was fitted on, in its order (a paper model's: VARIANCE_INPUTS).
+        names = tuple(self.var_model)
+        x = variance_inputs(units(self.model, trips, segments), names).reindex(trip_ids)
+        coef = np.array([self.var_model[name] for name in names], float)
         return x.to_numpy(float) @ coef
 
     def predict_units(self, rows: pd.DataFrame, *, level: float = 0.99) -> pd.DataFrame:

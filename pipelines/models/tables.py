@@ -21,6 +21,7 @@ MODEL_LABELS = {
     "micro_2min": "Model 3 micro (2 min)",
     "micro_5min": "Model 3 micro (5 min)",
     "micro_10min": "Model 3 micro (10 min)",
+    "extended": "Extended (beyond the paper)",
 }
 
 # The paper's Tables 1 and 2 (2013-2014, one vehicle). Table 2's acceleration SEs and the negative

@@ -7,6 +7,8 @@ takes the ``trips``/``segments`` columns of ``docs/contracts.md`` (pandas or pol
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -14,17 +16,24 @@ import pandas as pd
 
 # A fit's key in every model table: year NULL = all years, vehicle_id NULL = fleet-pooled.
 FIT_KEY: tuple[str, ...] = ("model", "year", "vehicle_id")
-MODELS: tuple[str, ...] = ("macro", "hybrid", "micro_2min", "micro_5min", "micro_10min")
-TERMS: tuple[str, ...] = (
+# The paper's five, then ours (docs/models.md, "The extended model"): the paper's five never change.
+PAPER_MODELS: tuple[str, ...] = ("macro", "hybrid", "micro_2min", "micro_5min", "micro_10min")
+MODELS: tuple[str, ...] = (*PAPER_MODELS, "extended")
+# The extended model's terms beyond the constant, in the order they were added to the hybrid's when the
+# evidence of docs/models.md was measured (each kept because it lowered leak-free error there).
+EXTENDED_TERMS: tuple[str, ...] = (
     "constant",
     "distance",
-    "aero",
-    "aux",
     "kinetic",
-    "kinetic_pos",
-    "kinetic_neg",
-    "climb",
-    "descent",
+    "aero",
+    "duration",
+    "warmup_heat",
+    "warmup_cool",
+    "regen_cap",
+    "heating",
+    "cooling",
+    "net_elevation",
+    "hilliness",
 )
 
 # Regressor terms per model, in the order the paper's tables list them (the intercept comes first).
@@ -44,7 +53,11 @@ MODEL_TERMS: dict[str, tuple[str, ...]] = {
         )
         for m in (2, 5, 10)
     },
+    "extended": EXTENDED_TERMS,
 }
+# Every term of every model, the paper's first; ``warmup`` (the issue's form of the warm-up) is scored
+# by the term evidence (pipelines.models.evidence) though no published model has it.
+TERMS: tuple[str, ...] = (*dict.fromkeys(t for terms in MODEL_TERMS.values() for t in terms), "warmup")
 
 # Source column of each term. Macro's aerodynamic term is <v>²·Δs (Eq. 3); everywhere else Σv²Δs (Eq. 4).
 _COLUMNS: dict[str, str] = {
@@ -56,6 +69,15 @@ _COLUMNS: dict[str, str] = {
     "kinetic_neg": "kinetic_neg",
     "climb": "climb_m",
     "descent": "descent_m",
+    "duration": "duration_h",
+    "warmup": "warmup",
+    "warmup_heat": "warmup_heat",
+    "warmup_cool": "warmup_cool",
+    "regen_cap": "regen_cap",
+    "heating": "heating",
+    "cooling": "cooling",
+    "net_elevation": "net_elevation_m",
+    "hilliness": "hilliness_m",
 }
 
 TERM_LABELS: dict[str, str] = {
@@ -68,7 +90,37 @@ TERM_LABELS: dict[str, str] = {
     "aux": "Auxiliaries",
     "climb": "Pos. elevation",
     "descent": "Neg. elevation",
+    "duration": "Duration (base load)",
+    "warmup": "Warm-up after parking",
+    "warmup_heat": "Heating warm-up",
+    "warmup_cool": "Cooling pull-down",
+    "regen_cap": "Regen capped",
+    "heating": "Heating",
+    "cooling": "Cooling",
+    "net_elevation": "Net elevation",
+    "hilliness": "Hilliness",
 }
+
+
+@contextmanager
+def variant_model(name: str, terms: tuple[str, ...]) -> Iterator[str]:
+    """Register a model of ``terms`` under ``name`` for the duration of the block (evidence runs).
+
+    The term-evidence table of docs/models.md (:mod:`pipelines.models.evidence`) scores variants of the
+    extended model through the same fit, screening and validation code as the published models; they
+    are never published, so the registry is restored on exit.
+    """
+    if name in MODEL_TERMS:
+        raise ValueError(f"model {name!r} exists already")
+    unknown = [t for t in terms if t not in TERMS]
+    if unknown or not terms or terms[0] != "constant":
+        raise ValueError(f"variant {name!r}: terms must start with constant and be known, got {terms}")
+    MODEL_TERMS[name] = tuple(terms)
+    try:
+        yield name
+    finally:
+        del MODEL_TERMS[name]
+
 
 # Raw trip inputs whose fitted range is published beside the terms' (``fits.input_ranges_json``). The
 # models see temperature only through aux and duration only through aero/aux, so a -25 °C trip with the
@@ -77,6 +129,10 @@ RAW_INPUTS: tuple[str, ...] = ("distance_km", "duration_h", "mean_speed_kmh", "m
 # Inputs of the variance model of a trip's error (``fit.trip_error_variance``): "constant" is 1 per
 # trip, the others are the trip's totals (a micro trip's: the sums over its segments).
 VARIANCE_INPUTS: tuple[str, ...] = ("constant", "distance_km", "duration_h", "aux")
+# The extended model's: also its two largest error sources beyond the paper's, a capped regeneration
+# (the share of braking the friction brakes take varies trip to trip) and the warm-up transient. With
+# the paper's four only, year-ahead 99 % coverage of its 2.5-5 kWh trips was 0.958 on the default data.
+EXTENDED_VARIANCE_INPUTS: tuple[str, ...] = (*VARIANCE_INPUTS, "regen_cap", "warmup_heat", "warmup_cool")
 # Trip columns attached to a micro model's segment rows (mean speed is derived from distance/duration).
 TRIP_RAW_COLUMNS: tuple[str, ...] = ("distance_km", "duration_h", "mean_ambient_c", "hvac_share")
 
@@ -115,6 +171,23 @@ def with_year(trips: Any) -> pd.DataFrame:
     if "year" not in out.columns:
         out["year"] = pd.to_datetime(out["date"]).dt.year.astype("int64")
     return out
+
+
+def with_term_columns(trips: pd.DataFrame) -> pd.DataFrame:
+    """``trips`` with every trip-level term column of :data:`MODELS` present (NaN where it was absent).
+
+    A warehouse built before the extended model's inputs (``models_version`` < 4) lacks them until its
+    trips are rebuilt: the extended fit then has no complete row and is ``not_estimable`` (its ``why``
+    counts the rows left out), while the paper's five fit as before.
+    """
+    missing = {
+        c: np.nan
+        for m in MODELS
+        if not is_micro(m)
+        for t in MODEL_TERMS[m][1:]
+        if (c := term_column(m, t)) not in trips.columns
+    }
+    return trips.assign(**missing) if missing else trips
 
 
 def units(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.DataFrame:
@@ -207,23 +280,29 @@ def trip_design(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) 
     return summed
 
 
-def variance_inputs(rows: pd.DataFrame) -> pd.DataFrame:
-    """:data:`VARIANCE_INPUTS` per trip from a model's units (trips, or segments summed per trip).
+def variance_names(model: str) -> tuple[str, ...]:
+    """Inputs of a model's variance model: :data:`VARIANCE_INPUTS`, more for the extended model."""
+    return EXTENDED_VARIANCE_INPUTS if model == "extended" else VARIANCE_INPUTS
+
+
+def variance_inputs(rows: pd.DataFrame, names: tuple[str, ...] = VARIANCE_INPUTS) -> pd.DataFrame:
+    """``names`` (:data:`VARIANCE_INPUTS` by default) per trip from a model's units (trips, or
+    segments summed per trip).
 
     Indexed by ``trip_id`` in first-seen order; NaN where a unit lacks an input (a NaN in any of a
     trip's segments makes the trip's total NaN: its variance is then unknown, not smaller).
     """
     cols = {"trip_id": rows["trip_id"].to_numpy()}
-    for name in VARIANCE_INPUTS[1:]:
+    for name in names[1:]:
         v = rows[name] if name in rows.columns else pd.Series(np.nan, index=rows.index)
         cols[name] = pd.to_numeric(v, errors="coerce").to_numpy(float)
     frame = pd.DataFrame(cols)
-    names = list(VARIANCE_INPUTS[1:])
-    out = frame.groupby("trip_id", sort=False)[names].sum()
-    missing = frame[names].isna().groupby(frame["trip_id"], sort=False).any()
+    cols = list(names[1:])
+    out = frame.groupby("trip_id", sort=False)[cols].sum()
+    missing = frame[cols].isna().groupby(frame["trip_id"], sort=False).any()
     out = out.mask(missing.reindex(out.index))
     out.insert(0, "constant", 1.0)
-    return out[list(VARIANCE_INPUTS)]
+    return out[list(names)]
 
 
 def key_mask(frame: pd.DataFrame, column: str, value: Any) -> pd.Series:

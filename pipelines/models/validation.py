@@ -18,7 +18,6 @@ band of ambient temperature).
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Iterator
 from typing import Any
 
@@ -26,6 +25,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+# Re-exported: the folds live in pipelines.models.folds (the fit's calibration uses them too).
+from pipelines.models.folds import fold_of, week_folds  # noqa: F401
 from pipelines.models.published import PublishedFit, finite_or_none
 from pipelines.models.screening import ScreeningRules, screen_and_fit
 from pipelines.models.terms import units
@@ -50,21 +51,6 @@ TEMPERATURE_BANDS: tuple[tuple[str, float, float], ...] = (
     ("T ≥ 25 °C", 25.0, np.inf),
 )
 SUBSETS: tuple[str, ...] = ("all", *(b[0] for b in ENERGY_BINS), *(b[0] for b in TEMPERATURE_BANDS))
-
-
-def fold_of(keys: pd.Series | np.ndarray, k: int) -> np.ndarray:
-    """Deterministic fold per key from a hash of it (stable across runs and row orders)."""
-    return np.array([int(hashlib.sha256(str(t).encode()).hexdigest()[:8], 16) % k for t in keys])
-
-
-def week_folds(trips: pd.DataFrame, k: int) -> np.ndarray:
-    """Fold of each trip, blocked by the calendar week (Monday to Sunday) of its local ``date``.
-
-    Trips of one week share a fold: an out leg and its return, or a week of the same weather, are never
-    split between training and test, which would score the model on near-copies of what it fitted.
-    """
-    week = pd.to_datetime(trips["date"]).dt.to_period("W-SUN").astype(str)
-    return fold_of(week.to_numpy(), k)
 
 
 def blind_test_trips(trips: pd.DataFrame, evidence: pd.DataFrame, decisions: pd.DataFrame) -> pd.DataFrame:

@@ -24,11 +24,14 @@ from pipelines.predict.trace import trace_regressors
 from pipelines.warehouse.runner import install_macros, run_sql
 
 __all__ = [
+    "EXTENDED_INPUTS",
     "MACRO_ARGS",
     "MACRO_FLAGS",
     "MAX_MEAN_SPEED_KMH",
     "TripInputs",
     "comfort_c",
+    "extended_needs",
+    "extended_trip",
     "macro_inputs",
     "macro_trips",
     "planned_regressors",
@@ -210,18 +213,65 @@ def macro_inputs(model: str, given: Mapping[str, float]) -> TripInputs:
     return TripInputs(trip=trip, segments=None, inputs=inputs, flags=flags)
 
 
+# What a planned trip needs beyond its trace for the extended model: (argument, flag, what it is).
+EXTENDED_INPUTS: tuple[tuple[str, str, str], ...] = (
+    ("park_h", "--park-h", "hours the car stood before the trip (key-off to key-on: its warm-up)"),
+    ("soc_start_pct", "--soc-start-pct", "state of charge at departure, % (regen availability)"),
+)
+
+
+def extended_needs(given: Mapping[str, Any]) -> None:
+    """Refuse an extended-model prediction that lacks an input a trace cannot hold, naming each."""
+    # A recorded trip's own regen share (Python API) stands in for the SOC at departure.
+    known = {k for k, v in given.items() if v is not None} | (
+        {"soc_start_pct"} if given.get("regen_cap_share") is not None else set()
+    )
+    missing = [f"{flag} ({what})" for name, flag, what in EXTENDED_INPUTS if name not in known]
+    if missing:
+        raise ValueError(
+            "the extended model needs, beside the trace, " + "; ".join(missing) + " (optional: "
+            "--net-elevation-m, end minus start elevation from a map, instead of the trace's altitude)"
+        )
+    checks = (
+        ("park_h", "--park-h", lambda v: v >= 0, ">= 0"),
+        ("soc_start_pct", "--soc-start-pct", lambda v: 0 <= v <= 100, "in [0, 100]"),
+        ("net_elevation_m", "--net-elevation-m", lambda v: abs(v) <= 9000, "in [-9000, 9000] m"),
+        ("regen_cap_share", "regen_cap_share", lambda v: 0 <= v <= 1, "in [0, 1]"),
+    )
+    for name, flag, ok, rule in checks:
+        v = given.get(name)
+        if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and ok(v)):
+            raise ValueError(f"{flag} {v!r}: must be a finite number {rule}")
+
+
+def extended_trip(trip: pd.DataFrame, given: Mapping[str, Any]) -> pd.DataFrame:
+    """The trace's trip row with the extended model's inputs from ``given`` (``sql/planned_extended.sql``)."""
+    con = _formulas()
+    try:
+        con.register("planned", trip)
+        names = ("park_h", "soc_start_pct", "net_elevation_m", "regen_cap_share")
+        params = {k: given.get(k) for k in names}
+        return run_sql(con, "planned_extended", params).df()
+    finally:
+        con.close()
+
+
 def trace_inputs(
     model: str,
     trace: Path | str | pd.DataFrame,
     *,
     ambient_c: float | None = None,
     hvac_share: float | None = None,
+    extended: Mapping[str, Any] | None = None,
 ) -> TripInputs:
     """The trip (and, for a micro ``model``, its segments) of a trace, by the warehouse SQL.
 
     ``ambient_c`` and ``hvac_share`` (0 or 1: HVAC off or on for the whole trace) stand in for trace
-    columns that are absent.
+    columns that are absent. ``extended``: the extended model's ``park_h``, ``soc_start_pct`` and
+    optional ``net_elevation_m`` (:data:`EXTENDED_INPUTS`), refused when one is missing.
     """
+    if model == "extended":
+        extended_needs(extended or {})
     hvac_on = None
     if hvac_share is not None:
         if hvac_share not in (0, 1):
@@ -236,6 +286,8 @@ def trace_inputs(
     # trace_regressors always runs sql/segments.sql; a trip model's segments are built but not used.
     reg = trace_regressors(trace, ambient_c=ambient_c, hvac_on=hvac_on, segment_minutes=[minutes or 2])
     trip = reg.trip
+    if model == "extended":
+        trip = extended_trip(trip, extended or {})
     for col in ("mean_ambient_c", "hvac_share"):
         if trip[col].isna().any():
             raise ValueError(
@@ -262,6 +314,8 @@ def trip_inputs(t: pd.Series, model: str) -> dict[str, Any]:
     ]
     keys += [c for c in ("aero_macro" if model == "macro" else "aero", "aux") if c not in keys]
     keys += {"hybrid": ["kinetic"]}.get(model, ["kinetic_pos", "kinetic_neg"] if is_micro(model) else [])
+    if model == "extended":
+        keys += ["kinetic", "park_h", "soc_start_pct", "regen_cap_share", "net_elevation_m", "hilliness_m"]
     out = {}
     for k in keys:
         if k in t and not pd.isna(t[k]):

@@ -339,13 +339,25 @@ def predict_trace(
     ambient_c: float | None = None,
     hvac_share: float | None = None,
     levels: Sequence[float] | None = None,
+    park_h: float | None = None,
+    soc_start_pct: float | None = None,
+    net_elevation_m: float | None = None,
+    regen_cap_share: float | None = None,
 ) -> Prediction:
-    """Prediction for the trip in a trace (any model; hybrid and micro need one).
+    """Prediction for the trip in a trace (any model; hybrid, micro and extended need one).
 
     The trip and segment regressors are computed by the warehouse SQL on the trace
     (:func:`pipelines.predict.trace.trace_regressors`). ``ambient_c`` and ``hvac_share`` (0 or 1: HVAC off
-    or on for the whole trace) stand in for trace columns that are absent.
+    or on for the whole trace) stand in for trace columns that are absent. The extended model also
+    needs ``park_h`` and ``soc_start_pct`` (refused without them; a known ``regen_cap_share`` of the
+    trip stands in for the SOC), optionally ``net_elevation_m``.
     """
     fit = PublishedFit.of(fit)
-    given = trace_inputs(fit.model, trace, ambient_c=ambient_c, hvac_share=hvac_share)
+    extended = {
+        "park_h": park_h,
+        "soc_start_pct": soc_start_pct,
+        "net_elevation_m": net_elevation_m,
+        "regen_cap_share": regen_cap_share,
+    }
+    given = trace_inputs(fit.model, trace, ambient_c=ambient_c, hvac_share=hvac_share, extended=extended)
     return _predict(fit, given, levels)

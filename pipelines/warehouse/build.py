@@ -137,7 +137,7 @@ def build_trips_range(
 
     Returns the number of trip rows written.
     """
-    return _rebuild(
+    n = _rebuild(
         con,
         lake_root,
         vehicle_id,
@@ -146,6 +146,10 @@ def build_trips_range(
         "trips",
         lambda d: _detect_trips(con, vehicle_id, d, timezone, rules),
     )
+    # Parking places and park times depend on the vehicle's other trips: refilled from all of them.
+    with single_threaded(con), transaction(con):
+        run_sql(con, "trip_places", {**rules.params(), "vehicle_id": vehicle_id})
+    return n
 
 
 def build_trips(

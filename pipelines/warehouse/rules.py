@@ -46,6 +46,14 @@ class TripRules:
             0.1 % steps: 5 of them keep the ratio within about 2 %).
         max_kwh_per_soc_pct: a ratio above this is no pack's (a 200 kWh pack is 2 kWh per %); the
             trapezoid of the gap's ends is kept, kWh/%.
+        endpoint_s: a trip's start and end place (position, raw altitude) are the means over its
+            first and last this many seconds, where the car stands at the place, s.
+        place_m: grid cell of a parking place, m (a car parks within a few tens of metres of its
+            last spot; 150 m keeps a street's spots in one cell, rarely two streets).
+        min_place_visits: a place's altitude is the mean of its visits' altitudes from this many
+            visits on; below that a trip's net elevation falls back to the smoothed track.
+        regen_cap_kw: regeneration is capped (near a full pack, a cold one) in the seconds where the
+            BMS charge-power limit (``telemetry.charge_limit_kw``) is below this, kW.
     """
 
     moving_kmh: float = 0.1
@@ -63,6 +71,10 @@ class TripRules:
     soc_window_s: float = 1800.0
     soc_calibration_pct: float = 0.5
     max_kwh_per_soc_pct: float = 2.0
+    endpoint_s: float = 20.0
+    place_m: float = 150.0
+    min_place_visits: float = 5.0
+    regen_cap_kw: float = 15.0
 
     def params(self) -> dict[str, float]:
         """The thresholds as SQL parameters (``$moving_kmh`` ...)."""

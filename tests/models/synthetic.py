@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from pipelines.models.terms import term_column
+
 MICRO_TRUTH = {
     "constant": 0.12,
     "distance": 0.085,
@@ -229,3 +231,88 @@ def make_synthetic(
     segments = segments.drop(columns=["t", "n_minutes"])
     truth = dict(HYBRID_TRUTH)
     return Synthetic(trips=trips.drop(columns=[]), segments=segments, truth=truth)
+
+
+# The extended model's truth (trip level): the hybrid's terms plus a base load per hour, a warm-up per
+# ln(1 + park hours) of heating or cooling, the energy lost when regeneration is capped, heating and
+# cooling per °C·h, and the net elevation at m·g/3.6e6 (1700 kg) with a small loss per metre of hills.
+EXTENDED_TRUTH = {
+    "constant": 0.05,
+    "distance": 0.03,
+    "kinetic": 7.0e-6,
+    "aero": 8.0e-6,
+    "duration": 0.6,
+    "warmup_heat": 0.12,
+    "warmup_cool": 0.08,
+    "regen_cap": 2.0e-6,
+    "heating": 0.16,
+    "cooling": 0.10,
+    "net_elevation": 1700 * 9.81 / 3.6e6,
+    "hilliness": 2.0e-4,
+}
+EXTENDED_COLUMNS = {t: term_column("extended", t) for t in EXTENDED_TRUTH if t != "constant"}
+# Variance of a trip's error, kWh²: per trip, per km, and per unit of capped regeneration.
+EXTENDED_VAR = {"constant": 0.002, "distance_km": 0.002, "regen_cap": 2.0e-8}
+
+
+def extended_trips(n: int, seed: int, *, regen_logged: bool = True, climate: bool = True) -> pd.DataFrame:
+    """Trips of the extended model's known truth (:data:`EXTENDED_TRUTH`), errors heteroskedastic.
+
+    The inputs are built from raw quantities the way ``sql/regressors.sql`` builds them (park time,
+    ambient, HVAC share, the share of the trip with regeneration capped). ``regen_logged=False``: no
+    charge limit and no SOC (the share is 0, as on the TUM i3 logs); ``climate=False``: the climate is
+    never on (no heating, cooling or warm-up in the data).
+    """
+    rng = np.random.default_rng(seed)
+    km = rng.gamma(1.6, 9.0, n).clip(0.5, 90)
+    speed = rng.uniform(20, 95, n)
+    driving = km / speed
+    hours = driving + rng.uniform(0, 0.05, n)
+    year = rng.choice([2013, 2014], n)
+    doy = rng.integers(0, 365, n)
+    date = pd.to_datetime([f"{y}-01-01" for y in year]) + pd.to_timedelta(doy, unit="D")
+    ambient = 11 - 9 * np.cos(2 * np.pi * (doy - 15) / 365) + rng.normal(0, 4, n)
+    hvac = np.where(rng.random(n) < 0.7, rng.uniform(0.5, 1.0, n), 0.0) if climate else np.zeros(n)
+    park = rng.choice([0.5, 2.0, 9.0, 14.0, 60.0], n) * rng.uniform(0.7, 1.3, n)
+    soak = np.log1p(park)
+    kinetic = km * rng.uniform(1500, 9000, n)
+    cap_share = rng.choice([0.0, 0.3, 1.0], n, p=[0.5, 0.2, 0.3]) if regen_logged else np.zeros(n)
+    climb = km * rng.uniform(0, 12, n)
+    net = rng.normal(0, 25, n)
+    descent = np.clip(climb - net, 0, None)
+    climb = descent + net
+    x = {
+        "distance_km": km,
+        "kinetic": kinetic,
+        "aero": km * (speed * rng.uniform(0.9, 1.3, n)) ** 2,
+        "duration_h": hours,
+        "warmup_heat": soak * hvac * (ambient < 20),
+        "warmup_cool": soak * hvac * (ambient >= 20),
+        "regen_cap": kinetic * cap_share,
+        "heating": np.maximum(20 - ambient, 0) * hvac * hours,
+        "cooling": np.maximum(ambient - 20, 0) * hvac * hours,
+        "net_elevation_m": climb - descent,
+        "hilliness_m": climb + descent,
+    }
+    mean = EXTENDED_TRUTH["constant"] + sum(EXTENDED_TRUTH[t] * x[c] for t, c in EXTENDED_COLUMNS.items())
+    var = sum(v * (1.0 if k == "constant" else x[k]) for k, v in EXTENDED_VAR.items())
+    aux = np.abs(20 - ambient) * hvac * hours
+    return pd.DataFrame(
+        {
+            "trip_id": [f"x:{i}" for i in range(n)],
+            "vehicle_id": "x",
+            "date": date.date,
+            "year": year,
+            "driving_h": driving,
+            "mean_ambient_c": ambient,
+            "hvac_share": hvac,
+            "park_h": park,
+            "regen_cap_share": cap_share,
+            "aux": aux,
+            "warmup": soak * np.abs(20 - ambient) * hvac,
+            "climb_m": climb,
+            "descent_m": descent,
+            "energy_kwh": mean + rng.normal(0, 1, n) * np.sqrt(var),
+            **x,
+        }
+    )

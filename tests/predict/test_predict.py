@@ -168,7 +168,12 @@ def test_trace_gives_the_warehouse_rows_and_predictions(run: dict, tmp_path: Pat
         assert len(reg.segments) == len(seg)
         np.testing.assert_allclose(reg.segments["kinetic_pos"], seg["kinetic_pos"], rtol=1e-9, atol=1e-9)
         for model in MODELS:
-            p = predict_trace(load_fit(model, home=run["home"]), path)
+            # The extended model's inputs a trace cannot hold, the trip's own from the warehouse.
+            names = ("park_h", "net_elevation_m", "regen_cap_share")
+            extra = {k: float(trip[k]) for k in names} if model == "extended" else {}
+            if model == "extended" and pd.isna(trip["park_h"]):
+                extra["park_h"] = 12.0  # the vehicle's first trip: a night's park, as the SQL counts it
+            p = predict_trace(load_fit(model, home=run["home"]), path, **extra)
             ref = in_sample[(in_sample["model"] == model) & (in_sample["trip_id"] == trip["trip_id"])]
             if len(ref):
                 assert p.energy_kwh == pytest.approx(ref["predicted"].iloc[0], rel=1e-9)
@@ -364,6 +369,19 @@ def test_json_output_carries_the_range_warnings(run: dict, capsys: pytest.Captur
         (["--model", "macro", "--year", "2012", *MACRO], "no published fit for macro, year 2012, fleet"),
         (["--model", "macro", "--vehicle", "nope", *MACRO], "vehicles ['leaf01']"),
         (["--model", "hybrid", "--trace", "/nonexistent.csv"], "trace /nonexistent.csv: no such file"),
+        (
+            ["--model", "extended", "--trace", "/nonexistent.csv"],
+            "the extended model needs, beside the trace, --park-h",
+        ),
+        (
+            ["--model", "extended", "--trace", "t.csv", "--park-h", "9"],
+            "needs, beside the trace, --soc-start-pct",
+        ),
+        (
+            ["--model", "extended", "--trace", "t.csv", "--park-h", "-1", "--soc-start-pct", "80"],
+            "--park-h -1.0: must be",
+        ),
+        (["--model", "hybrid", "--trace", "t.csv", "--park-h", "9"], "--park-h: only for --model extended"),
     ],
 )
 def test_bad_input_is_a_clear_error(
