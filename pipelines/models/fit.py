@@ -17,10 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-import statsmodels.api as sm
-from scipy import stats
 from scipy.optimize import nnls
-from statsmodels.stats.outliers_influence import variance_inflation_factor
 
 from pipelines.models.folds import fold_of, week_folds
 from pipelines.models.terms import (
@@ -167,6 +164,8 @@ def calibrated_variance(
     from the mean square alone covered 0.958-0.967 of a year ahead's 2.5-5 kWh trips on the default data.
     Returns the scaled coefficients and the scale.
     """
+    from scipy import stats  # why: see fit_ols (definitions load without the statistics stack)
+
     names = tuple(var_model)
     trip_ids = rows["trip_id"].to_numpy() if "trip_id" in rows else np.arange(len(rows))
     folds = week_folds(rows, CALIBRATION_FOLDS) if "date" in rows else fold_of(trip_ids, CALIBRATION_FOLDS)
@@ -196,6 +195,8 @@ def calibrated_variance(
 
 def _vifs(x: pd.DataFrame) -> dict[str, float]:
     """Variance inflation factor of every non-constant term (computed with the intercept in the design)."""
+    from statsmodels.stats.outliers_influence import variance_inflation_factor  # why: see fit_ols
+
     values = x.to_numpy(float)
     out: dict[str, float] = {}
     for i, term in enumerate(x.columns):
@@ -276,6 +277,11 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     ``status`` is ``ok``; ``too_few_trips`` (fewer than five trips per parameter: estimated but not sound);
     ``not_estimable`` (no more rows than parameters, or a singular design: nothing estimated).
     """
+    # Imported here, not at the top: statsmodels takes seconds to import, and every process that loads
+    # the Dagster definitions (the UI's code server, each step of a multiprocess run, a sensor tick)
+    # imports this module without fitting anything.
+    from statsmodels.regression.linear_model import OLS
+
     x_all = design_matrix(model, rows)
     y_all = pd.to_numeric(rows["energy_kwh"], errors="coerce").astype(float)
     ok = x_all.notna().all(axis=1) & y_all.notna() & np.isfinite(y_all)
@@ -298,7 +304,7 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     if np.linalg.matrix_rank(x.to_numpy(float)) < p:
         return empty_fit(model, rows, "not_estimable", "; ".join(["singular design", *notes]))
 
-    res = sm.OLS(y.to_numpy(float), x.to_numpy(float)).fit()
+    res = OLS(y.to_numpy(float), x.to_numpy(float)).fit()
     hc3 = res.get_robustcov_results(cov_type="HC3")
     micro = is_micro(model)
     se_cluster = p_cluster = None
