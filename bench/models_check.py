@@ -3,6 +3,7 @@
     .venv/bin/python bench/models_check.py --home data/home --truth data/truth
 
 Prints: fit status per model and year (fleet), hybrid vs macro adjusted R², the physics checks, the
+extended model's terms not kept, issue 13's targets with this run's figures, the
 screening's exclusions against the simulator's labels (a true trip counts as excluded when any
 pipeline trip overlapping it was excluded from the all-years fleet fit of the model), and the
 out-of-sample accuracy table.
@@ -77,7 +78,37 @@ def main() -> None:
         wape = bins.pivot_table(index=["method", "subset"], columns="model", values="wape_pct")
         print("WAPE % by trip-energy bin\n", wape.round(2).to_string(), "\n")
         net = checks[checks["check"] == "climb_efficiency"][["model", "year", "value", "passed"]]
-        print("Net climb slope / (m·g/3.6e6) (target 0.8-1.3)\n", net.round(3).to_string(index=False))
+        print("Net climb slope / (m·g/3.6e6) (target 0.8-1.3)\n", net.round(3).to_string(index=False), "\n")
+        dropped = con.execute(
+            "SELECT year, dropped_terms, why FROM fits WHERE model = 'extended' AND vehicle_id IS NULL "
+            "ORDER BY year NULLS LAST"
+        ).df()
+        print("Extended model: terms not kept per fleet fit\n", dropped.to_string(index=False), "\n")
+        # Issue 13's targets, side by side with what this run gives.
+        ya = overall.set_index(["model", "method"])["mape_pct"]
+        ext_ya = float(ya.get(("extended", "year_ahead"), float("nan")))
+        ext_net = net[(net["model"] == "extended") & net["year"].isna()]["value"]
+        rows = [
+            ("year-ahead MAPE extended <= 7.0 %", f"{ext_ya:.2f} %", ext_ya <= 7.0),
+            (
+                "99 % coverage in 0.97-1.0, every energy bin, model, method",
+                f"lowest {low.min().min():.3f} ({low.stack().idxmin()})",
+                bool(((low >= 0.97) & (low <= 1.0)).all().all()),
+            ),
+            (
+                "net climb slope extended (all years) in 0.8-1.3",
+                f"{float(ext_net.iloc[0]):.3f}" if len(ext_net) else "n/a",
+                bool(len(ext_net) and 0.8 <= float(ext_net.iloc[0]) <= 1.3),
+            ),
+            (
+                "year-ahead MAPE paper hybrid (for reference)",
+                f"{float(ya.get(('hybrid', 'year_ahead'))):.2f} %",
+                True,
+            ),
+        ]
+        print("Issue 13 targets")
+        for what, value, ok in rows:
+            print(f"  {'PASS' if ok else 'FAIL'}  {what}: {value}")
 
 
 if __name__ == "__main__":

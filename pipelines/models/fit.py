@@ -21,6 +21,7 @@ from scipy.optimize import nnls
 
 from pipelines.models.folds import fold_of, week_folds
 from pipelines.models.terms import (
+    EXTENDED_OPTIONAL,
     MODEL_TERMS,
     VARIANCE_INPUTS,
     design_matrix,
@@ -140,6 +141,52 @@ def trip_error_variance(
     if not np.any(coef > 0):
         return None
     return dict(zip(names, map(float, coef), strict=True))
+
+
+# Models whose optional terms are kept only where they lower the leave-one-trip-out error of the very
+# rows fitted (:func:`unhelpful_terms`): the extended model's additions to the hybrid. Run inside every
+# fit, so inside every training fold of the validation too (the selection never sees a test trip).
+SELECTED_MODELS: tuple[str, ...] = ("extended",)
+
+
+def loo_abs_error(x: np.ndarray, y: np.ndarray) -> float:
+    """Σ |leave-one-out residual| of OLS, exactly (PRESS residuals e_i / (1 − h_ii)), one fit.
+
+    Absolute, like WAPE: a handful of long trips must not decide alone what a term is worth.
+    """
+    q, r = np.linalg.qr(x)
+    if np.min(np.abs(np.diag(r))) < 1e-10 * np.max(np.abs(np.diag(r))):
+        return float("inf")
+    resid = y - q @ (q.T @ y)
+    h = np.einsum("ij,ij->i", q, q)
+    return float(np.sum(np.abs(resid / np.clip(1.0 - h, 1e-9, None))))
+
+
+def unhelpful_terms(x: pd.DataFrame, y: pd.Series, optional: tuple[str, ...]) -> list[str]:
+    """The ``optional`` columns of ``x`` that forward selection by leave-one-out error leaves out.
+
+    From the columns that are not optional, repeatedly adds the optional term that lowers
+    :func:`loo_abs_error` the most, while one does; returns the ones never added. Forward, not
+    backward: with few trips a full design's leave-one-out errors are themselves noisy, and a term
+    must earn its place from the smaller model (backward elimination from all twelve parameters kept
+    the wrong ones on the 20 TUM i3 trips: leave-one-trip-out WAPE 15.4 % against the hybrid's 12.8 %).
+    """
+    yv = y.to_numpy(float)
+    chosen = [c for c in x.columns if c not in optional]
+    left = [c for c in x.columns if c in optional]
+    best = loo_abs_error(x[chosen].to_numpy(float), yv)
+    while left:
+        trial = {
+            t: loo_abs_error(x[[c for c in x.columns if c in chosen or c == t]].to_numpy(float), yv)
+            for t in left
+        }
+        term, score = min(trial.items(), key=lambda kv: (kv[1], kv[0]))
+        if score >= best:
+            break
+        chosen.append(term)
+        left.remove(term)
+        best = score
+    return left
 
 
 # Models whose variance model is calibrated by cross-fitting (:func:`calibrated_variance`). The paper's
@@ -295,6 +342,12 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     x = x.drop(columns=dropped)
     if dropped:
         notes.append("not identifiable (constant in the data): " + ", ".join(dropped))
+    if model in SELECTED_MODELS and len(x) > x.shape[1] + 1:
+        unhelpful = unhelpful_terms(x, y, EXTENDED_OPTIONAL)
+        if unhelpful:
+            x = x.drop(columns=unhelpful)
+            dropped = [*dropped, *unhelpful]
+            notes.append("no leave-one-out gain in this data, not kept: " + ", ".join(unhelpful))
     terms = list(x.columns)
     p = len(terms)
     if len(x) <= p:

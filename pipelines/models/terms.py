@@ -55,6 +55,11 @@ MODEL_TERMS: dict[str, tuple[str, ...]] = {
     },
     "extended": EXTENDED_TERMS,
 }
+# The extended model's terms a fit keeps only where they lower its leave-one-out error
+# (``fit.unhelpful_terms``): all but the hybrid's and the net elevation.
+EXTENDED_OPTIONAL: tuple[str, ...] = tuple(
+    t for t in EXTENDED_TERMS if t not in (*MODEL_TERMS["hybrid"], "net_elevation")
+)
 # Every term of every model, the paper's first; ``warmup`` (the form of the warm-up) is scored
 # by the term evidence (pipelines.models.evidence) though no published model has it.
 TERMS: tuple[str, ...] = (*dict.fromkeys(t for terms in MODEL_TERMS.values() for t in terms), "warmup")

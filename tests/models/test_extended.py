@@ -71,7 +71,12 @@ def test_terms_the_data_holds_constant_drop_out_cleanly():
     fit = out.fits[out.fits["year"].isna()].iloc[0]
     assert fit["status"] == "ok"
     dropped = fit["dropped_terms"].split(",")
-    assert set(dropped) == {"warmup_heat", "warmup_cool", "regen_cap", "heating", "cooling"}
+    constant = {"warmup_heat", "warmup_cool", "regen_cap", "heating", "cooling"}
+    assert constant <= set(dropped)
+    assert "not identifiable (constant in the data): " in fit["why"]
+    # Beyond those, only optional terms the selection found no leave-one-out gain for (a small
+    # hilliness effect on 300 trips), never a required one.
+    assert set(dropped) - constant <= {"duration", "hilliness"}
     c = out.coefficients[key_mask(out.coefficients, "year", None)].set_index("term")
     assert (c.loc[dropped, "term_status"] == "dropped").all()
     assert c.loc["net_elevation", "b"] == pytest.approx(EXTENDED_TRUTH["net_elevation"], rel=0.1)
@@ -93,3 +98,19 @@ def test_term_evidence_keeps_the_terms_that_help_and_only_those():
     full = ev[ev["variant"].str.startswith("= extended")].iloc[0]
     hybrid = ev.iloc[0]
     assert full["wape_year_ahead"] < hybrid["wape_year_ahead"]
+
+
+def test_selection_keeps_the_true_terms_and_leaves_out_a_useless_one():
+    """Forward selection inside the fit: on 2 000 trips every term of the truth is kept; a column of
+    pure noise offered as an optional term is not."""
+    from pipelines.models.fit import unhelpful_terms
+    from pipelines.models.terms import design_matrix
+
+    trips = extended_trips(2000, seed=21)
+    x = design_matrix("extended", trips)
+    rng = np.random.default_rng(0)
+    x["noise"] = rng.normal(0, 1, len(x))
+    left = unhelpful_terms(
+        x, trips["energy_kwh"], ("duration", "warmup_heat", "regen_cap", "heating", "noise")
+    )
+    assert left == ["noise"]
