@@ -172,7 +172,7 @@ agg AS (
         avg(alt_baro_m) FILTER (WHERE at_end) AS end_alt_baro_m,
         -- Share of the trip's time the BMS capped regeneration (charge limit below $regen_cap_kw):
         -- near a full pack the brakes take what the motor may not give back.
-        sum(dt_s) FILTER (WHERE is_step AND charge_limit_kw < $regen_cap_kw)
+        coalesce(sum(dt_s) FILTER (WHERE is_step AND charge_limit_kw < $regen_cap_kw), 0)
             / nullif(sum(dt_s) FILTER (WHERE is_step AND charge_limit_kw IS NOT NULL), 0) AS charge_cap_share
     FROM (
         SELECT
