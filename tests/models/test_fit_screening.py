@@ -8,7 +8,7 @@ import pytest
 
 from pipelines.models import MODEL_TERMS, fit_all
 from pipelines.models.published import PublishedFit
-from pipelines.models.terms import key_mask
+from pipelines.models.terms import PAPER_MODELS, key_mask
 
 from .synthetic import make_synthetic
 
@@ -35,6 +35,12 @@ def test_every_model_fits_for_each_year_and_all_years(outputs):
         for year in (2013, 2014, None):
             row = f[key_mask(f, "model", model) & key_mask(f, "year", year)]
             assert len(row) == 1, (model, year)
+            if model not in PAPER_MODELS:
+                # These trips carry only the paper's inputs (a warehouse older than the extended
+                # model's columns): the extended fit says so instead of failing the run.
+                assert row["status"].iloc[0] == "not_estimable", row[["status", "why"]]
+                assert "rows with missing values left out" in row["why"].iloc[0]
+                continue
             assert row["status"].iloc[0] == "ok", row[["status", "why"]]
             assert 0 <= row["adj_r2"].iloc[0] <= 1
 
@@ -140,7 +146,7 @@ def test_intervals_contain_prediction_and_out_of_sample_reported(outputs):
     assert ((p["lower"] <= p["predicted"]) & (p["predicted"] <= p["upper"])).all()
     assert set(p["method"]) == {"in_sample", "year_ahead", "year_back", "kfold"}
     acc = outputs.accuracy.query("subset == 'all'").set_index(["model", "method"])
-    for model in MODEL_TERMS:
+    for model in PAPER_MODELS:  # the extended model is not estimable on these trips (above)
         for method in ("year_ahead", "year_back", "kfold"):
             row = acc.loc[(model, method)]
             assert np.isfinite(row["mape_pct"]) and row["mape_pct"] < 25

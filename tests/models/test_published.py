@@ -11,7 +11,7 @@ import pytest
 
 from pipelines.models.fit import fit_ols
 from pipelines.models.published import PublishedFit
-from pipelines.models.terms import FIT_KEY, MODELS, units, with_year
+from pipelines.models.terms import FIT_KEY, PAPER_MODELS, units, with_year
 from pipelines.warehouse.sql import load_sql
 
 from .synthetic import make_synthetic
@@ -27,7 +27,9 @@ def _fit(model, trips, segments):
     return fit_ols(model, units(model, trips, segments))
 
 
-@pytest.mark.parametrize("model", MODELS)
+# The paper's five on their synthetic trips; the extended model's rows are made and re-read the same way
+# by fit_all (tests/models/test_extended.py predicts through them).
+@pytest.mark.parametrize("model", PAPER_MODELS)
 def test_row_round_trip_is_exact_and_predicts_the_same(synth, model):
     trips, segments = synth
     published = PublishedFit.from_fit(

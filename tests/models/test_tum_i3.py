@@ -48,10 +48,8 @@ def test_tum_trips_fit_and_report(tmp_path, tum_dir):
             assert fit["status"] == "too_few_trips", fit[["status", "why"]]
             assert 0 < fit["adj_r2"] <= 1
         else:  # the vendored five trips: five rows for the macro and hybrid models' 6 and 7 parameters
-            assert (
-                fit["status"] == "not_estimable"
-                and fit["why"] == f"{fit['n']} rows for {len(terms)} parameters"
-            )
+            # (the extended model first drops the terms the trips hold constant: "; not identifiable ...")
+            assert fit["status"] == "not_estimable" and fit["why"].startswith(f"{fit['n']} rows for ")
     if len(files) >= 20:
         assert (every["status"] == "too_few_trips").all()
     text = render_year(out.coefficients, None)
