@@ -100,7 +100,11 @@ def _dagster_dev(env: dict[str, str], log_path: Path) -> Iterator[str]:
 
 
 def _browser() -> Iterator:
-    from playwright.sync_api import sync_playwright
+    from playwright.sync_api import expect, sync_playwright
+
+    # A loaded 2-core machine takes longer than Playwright's 5 s assertion default for the UI to
+    # load the code location: until then an asset page shows the asset as external, without metadata.
+    expect.set_options(timeout=60_000)
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
