@@ -219,10 +219,11 @@ def _run_all(
     log_path = layout.run_log(name)
     log_path.parent.mkdir(parents=True, exist_ok=True)
     summary = RunSummary(name=name, log_path=log_path)
-    # What the landing index left out (folders, days before the first partition, files of a vehicle
-    # with no day to ingest), named in the summary beside what ingest refuses (it names the files of
-    # the vehicles it reads itself).
-    summary.refused += [str(r) for r in days.refused if r.file is None or not days.get(r.vehicle_id)]
+    # What the landing index left out (folders, days before the first partition, files it could not
+    # date), named in the summary beside what ingest refuses. Ingest builds only days with data, so a
+    # file the index refused is read by no stage: counted here or nowhere (an empty upload was once
+    # a quarantined day; now it is this line).
+    summary.refused += [r.summary_line() for r in days.refused]
     defs = build_definitions(landing, home)
     for run_id in release_dead_runs(instance):
         console.print(

@@ -180,6 +180,12 @@ class RefusedDays:
     def __str__(self) -> str:
         return f"{self.vehicle_id}{'' if self.day is None else ' ' + self.day.isoformat()}: {self.reason}"
 
+    def summary_line(self) -> str:
+        """``vehicle/file: why`` for one file, as the run summary groups refused files by why; else ``str``."""
+        if self.file is None:
+            return str(self)
+        return f"{self.vehicle_id}/{self.file}: {self.reason.removeprefix(f'file {self.file} refused: ')}"
+
 
 class LandingDays(dict[str, list[date]]):
     """vehicle -> local days with data (a plain dict), and ``refused``: what was left out and why."""

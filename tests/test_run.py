@@ -16,6 +16,7 @@ import pytest
 from ingest.leafgen import corrupt_crc
 
 from pipelines.cli import main
+from pipelines.landing import RefusedDays
 from pipelines.runlog import RunSummary, refused_file, warning_kind
 
 VEHICLE_ID = "leaf01"
@@ -28,6 +29,21 @@ def test_warning_kinds_group_the_same_problem_on_other_days_and_lines() -> None:
     assert refused_file(a) is None
     err = "leaf01 2013-04-14: error: leaf01_2013-04-14.nmea: not NMEA: no $GP sentence"
     assert refused_file(err) == "leaf01/leaf01_2013-04-14.nmea: not NMEA: no $GP sentence"
+
+
+def test_files_the_landing_index_refused_are_grouped_by_why_in_the_summary(tmp_path: Path) -> None:
+    summary = RunSummary(name="run-x", log_path=tmp_path / "run-x.log", vehicles=["leaf01"], runs=["r1"])
+    for name in ("leaf01_2013-04-14.log.gz", "leaf01_2013-04-14.nmea"):
+        refusal = RefusedDays(
+            "leaf01", None, f"file {name} refused: empty file or unreadable gzip", file=name
+        )
+        summary.refused.append(refusal.summary_line())
+    folder = RefusedDays("bad name!", None, "not a vehicle id")
+    summary.refused.append(folder.summary_line())
+    assert summary.refused[0] == "leaf01/leaf01_2013-04-14.log.gz: empty file or unreadable gzip"
+    lines = summary.lines()
+    assert "  inputs refused:   3" in lines
+    assert "         2  empty file or unreadable gzip (leaf01/leaf01_2013-04-14.log.gz, …)" in lines
 
 
 def test_summary_is_short_however_many_warnings(tmp_path: Path) -> None:

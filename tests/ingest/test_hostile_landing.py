@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gzip
 import hashlib
+import re
 import shutil
 from datetime import UTC, date, datetime
 from pathlib import Path
@@ -154,6 +155,10 @@ def test_hostile_landing_runs_to_the_end(
     out = capsys.readouterr().out
     log = next((home / "logs").glob("run-*.log")).read_text(encoding="utf-8")
     assert "succeeded" in out and "inputs refused" in out
+    # Every input the landing index refuses is counted in the summary: ingest reads no file it refused.
+    refused_by_index = days_with_data(landing, tmp_path / "index_only").refused
+    shown = int(re.search(r"inputs refused:\s+(\d+)", out)[1])
+    assert shown >= len(refused_by_index) > 0
     for v in ("bad name!", "ünïcode", "bad_toml", "too_early"):  # refused before the run
         assert v in log, v
     for v in ("trunc_gzip", "random_bytes", "nul_bytes", "early_2mb", "clock_jump"):
