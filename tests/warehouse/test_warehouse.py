@@ -69,7 +69,9 @@ def test_contract_columns(wh: Warehouse) -> None:
         trips = [r[0] for r in con.execute("DESCRIBE trips").fetchall()]
         segs = [r[0] for r in con.execute("DESCRIBE segments").fetchall()]
         coef = {r[0] for r in con.execute("DESCRIBE coefficients").fetchall()}
-    assert trips[:5] == ["trip_id", "vehicle_id", "date", "start_ts", "end_ts"] and len(trips) == 35
+    assert trips[:5] == ["trip_id", "vehicle_id", "date", "start_ts", "end_ts"] and len(trips) == 55
+    # the extended model's inputs (sql/trips.sql, sql/trip_places.sql), added to older warehouses too
+    assert {"net_elevation_m", "elevation_source", "hilliness_m", "park_h", "regen_cap_share"} <= set(trips)
     assert "driving_h" in trips and trips.index("driving_h") == trips.index("duration_h") + 1
     assert segs == [
         "trip_id", "vehicle_id", "date", "segment_minutes", "segment_index", "start_ts", "end_ts", "partial",
