@@ -34,6 +34,10 @@ STEPS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "+ heating, cooling hinges in place of aux",
         (*_NO_AUX, "duration", *_WARM, "regen_cap", "heating", "cooling"),
     ),
+    (
+        "+ heating below 5 °C (a second hinge)",
+        (*_NO_AUX, "duration", *_WARM, "regen_cap", "heating", "heating_cold", "cooling"),
+    ),
     ("= extended: net elevation + hilliness in place of climb, descent", EXTENDED_TERMS),
 )
 # The out-of-sample methods an evidence row reports, in this order, where the data has them.

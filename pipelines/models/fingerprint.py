@@ -21,7 +21,8 @@ from pipelines.models.terms import MODEL_TERMS, TRIP_RAW_COLUMNS, is_micro, term
 # 2: fits.input_ranges_json also holds the raw trip (and segment) inputs' ranges.
 # 3: fits.var_model_json, the variance model of a trip's error the prediction intervals use.
 # 4: the extended model (model = extended) beside the paper's five, which are unchanged.
-MODELS_VERSION = "4"
+# 5: the extended model's second heating hinge below 5 °C (`heating_cold`); the paper's five unchanged.
+MODELS_VERSION = "5"
 
 
 def _canonical(frame: pd.DataFrame, columns: list[str], sort: list[str]) -> bytes:

@@ -31,6 +31,7 @@ EXTENDED_TERMS: tuple[str, ...] = (
     "warmup_cool",
     "regen_cap",
     "heating",
+    "heating_cold",
     "cooling",
     "net_elevation",
     "hilliness",
@@ -80,6 +81,7 @@ _COLUMNS: dict[str, str] = {
     "warmup_cool": "warmup_cool",
     "regen_cap": "regen_cap",
     "heating": "heating",
+    "heating_cold": "heating_cold",
     "cooling": "cooling",
     "net_elevation": "net_elevation_m",
     "hilliness": "hilliness_m",
@@ -101,10 +103,43 @@ TERM_LABELS: dict[str, str] = {
     "warmup_cool": "Cooling pull-down",
     "regen_cap": "Regen capped",
     "heating": "Heating",
+    "heating_cold": "Heating below 5 °C",
     "cooling": "Cooling",
     "net_elevation": "Net elevation",
     "hilliness": "Hilliness",
 }
+
+
+# The heating hinge's second knot, °C. A heater's draw is not linear in the degrees all the way down: a
+# PTC heater reaches its power limit in frost (the cabin then warms slower, the energy stops growing
+# with the cold), a heat pump's COP falls (it grows faster). Either way the slope changes; where, the
+# data cannot tell finely, so one round knot in the cold: 5 °C, the lower edge of the report's
+# temperature bands. Its sign is free; the forward selection keeps it only where it lowers the
+# leave-one-out error (docs/models.md: on the two-year default it brought the year-back 99 % coverage
+# of trips above 5 kWh from 0.964 to 1.0, the 2014 fit no longer over-predicting cold March 2013).
+COLD_KNOT_C = 5.0
+
+
+def heating_cold_term(frame: pd.DataFrame) -> np.ndarray:
+    """max(:data:`COLD_KNOT_C` − T, 0)·hvac_share·Δt per row, °C·h: NaN where an input is missing.
+
+    Derived here from three ``trips`` columns the SQL computes (``mean_ambient_c``, ``hvac_share``,
+    ``duration_h``) rather than stored: a warehouse built before it needs no rebuild, and a planned
+    trip (``ev-energy predict``) gets it from the same columns.
+    """
+
+    def col(name: str) -> np.ndarray:
+        if name not in frame.columns:
+            return np.full(len(frame), np.nan)
+        return pd.to_numeric(frame[name], errors="coerce").to_numpy(float)
+
+    ambient, hvac, hours = col("mean_ambient_c"), col("hvac_share"), col("duration_h")
+    return np.maximum(COLD_KNOT_C - ambient, 0.0) * hvac * hours
+
+
+# Term columns computed from other columns when a frame lacks them (:func:`with_term_columns`,
+# :func:`design_matrix`).
+_DERIVED = {"heating_cold": heating_cold_term}
 
 
 @contextmanager
@@ -186,7 +221,7 @@ def with_term_columns(trips: pd.DataFrame) -> pd.DataFrame:
     counts the rows left out), while the paper's five fit as before.
     """
     missing = {
-        c: np.nan
+        c: _DERIVED[c](trips) if c in _DERIVED else np.nan
         for m in MODELS
         if not is_micro(m)
         for t in MODEL_TERMS[m][1:]
@@ -220,7 +255,11 @@ def design_matrix(model: str, frame: pd.DataFrame) -> pd.DataFrame:
     """Design matrix of a model: one column per term (``constant`` = 1), float64, NaN where missing."""
     cols: dict[str, np.ndarray] = {"constant": np.ones(len(frame))}
     for term in MODEL_TERMS[model][1:]:
-        cols[term] = pd.to_numeric(frame[term_column(model, term)], errors="coerce").to_numpy(float)
+        column = term_column(model, term)
+        if column not in frame.columns and column in _DERIVED:
+            cols[term] = _DERIVED[column](frame)
+            continue
+        cols[term] = pd.to_numeric(frame[column], errors="coerce").to_numpy(float)
     return pd.DataFrame(cols, index=frame.index)
 
 

@@ -235,7 +235,8 @@ def make_synthetic(
 
 # The extended model's truth (trip level): the hybrid's terms plus a base load per hour, a warm-up per
 # ln(1 + park hours) of heating or cooling, the energy lost when regeneration is capped, heating and
-# cooling per °C·h, and the net elevation at m·g/3.6e6 (1700 kg) with a small loss per metre of hills.
+# cooling per °C·h (less per degree below 5 °C, where a PTC heater runs at its limit: a negative
+# ``heating_cold``), and the net elevation at m·g/3.6e6 (1700 kg) with a small loss per metre of hills.
 EXTENDED_TRUTH = {
     "constant": 0.05,
     "distance": 0.03,
@@ -246,6 +247,7 @@ EXTENDED_TRUTH = {
     "warmup_cool": 0.08,
     "regen_cap": 2.0e-6,
     "heating": 0.16,
+    "heating_cold": -0.08,
     "cooling": 0.10,
     "net_elevation": 1700 * 9.81 / 3.6e6,
     "hilliness": 2.0e-4,
@@ -290,6 +292,7 @@ def extended_trips(n: int, seed: int, *, regen_logged: bool = True, climate: boo
         "warmup_cool": soak * hvac * (ambient >= 20),
         "regen_cap": kinetic * cap_share,
         "heating": np.maximum(20 - ambient, 0) * hvac * hours,
+        "heating_cold": np.maximum(5 - ambient, 0) * hvac * hours,
         "cooling": np.maximum(ambient - 20, 0) * hvac * hours,
         "net_elevation_m": climb - descent,
         "hilliness_m": climb + descent,

@@ -71,7 +71,7 @@ def test_terms_the_data_holds_constant_drop_out_cleanly():
     fit = out.fits[out.fits["year"].isna()].iloc[0]
     assert fit["status"] == "ok"
     dropped = fit["dropped_terms"].split(",")
-    constant = {"warmup_heat", "warmup_cool", "regen_cap", "heating", "cooling"}
+    constant = {"warmup_heat", "warmup_cool", "regen_cap", "heating", "heating_cold", "cooling"}
     assert constant <= set(dropped)
     assert "not identifiable (constant in the data): " in fit["why"]
     # Beyond those, only optional terms the selection found no leave-one-out gain for (a small
@@ -114,3 +114,22 @@ def test_selection_keeps_the_true_terms_and_leaves_out_a_useless_one():
         x, trips["energy_kwh"], ("duration", "warmup_heat", "regen_cap", "heating", "noise")
     )
     assert left == ["noise"]
+
+
+def test_heating_below_the_cold_knot_is_derived_from_the_trip_inputs():
+    """``heating_cold`` is not a stored column: from mean ambient, HVAC share and duration, it is
+    max(5 − T, 0)·hvac·Δt (a trip at −3 °C for 2 h at half HVAC: 8 °C·h; above 5 °C: 0; an unknown
+    ambient: NaN, so the row is left out rather than counted as no heating)."""
+    import pandas as pd
+
+    from pipelines.models.terms import design_matrix, with_term_columns
+
+    trips = extended_trips(3, seed=1).drop(columns="heating_cold")
+    trips["mean_ambient_c"] = [-3.0, 12.0, np.nan]
+    trips["hvac_share"] = [0.5, 1.0, 1.0]
+    trips["duration_h"] = [2.0, 1.0, 1.0]
+    x = design_matrix("extended", trips)
+    assert x["heating_cold"].iloc[0] == pytest.approx(8.0)
+    assert x["heating_cold"].iloc[1] == 0.0 and pd.isna(x["heating_cold"].iloc[2])
+    filled = with_term_columns(trips)
+    assert filled["heating_cold"].iloc[0] == pytest.approx(8.0)
