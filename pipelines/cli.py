@@ -87,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="1hz (like the paper's logger) or full bus rate",
     )
     sim.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sim.add_argument(
+        "--dem",
+        type=Path,
+        help="also write a GeoTIFF DEM of the simulated terrain (1 arc-second, SRTM-like error) "
+        "for EV_ENERGY_DEM",
+    )
 
     run = sub.add_parser(
         "run",
@@ -256,6 +262,7 @@ def _simulate(args: argparse.Namespace) -> int:
         seed=args.seed,
         rate=args.rate,
         progress=not args.no_progress,
+        dem=args.dem,
     )
     print(summary)
     print(f"landing zone: {args.out.resolve()}\ntruth:        {args.truth.resolve()}")

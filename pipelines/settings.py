@@ -20,6 +20,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_CELERY_BACKEND`` | a Redis broker's database 1, else ``rpc://`` | the Celery result backend (run monitoring reads task states there) |
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process) |
+| ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``16`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 """
@@ -85,6 +86,12 @@ def expectations_dir() -> Path:
 
 def shared_dir() -> Path:
     return _path("EV_ENERGY_SHARED", REPO_ROOT.parent / "shared")
+
+
+def dem_path() -> Path | None:
+    """``EV_ENERGY_DEM``: a DEM GeoTIFF for the trips' net elevation (``pipelines/dem.py``); unset: none."""
+    raw = os.environ.get("EV_ENERGY_DEM")
+    return Path(raw).expanduser() if raw else None
 
 
 def default_timezone() -> str:

@@ -57,17 +57,33 @@ CREATE OR REPLACE TEMP MACRO regen_cap_share(charge_cap_share, soc_start_pct) AS
 -- space as climb and descent, and the net coefficient is the net slope (B_climb - B_descent) / 2.
 CREATE OR REPLACE TEMP MACRO hilliness_term(climb_m, descent_m) AS climb_m + descent_m;
 
--- Net elevation from the best source: barometric (or CAN) altitude at both ends, else the two parking
--- places' averaged GPS altitude, else the smoothed track (climb - descent).
-CREATE OR REPLACE TEMP MACRO net_elevation(start_baro, end_baro, start_place, end_place, climb_m, descent_m) AS
+-- Net elevation from the best source (docs/models.md, "Altitude sources", measured on the simulator
+-- against its truth): barometric (or CAN) altitude at both ends; else the two parking places' averaged
+-- GPS altitude where each has at least dem_place_visits() visits; else a user-supplied DEM at both ends
+-- (EV_ENERGY_DEM, pipelines/dem.py); else the places of fewer visits; else the smoothed track
+-- (climb - descent). place_visits: the fewer visits of the two places (NULL: none known).
+-- Why 20 visits: one visit's GPS altitude is off by 5-20 m (the simulator's receivers; real ones
+-- alike), so a place's mean beats a 1" DEM's few metres from about (12 m / 3 m)^2 = 16 visits on;
+-- measured, places of 30+ visits 0.8-1.2 m RMSE against the DEM's 2-6 m, of under 10 visits
+-- 5-7 m against 3-5 m.
+CREATE OR REPLACE TEMP MACRO dem_place_visits() AS 20;
+CREATE OR REPLACE TEMP MACRO net_elevation(start_baro, end_baro, start_place, end_place, place_visits,
+                                           start_dem, end_dem, climb_m, descent_m) AS
     CASE
         WHEN start_baro IS NOT NULL AND end_baro IS NOT NULL THEN end_baro - start_baro
+        WHEN start_place IS NOT NULL AND end_place IS NOT NULL AND place_visits >= dem_place_visits()
+            THEN end_place - start_place
+        WHEN start_dem IS NOT NULL AND end_dem IS NOT NULL THEN end_dem - start_dem
         WHEN start_place IS NOT NULL AND end_place IS NOT NULL THEN end_place - start_place
         ELSE climb_m - descent_m
     END;
-CREATE OR REPLACE TEMP MACRO elevation_source(start_baro, end_baro, start_place, end_place) AS
+CREATE OR REPLACE TEMP MACRO elevation_source(start_baro, end_baro, start_place, end_place, place_visits,
+                                              start_dem, end_dem) AS
     CASE
         WHEN start_baro IS NOT NULL AND end_baro IS NOT NULL THEN 'baro'
+        WHEN start_place IS NOT NULL AND end_place IS NOT NULL AND place_visits >= dem_place_visits()
+            THEN 'places'
+        WHEN start_dem IS NOT NULL AND end_dem IS NOT NULL THEN 'dem'
         WHEN start_place IS NOT NULL AND end_place IS NOT NULL THEN 'places'
         ELSE 'track'
     END;

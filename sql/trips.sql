@@ -231,8 +231,9 @@ SELECT
     end_alt_m,
     start_alt_baro_m,
     end_alt_baro_m,
-    net_elevation(start_alt_baro_m, end_alt_baro_m, NULL, NULL, climb_m, descent_m) AS net_elevation_m,
-    elevation_source(start_alt_baro_m, end_alt_baro_m, NULL, NULL) AS elevation_source,
+    net_elevation(start_alt_baro_m, end_alt_baro_m, NULL, NULL, NULL, NULL, NULL, climb_m, descent_m)
+        AS net_elevation_m,
+    elevation_source(start_alt_baro_m, end_alt_baro_m, NULL, NULL, NULL, NULL, NULL) AS elevation_source,
     hilliness_term(climb_m, descent_m) AS hilliness_m,
     CAST(NULL AS DOUBLE) AS park_h,
     CAST(NULL AS DOUBLE) AS warmup,

@@ -66,11 +66,14 @@ def simulate(
     rate: Literal["1hz", "full"] = "1hz",
     faults: FaultConfig | None = None,
     progress: bool = True,
+    dem: Path | None = None,
 ) -> SimulationSummary:
     """Simulate ``vehicles`` Leafs from ``start`` to ``end`` (local days, inclusive).
 
     Writes ``out/<vid>/<vid>_<YYYY-MM-DD>.log.gz`` (candump -L), ``.nmea`` and ``vehicle.toml``, and the
-    truth Parquet files under ``truth``. The same arguments give byte-identical files.
+    truth Parquet files under ``truth``. The same arguments give byte-identical files. ``dem``: also
+    write a GeoTIFF DEM of the terrain every route crosses, with a public DEM's resolution and error
+    (``simulate/dem.py``), for the pipeline's DEM altitude source (``EV_ENERGY_DEM``).
     """
     out, truth = Path(out), Path(truth)
     if _inside(truth, out):
@@ -81,6 +84,8 @@ def simulate(
         raise ValueError("vehicles must be between 1 and 999")
     if end < start:
         raise ValueError("end is before start")
+    if dem is not None and _inside(Path(dem), out):
+        raise ValueError(f"DEM {dem} must not be inside the landing zone {out}")
     cfg = faults if faults is not None else FaultConfig()
     tz = ZoneInfo(TIMEZONE)
     weather = make_weather(start, end, seed, tz)
@@ -93,6 +98,8 @@ def simulate(
     all_faults: list[dict] = []
     vehicle_rows: list[dict] = []
     days_written = driving_days = frames = files = 0
+    route_lats: list[np.ndarray] = []
+    route_lons: list[np.ndarray] = []
     bar = _progress(progress, len(days) * vehicles)
     try:
         for vi, p in enumerate(params):
@@ -101,6 +108,8 @@ def simulate(
                 np.random.default_rng(s) for s in ss.spawn(5)
             )
             home, routes = build_routes(rng_world)
+            route_lats += [r.lat for r in routes.values()]
+            route_lons += [r.lon for r in routes.values()]
             drivers = make_drivers(rng_world, 10)
             sim = VehicleSim(
                 p, drivers, routes, weather, tz, cfg, rng_plan, rng_fault, rng_gps, day_seed=(seed, vi)
@@ -143,6 +152,10 @@ def simulate(
             bar[0].stop()
     label_trips(all_trips, all_faults)
     write_truth(truth, all_trips, all_faults, vehicle_rows)
+    if dem is not None:
+        from pipelines.simulate.dem import write_dem  # why: rasterio loads only when asked for
+
+        write_dem(Path(dem), np.concatenate(route_lats), np.concatenate(route_lons), seed)
     return SimulationSummary(
         vehicles=vehicles,
         days_written=days_written,

@@ -16,6 +16,9 @@ from pathlib import Path
 
 import duckdb
 
+from pipelines.dem import stage_dem_ends
+from pipelines.settings import dem_path
+
 from .lake import context_days, telemetry_files
 from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
 from .runner import run_sql, single_threaded, transaction
@@ -148,6 +151,7 @@ def build_trips_range(
     )
     # Parking places and park times depend on the vehicle's other trips: refilled from all of them.
     with single_threaded(con), transaction(con):
+        stage_dem_ends(con, vehicle_id, dem_path())  # EV_ENERGY_DEM's heights at the trip ends
         run_sql(con, "trip_places", {**rules.params(), "vehicle_id": vehicle_id})
     return n
 
