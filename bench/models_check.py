@@ -3,7 +3,8 @@
     .venv/bin/python bench/models_check.py --home data/home --truth data/truth
 
 Prints: fit status per model and year (fleet), hybrid vs macro adjusted R², the physics checks, the
-extended model's terms not kept, issue 13's targets with this run's figures, the
+extended model's terms not kept, every 99 % coverage cell (model × method × trip-energy bin) with its
+trip count, issue 13's targets with this run's figures, the
 screening's exclusions against the simulator's labels (a true trip counts as excluded when any
 pipeline trip overlapping it was excluded from the all-years fleet fit of the model), and the
 out-of-sample accuracy table.
@@ -73,6 +74,10 @@ def main() -> None:
         overall = acc[acc["subset"] == "all"].sort_values(["method", "model"])
         print("Accuracy, all trips\n", overall[cols].round(4).to_string(index=False), "\n")
         bins = acc[acc["subset"].str.startswith("energy")]
+        cells = bins.pivot_table(index=["method", "subset"], columns="model", values="coverage_99")
+        n_cells = bins.pivot_table(index=["method", "subset"], columns="model", values="n")
+        print("99 % coverage, every trip-energy bin (target 0.97-1.0)\n", cells.round(3).to_string(), "\n")
+        print("Trips scored per cell\n", n_cells.astype(int).to_string(), "\n")
         low = bins.pivot_table(index="model", columns="method", values="coverage_99", aggfunc="min")
         print("Lowest 99 % coverage over the trip-energy bins (target 0.97-1.0)\n", low.round(3), "\n")
         wape = bins.pivot_table(index=["method", "subset"], columns="model", values="wape_pct")

@@ -342,6 +342,22 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
     x = x.drop(columns=dropped)
     if dropped:
         notes.append("not identifiable (constant in the data): " + ", ".join(dropped))
+    if model in SELECTED_MODELS:
+        # An optional term non-zero in fewer trips than one parameter needs (MIN_TRIPS_PER_PARAMETER)
+        # is estimated from those few trips alone: not offered to the selection, whose leave-one-out
+        # error cannot judge it either (on the 20 TUM i3 trips, 4 below 5 °C: offering heating_cold
+        # raised the leave-one-trip-out WAPE from 11.92 to 13.44 %).
+        sparse = [
+            t
+            for t in EXTENDED_OPTIONAL
+            if t in x.columns and int((x[t].to_numpy() != 0).sum()) < MIN_TRIPS_PER_PARAMETER
+        ]
+        if sparse:
+            x = x.drop(columns=sparse)
+            dropped = [*dropped, *sparse]
+            notes.append(
+                f"non-zero in fewer than {MIN_TRIPS_PER_PARAMETER} trips, not offered: " + ", ".join(sparse)
+            )
     if model in SELECTED_MODELS and len(x) > x.shape[1] + 1:
         unhelpful = unhelpful_terms(x, y, EXTENDED_OPTIONAL)
         if unhelpful:

@@ -133,3 +133,19 @@ def test_heating_below_the_cold_knot_is_derived_from_the_trip_inputs():
     assert x["heating_cold"].iloc[1] == 0.0 and pd.isna(x["heating_cold"].iloc[2])
     filled = with_term_columns(trips)
     assert filled["heating_cold"].iloc[0] == pytest.approx(8.0)
+
+
+def test_a_term_non_zero_in_too_few_trips_is_not_offered():
+    """Four trips below 5 °C (as on the TUM i3 logs): heating_cold would rest on them alone, so it is
+    not offered to the selection; it is dropped with the reason, and the other terms still fit."""
+    trips = extended_trips(400, seed=9)
+    cold = np.flatnonzero(trips["heating_cold"].to_numpy() > 0)
+    trips.loc[trips.index[cold[4:]], "heating_cold"] = 0.0
+    out = fit_all(
+        trips, None, None, run_id="x", code_version="t", models=("extended",), vehicles=False, kfolds=0
+    )
+    fit = out.fits[out.fits["year"].isna()].iloc[0]
+    assert "heating_cold" in fit["dropped_terms"].split(",")
+    assert "non-zero in fewer than 5 trips, not offered: heating_cold" in fit["why"]
+    c = out.coefficients[key_mask(out.coefficients, "year", None)].set_index("term")
+    assert c.loc["heating", "term_status"] == "estimated"
