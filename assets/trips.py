@@ -5,7 +5,7 @@ import dagster as dg
 from assets.partitions import VehicleFilter, days_by_shard, shard_day_partitions, trips_telemetry_mapping
 from assets.resources import Home, LandingZone
 from pipelines import vehicles
-from pipelines.fleet import select_vehicle_days
+from pipelines.fleet import days_of_run
 from pipelines.quality import ValidationOutcome
 from pipelines.warehouse import WarehouseStageResult, build_segments_stage, build_trips_stage
 
@@ -49,9 +49,9 @@ def trips(
     vehicles of the run's filter (none named: every vehicle of its shards) are touched.
     The rule that cuts trips is `sql/trips.sql`, shown in full in this materialization's metadata.
     """
-    by_vehicle = select_vehicle_days(
-        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles
-    ).days
+    by_vehicle = days_of_run(
+        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles, context.run_id
+    )
     result = build_trips_stage(
         home.warehouse(), home.lake_root, by_vehicle, vehicles.timezones(landing.path, by_vehicle)
     )
@@ -86,9 +86,9 @@ def segments(
     `partial`, so a trip's segments add up to the trip. The rule is `sql/segments.sql`, shown in full
     in this materialization's metadata.
     """
-    by_vehicle = select_vehicle_days(
-        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles
-    ).days
+    by_vehicle = days_of_run(
+        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles, context.run_id
+    )
     result = build_segments_stage(home.warehouse(), home.lake_root, by_vehicle)
     offending = result.offending
     return dg.MaterializeResult(

@@ -102,6 +102,30 @@ def select_vehicle_days(
     return selection
 
 
+def days_of_run(
+    landing_root: Path,
+    home: Path,
+    days_by_shard: Mapping[str, list[date]],
+    vehicles: Iterable[str],
+    run_id: str,
+) -> dict[str, list[date]]:
+    """The vehicle-days the warehouse stages of run ``run_id`` process: the ones its telemetry stage
+    recorded in ``vehicle_days`` (every status but ``refused``), so the landing zone is scanned once
+    per run, by the telemetry stage.
+
+    A run without such rows (its telemetry step was not selected, or it re-executes a failed run's
+    later steps under a new run id) selects them from the landing zone as the telemetry stage would.
+    """
+    rows = read_run_vehicle_days(Warehouse(home), run_id)
+    if not rows:
+        return select_vehicle_days(landing_root, home, days_by_shard, vehicles).days
+    out: dict[str, list[date]] = {}
+    for r in rows:
+        if r.status != REFUSED:
+            out.setdefault(r.vehicle_id, []).append(r.date)
+    return {v: sorted(d) for v, d in sorted(out.items())}
+
+
 def files_fingerprint(vehicle_dir: Path, files: Iterable[str]) -> str | None:
     """A short digest of the files a vehicle-day was built from (name, size, mtime); None when none."""
     parts = []

@@ -19,7 +19,7 @@ from assets.partitions import VEHICLE_TAG, partition_range_tags, vehicle_filter_
 from assets.resources import build_resources
 from assets.telemetry import QUARANTINE_CHECK, telemetry_1hz
 from assets.trips import segments, trips
-from pipelines.fleet import select_vehicle_days
+from pipelines.fleet import days_of_run, select_vehicle_days
 from pipelines.shards import shard_key, shard_of
 
 # leaf01, leaf08 and leaf10 share a shard (s12 of 16); leaf02 is in s05.
@@ -179,3 +179,22 @@ def test_backfill_one_vehicle_is_one_run_over_its_shard(
         assert len(records) == n_days  # one shard-day partition per day, never one per vehicle
     assert {r[0] for r in _rows(home, "SELECT DISTINCT vehicle_id FROM vehicle_days")} == {"leaf08"}
     assert {r[0] for r in _rows(home, "SELECT DISTINCT vehicle_id FROM trips")} == {"leaf08"}
+
+
+def test_the_warehouse_stages_take_the_runs_vehicle_days_from_its_telemetry_stage(
+    fleet: tuple[Path, list[date]], tmp_path: Path
+) -> None:
+    # The landing zone is scanned once per run: trips and segments read what the telemetry stage
+    # recorded under the run's id, and scan only when the run recorded nothing (a re-execution).
+    landing, days = fleet
+    with dg.instance_for_test() as instance:
+        run_id = _run(instance, landing, tmp_path / "home", days[0], days[-1], []).run_id
+    home = tmp_path / "home"
+    selected = select_vehicle_days(landing, home, {SHARD: days}, []).days
+    assert sorted(selected) == ["leaf01", "leaf08"]  # the run succeeded: its vehicles have trips
+    gone = tmp_path / "moved_away"
+    landing.rename(gone)  # a rescan would now find no vehicle at all
+    assert days_of_run(landing, home, {SHARD: days}, [], run_id) == selected
+    assert {r[0] for r in _rows(home, "SELECT DISTINCT vehicle_id FROM trips")} == set(selected)
+    assert days_of_run(landing, home, {SHARD: days}, [], "another-run") == {}
+    assert days_of_run(gone, home, {SHARD: days}, [], "another-run") == selected
