@@ -139,6 +139,13 @@ class CanDayStream:
         if "_power" in columns and "BatteryCurrent" in self.sig_msg:
             self.sig_msg["_power"] = self.sig_msg["BatteryCurrent"]  # per-frame V·I, derived
         self.duplicates = 0
+        # each message's slot (1..n; 0: none) by 11-bit id, to split a block by id in one stable sort
+        # instead of one pass over the block per message
+        self._slot: np.ndarray | None = None
+        if all(fid < 4096 for fid in table) and len(table) < 255:
+            self._slot = np.zeros(4096, np.uint8)
+            for k, fid in enumerate(self.msgs):
+                self._slot[fid] = k + 1
         self._buf: list[Frames] = []
         self._buf_n = 0
         self._released_max: int | None = None  # latest time already decoded
@@ -196,8 +203,7 @@ class CanDayStream:
             order = np.argsort(ts, kind="stable")
             ts, can_id, data, dlc = ts[order], can_id[order], data[order], dlc[order]
         self._released_max = int(ts[-1])
-        for fid, st in self.msgs.items():
-            sel = np.flatnonzero(can_id == fid)
+        for st, sel in zip(self.msgs.values(), self._by_message(can_id), strict=True):
             if len(sel) == 0:
                 continue
             m_ts, m_data, m_dlc = ts[sel], data[sel], dlc[sel]
@@ -210,6 +216,15 @@ class CanDayStream:
                     self.duplicates += int(dup.sum())
                     m_ts, m_data, m_dlc = m_ts[~dup], m_data[~dup], m_dlc[~dup]
             self._decode_message(st, m_ts, m_data, m_dlc)
+
+    def _by_message(self, can_id: np.ndarray) -> list[np.ndarray]:
+        """Indices of each message's frames in the block (in ``self.msgs`` order, ascending)."""
+        if self._slot is None:
+            return [np.flatnonzero(can_id == fid) for fid in self.msgs]
+        slot = np.where(can_id < 4096, self._slot[can_id & 4095], 0).astype(np.uint8)
+        order = np.argsort(slot, kind="stable")  # a radix sort for 8-bit keys: one pass, positions kept
+        ends = np.cumsum(np.bincount(slot, minlength=len(self.msgs) + 1))
+        return [order[ends[k] : ends[k + 1]] for k in range(len(self.msgs))]
 
     def _decode_message(
         self, st: _MessageState, ts: np.ndarray, payload: np.ndarray, dlc: np.ndarray

@@ -174,3 +174,51 @@ def test_swar_parse_matches_regex_per_line() -> None:
         np.testing.assert_array_equal(a.ts_us, b.ts_us)
         np.testing.assert_array_equal(a.data, b.data)
         assert (s1.lines, s1.frames, s1.corrupt_lines) == (s2.lines, s2.frames, s2.corrupt_lines)
+
+
+def _same_parse(chunk: bytes | memoryview, wanted) -> None:
+    s1, s2 = ReadStats(), ReadStats()
+    a = parse_chunk(chunk, 1, s1, wanted, fast=True)
+    b = parse_chunk(bytes(chunk), 1, s2, wanted, fast=False)
+    for col in ("ts_us", "can_id", "dlc", "data", "line"):
+        np.testing.assert_array_equal(getattr(a, col), getattr(b, col), err_msg=col)
+    fields = ("lines", "frames", "corrupt", "skipped", "corrupt_lines", "fd", "fd_lines", "id_counts")
+    assert [getattr(s1, f) for f in fields] == [getattr(s2, f) for f in fields]
+
+
+def test_scan_counts_many_extended_ids_and_blank_chunks_like_the_regex() -> None:
+    # 700 distinct 29-bit ids: more than the kernel's id table holds, the rest are listed per frame
+    ext = [f"(1362470400.{k:06d}) can1 {0x18DA0000 + k * 7:08X}#01020304" for k in range(2100)]
+    ext = [ext[k % 700] if k % 3 else ext[k] for k in range(2100)]
+    wanted = np.array([0x1DB, 0x18DA0000 + 7 * 5, 0x18DA0000 + 7 * 650], dtype=np.uint32)
+    chunk = ("\n".join(ext) + "\n").encode()
+    for w in (None, wanted):
+        _same_parse(chunk, w)
+        _same_parse(memoryview(chunk)[: chunk.rindex(b"\n", 0, len(chunk) - 1) + 1], w)  # a view
+    # mostly blank lines: more than the kernel's list of lines left to the regex, read by regex
+    blanks = ("\n" * 5000 + "(1362470400.000001) can0 1DB#00112233\n" + "\n\r\n" * 3000).encode()
+    for w in (None, WANTED):
+        _same_parse(blanks, w)
+    s = ReadStats()
+    assert len(parse_chunk(blanks, 1, s, WANTED)) == 1 and s.lines == 11001 and s.skipped == 11000
+
+
+@pytest.mark.parametrize("gz", [False, True])
+def test_line_views_give_the_text_chunks_text(tmp_path: Path, gz: bool) -> None:
+    rng = np.random.default_rng(3)
+    widths = rng.integers(0, 300, 4000)
+    widths[1000:1003] = 9000  # lines longer than a piece: the cut line spans several pieces
+    text = b"".join(b"x" * int(w) + b"\n" for w in widths) + b"no newline at the end"
+    path = tmp_path / ("t.log.gz" if gz else "t.log")
+    path.write_bytes(gzip.compress(text) if gz else text)
+    for size in (4096, 1 << 16):
+        views = list(textio.iter_line_views(path, chunk_bytes=size, threaded=True))
+        chunks = list(textio.iter_text_chunks(path, chunk_bytes=size))
+        assert b"".join(bytes(v) for v, _ in views) == b"".join(c for c, _ in chunks) == text + b"\n"
+        assert all(bytes(v).endswith(b"\n") for v, _ in views) and not any(t for _, t in views)
+    if gz:  # a cut stream: the same text before it, then the flag
+        path.write_bytes(gzip.compress(text)[:-5000])
+        views = list(textio.iter_line_views(path, chunk_bytes=4096))
+        chunks = list(textio.iter_text_chunks(path, chunk_bytes=4096))
+        assert views[-1] == (b"", True) and chunks[-1] == (b"", True)
+        assert b"".join(bytes(v) for v, _ in views[:-1]) == b"".join(c for c, _ in chunks[:-1])

@@ -20,7 +20,7 @@ import numpy as np
 
 from pipelines.ingest.errors import IngestIssue
 from pipelines.ingest.formats import candump_scan as scan
-from pipelines.ingest.formats.textio import iter_text_chunks
+from pipelines.ingest.formats.textio import iter_line_views, iter_text_chunks
 from pipelines.ingest.frames import BusRead, FileTally, Frames, bulk_span
 
 LINE_RE = re.compile(rb"^\s*\((\d+)\.(\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#(R?)([0-9A-Fa-f]*)\s*$")
@@ -93,14 +93,14 @@ def _parse_slow(line: bytes) -> tuple[int, int, int, bytes] | str | None:
 
 
 def _slow_lines(
-    chunk: bytes, spans: list[tuple[int, int, int]], first_line: int, stats: ReadStats
+    chunk: bytes | memoryview, spans: list[tuple[int, int, int]], first_line: int, stats: ReadStats
 ) -> tuple[np.ndarray, ...] | None:
     """Lines ``(start, end, index)`` of ``chunk`` through the regex: frames (as columns) or None.
 
     Counts corrupt, skipped and FD lines in ``stats`` with their first line numbers."""
     ts_l, id_l, dlc_l, data_l, ln_l = [], [], [], [], []
     for start, end, i in spans:
-        line = chunk[start:end]
+        line = bytes(chunk[start:end])  # a view's slice is no bytes: the regex groups must be
         r = _parse_slow(line)
         if r is None:
             stats.corrupt += 1
@@ -134,16 +134,26 @@ def _slow_lines(
     )
 
 
-def _scan_fast(chunk: bytes, stats: ReadStats, wanted: np.ndarray | None) -> list[tuple[np.ndarray, ...]]:
-    """The compiled scan of a chunk: the canonical lines' frames, then the rest through the regex."""
-    if not chunk.endswith(b"\n"):
-        chunk += b"\n"
-    lines, cols, counts, ext, slow = scan.scan(np.frombuffer(chunk, np.uint8), scan.wanted_lut(wanted))
+def _scan_fast(
+    chunk: bytes | memoryview, stats: ReadStats, wanted: np.ndarray | None
+) -> tuple[list[tuple[np.ndarray, ...]], bool]:
+    """The compiled scan of a chunk: the canonical lines' frames, then the rest through the regex.
+
+    Also returns whether the first columns are the scan's (wanted 11-bit ids only) rather than the
+    regex's (every id)."""
+    buf = np.frombuffer(chunk, np.uint8)
+    if not len(buf) or buf[-1] != 10:
+        chunk = bytes(chunk) + b"\n"
+        buf = np.frombuffer(chunk, np.uint8)
+    found = scan.scan(buf, scan.wanted_lut(wanted))
+    if found is None:  # mostly lines that are no frames (blank lines): the regex reads them all
+        return _scan_regex(bytes(chunk), stats), False
+    lines, cols, counts, ext, slow = found
     stats.lines += lines
     for i in np.flatnonzero(counts).tolist():
         stats.id_counts[i] = stats.id_counts.get(i, 0) + int(counts[i])
-    if len(ext):
-        stats.count_ids(ext)
+    for i, n in ext.items():
+        stats.id_counts[i] = stats.id_counts.get(i, 0) + n
     out = [cols] if len(cols[0]) else []
     if len(slow):
         # a CR before the newline is no part of the line (as in _line_bounds)
@@ -151,7 +161,7 @@ def _scan_fast(chunk: bytes, stats: ReadStats, wanted: np.ndarray | None) -> lis
         rest = _slow_lines(chunk, spans, 0, stats)
         if rest is not None:
             out.append(rest)
-    return out
+    return out, bool(out) and out[0] is cols
 
 
 def _scan_regex(chunk: bytes, stats: ReadStats) -> list[tuple[np.ndarray, ...]]:
@@ -165,17 +175,18 @@ def _scan_regex(chunk: bytes, stats: ReadStats) -> list[tuple[np.ndarray, ...]]:
 
 
 def parse_chunk(
-    chunk: bytes,
+    chunk: bytes | memoryview,
     first_line: int,
     stats: ReadStats,
     wanted: np.ndarray | None = None,
     fast: bool = True,
 ) -> Frames:
     """Parse one text chunk (whole lines) into frames; ``first_line`` is the 1-based number of its
-    first line. Frames whose id is not in ``wanted`` are counted but not kept. ``fast=False`` parses
-    every line with the regex (the simple reference path)."""
+    first line (``chunk`` may be a view on the fast path). Frames whose id is not in ``wanted`` are
+    counted but not kept. ``fast=False`` parses every line with the regex (the simple reference
+    path)."""
     before = (len(stats.corrupt_lines), len(stats.fd_lines))
-    cols = _scan_fast(chunk, stats, wanted) if fast else _scan_regex(chunk, stats)
+    cols, scanned = _scan_fast(chunk, stats, wanted) if fast else (_scan_regex(chunk, stats), False)
     # line numbers were counted from the chunk's start: make them the file's
     stats.corrupt_lines[before[0] :] = [first_line + i for i in stats.corrupt_lines[before[0] :]]
     stats.fd_lines[before[1] :] = [first_line + i for i in stats.fd_lines[before[1] :]]
@@ -189,7 +200,7 @@ def parse_chunk(
     # restore file order (the regex's lines come after the scan's): needed to see a clock jumping back
     order = None if len(cols) == 1 else np.argsort(line_idx, kind="stable")
     # the scan keeps only wanted 11-bit ids; extended ids and the regex's frames need the exact test
-    if wanted is not None and (not fast or len(cols) > 1 or bool((wanted >= 4096).any())):
+    if wanted is not None and (not scanned or len(cols) > 1 or bool((wanted >= 4096).any())):
         keep = np.isin(can_id, wanted)
         if not keep.all():
             order = np.flatnonzero(keep) if order is None else order[keep[order]]
@@ -207,7 +218,8 @@ def iter_candump(
     ``fast=False`` is the simple reference path: zlib in the calling thread, regex per line.
     """
     line = 1
-    for chunk, truncated in iter_text_chunks(path, threaded=fast):
+    pieces = iter_line_views(path, threaded=True) if fast else iter_text_chunks(path)
+    for chunk, truncated in pieces:
         if truncated:
             stats.truncated = True
             return

@@ -15,12 +15,21 @@ Pure numpy in and out: no files, no statistics objects, no frames.
 
 from __future__ import annotations
 
+import threading
 from functools import lru_cache
 
 import numba
 import numpy as np
 
 MAX_SEC_DIGITS = 12  # more is no epoch in µs that fits int64: the regex path decides
+# Extended (29-bit) ids are counted in a small open-addressing table in the kernel: a log has a few
+# dozen of them at most, and sorting one id per frame per chunk (np.unique) cost a tenth of the read.
+# Ids beyond half the table's slots are listed one per frame instead (counted by np.unique).
+EXT_SLOTS = 1024
+_EXT_MAX_KEYS = EXT_SLOTS // 2
+# Lines left to the regex, per byte of chunk: a chunk with more (mostly blank lines) is all regex
+SLOW_PER_BYTE = 1 / 8
+_CACHED_MAX_BYTES = 64 << 20  # scratch arrays are kept per thread up to chunks of this size
 _HEXVAL = np.full(256, -1, np.int8)
 _HEXVAL[np.frombuffer(b"0123456789", np.uint8)] = np.arange(10)
 _HEXVAL[np.frombuffer(b"ABCDEF", np.uint8)] = np.arange(10, 16)
@@ -28,13 +37,17 @@ _HEXVAL[np.frombuffer(b"abcdef", np.uint8)] = np.arange(10, 16)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _scan(buf, hexval, lut, ts, ids, dlc, data, line, counts, ext, slow):  # pragma: no cover - compiled
+def _scan(  # pragma: no cover - compiled
+    buf, hexval, lut, ts, ids, dlc, data, line, counts, ext_keys, ext_counts, ext, slow
+):
     n = len(buf)
     pos = 0
     k = 0  # line number in the chunk (0-based)
     n_out = 0
     n_ext = 0
     n_slow = 0
+    n_keys = 0
+    mask = len(ext_keys) - 1
     while pos < n:
         i = pos
         ok = buf[i] == 40  # "("
@@ -88,8 +101,21 @@ def _scan(buf, hexval, lut, ts, ids, dlc, data, line, counts, ext, slow):  # pra
                     counts[cid] += 1
                     want = lut[cid]
                 else:
-                    ext[n_ext] = cid
-                    n_ext += 1
+                    h = (cid ^ (cid >> 10) ^ (cid >> 20)) & mask
+                    while True:
+                        if ext_keys[h] == cid:
+                            ext_counts[h] += 1
+                            break
+                        if ext_keys[h] == 0:  # 0 is no extended id: an empty slot
+                            if n_keys < _EXT_MAX_KEYS:
+                                ext_keys[h] = cid
+                                ext_counts[h] = 1
+                                n_keys += 1
+                            else:
+                                ext[n_ext] = cid
+                                n_ext += 1
+                            break
+                        h = (h + 1) & mask
                     want = lut[4096]
                 if want:
                     ts[n_out] = sec * 1_000_000 + frac
@@ -104,6 +130,8 @@ def _scan(buf, hexval, lut, ts, ids, dlc, data, line, counts, ext, slow):  # pra
         while buf[i] != 10:  # to the line's end (it ends the chunk at the latest)
             i += 1
         if not ok:
+            if n_slow == len(slow):
+                return -1, 0, 0, 0  # too many lines for the regex list: the caller reads it all by regex
             slow[n_slow, 0] = pos
             slow[n_slow, 1] = i
             slow[n_slow, 2] = k
@@ -113,29 +141,71 @@ def _scan(buf, hexval, lut, ts, ids, dlc, data, line, counts, ext, slow):  # pra
     return k, n_out, n_ext, n_slow
 
 
+class _Scratch:
+    """The kernel's output arrays for chunks of up to ``n`` bytes, reused chunk after chunk.
+
+    Fresh arrays per chunk (about 40 bytes of capacity per byte of text) were allocated, faulted in
+    and freed for every MiB read; the frames are copied out of these instead (a few per cent of it).
+    """
+
+    def __init__(self, n: int) -> None:
+        cap = n // 11 + 1  # the shortest canonical line, "(1.1) a 1#\n", is 11 bytes
+        self.n = n
+        self.ts = np.empty(cap, np.int64)
+        self.ids = np.empty(cap, np.uint32)
+        self.dlc = np.empty(cap, np.uint8)
+        self.data = np.empty((cap, 8), np.uint8)
+        self.line = np.empty(cap, np.int64)
+        self.counts = np.zeros(4096, np.int64)
+        self.ext_keys = np.zeros(EXT_SLOTS, np.uint32)
+        self.ext_counts = np.zeros(EXT_SLOTS, np.int64)
+        self.ext = np.empty(cap, np.uint32)
+        self.slow = np.empty((int(n * SLOW_PER_BYTE) + 16, 3), np.int64)
+
+
+_LOCAL = threading.local()  # one scratch per thread: scans in two threads never share arrays
+
+
+def _scratch(n: int) -> _Scratch:
+    if n > _CACHED_MAX_BYTES:
+        return _Scratch(n)
+    s = getattr(_LOCAL, "scratch", None)
+    if s is None or s.n < n:
+        s = _LOCAL.scratch = _Scratch(max(n, 1 << 20))
+    return s
+
+
 def scan(
     buf: np.ndarray, lut: np.ndarray
-) -> tuple[int, tuple[np.ndarray, ...], np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[int, tuple[np.ndarray, ...], np.ndarray, dict[int, int], np.ndarray] | None:
     """Parse a chunk of whole lines (``buf`` uint8, ending in a newline).
 
     ``lut``: 4097 booleans, the wanted 11-bit ids and, at 4096, whether extended ids are wanted.
     Returns (lines, (ts_us, can_id, dlc, data, line index) of the wanted frames, the 4096 counts of
-    every accepted frame's 11-bit id, the accepted extended ids, (start, end, line index) of each
-    line left to the regex).
+    every accepted frame's 11-bit id, the accepted extended ids' counts, (start, end, line index) of
+    each line left to the regex); None when more than :data:`SLOW_PER_BYTE` lines per byte are left
+    to the regex (the caller parses that chunk with the regex alone).
     """
-    n = len(buf)
-    cap = n // 11 + 1  # the shortest canonical line, "(1.1) a 1#\n", is 11 bytes
-    ts = np.empty(cap, np.int64)
-    ids = np.empty(cap, np.uint32)
-    dlc = np.empty(cap, np.uint8)
-    data = np.empty((cap, 8), np.uint8)
-    line = np.empty(cap, np.int64)
-    counts = np.zeros(4096, np.int64)
-    ext = np.empty(cap, np.uint32)
-    slow = np.empty((n // 1 + 1, 3), np.int64)  # an empty line is one byte
-    lines, n_out, n_ext, n_slow = _scan(buf, _HEXVAL, lut, ts, ids, dlc, data, line, counts, ext, slow)
-    cols = (ts[:n_out], ids[:n_out], dlc[:n_out], data[:n_out], line[:n_out])
-    return lines, cols, counts, ext[:n_ext], slow[:n_slow]
+    s = _scratch(len(buf))
+    try:
+        lines, n_out, n_ext, n_slow = _scan(
+            buf, _HEXVAL, lut, s.ts, s.ids, s.dlc, s.data, s.line, s.counts, s.ext_keys, s.ext_counts,
+            s.ext, s.slow,
+        )  # fmt: skip
+        if lines < 0:
+            return None
+        cols = (s.ts[:n_out].copy(), s.ids[:n_out].copy(), s.dlc[:n_out].copy(), s.data[:n_out].copy(),
+                s.line[:n_out].copy())  # fmt: skip
+        counts = s.counts.copy()
+        used = np.flatnonzero(s.ext_keys)
+        ext = dict(zip(s.ext_keys[used].tolist(), s.ext_counts[used].tolist(), strict=True))
+        for cid, c in zip(*np.unique(s.ext[:n_ext], return_counts=True), strict=True):
+            ext[int(cid)] = ext.get(int(cid), 0) + int(c)
+        return lines, cols, counts, ext, s.slow[:n_slow].copy()
+    finally:  # the next chunk starts from empty tables
+        s.counts[:] = 0
+        s.ext_keys[:] = 0
+        s.ext_counts[:] = 0
 
 
 def wanted_lut(wanted: np.ndarray | None) -> np.ndarray:

@@ -10,6 +10,8 @@ decides, never the file name. Three ways to read, because three callers need dif
 - :func:`iter_text_chunks`: text in pieces ending on a line break, for logs of a whole day at bus
   rate (bounded memory); a truncated stream ends with a flag instead of an exception, so what came
   before it is kept.
+- :func:`iter_line_views`: the same pieces without copying the bulk of the text (the fast path):
+  views into each inflated piece, plus the small piece joining the line cut between two of them.
 
 The chunked reader inflates with ISA-L (``isal``, installed with asammdf) when it is there, about
 three times faster than zlib, optionally in a helper thread so that inflating overlaps the parse
@@ -33,6 +35,9 @@ except ImportError:  # pragma: no cover - isal comes with asammdf, a project dep
 
 GZIP_MAGIC = b"\x1f\x8b"
 CHUNK_BYTES = 1 << 20  # decompressed text per parse step: its word arrays stay in the CPU caches
+# The fast path's pieces are larger: each piece costs the inflate thread a few hand-overs of the GIL
+# with the parsing thread, and the compiled scan does not care how long its buffer is.
+VIEW_CHUNK_BYTES = 4 << 20
 HEAD_BYTES = 65536
 _GZIP_WBITS = 47  # gzip or zlib header, detected by zlib itself
 
@@ -129,6 +134,16 @@ def _prefetch(items: Iterator[tuple[bytes, bool]], depth: int = 2) -> Iterator[t
                 t.join(0.05)
 
 
+def _texts(path: Path, chunk_bytes: int, threaded: bool) -> Iterator[bytes | None]:
+    """The raw pieces of :func:`_decompressed`, then one None if the stream is truncated."""
+    pieces = _decompressed(path, chunk_bytes)
+    for text, truncated in _prefetch(pieces) if threaded else pieces:
+        if truncated:
+            yield None
+            return
+        yield text
+
+
 def iter_text_chunks(
     path: Path, chunk_bytes: int | None = None, threaded: bool = False
 ) -> Iterator[tuple[bytes, bool]]:
@@ -138,12 +153,9 @@ def iter_text_chunks(
     last line of a truncated stream is dropped (it is cut, not a frame). ``threaded`` decompresses
     in a helper thread. ``chunk_bytes`` defaults to :data:`CHUNK_BYTES` (read at call time).
     """
-    pieces = _decompressed(path, chunk_bytes or CHUNK_BYTES)
-    if threaded:
-        pieces = _prefetch(pieces)
     rest = b""
-    for text, truncated in pieces:
-        if truncated:
+    for text in _texts(path, chunk_bytes or CHUNK_BYTES, threaded):
+        if text is None:
             yield b"", True
             return
         buf = rest + text if rest else text
@@ -151,5 +163,38 @@ def iter_text_chunks(
         rest = buf[cut:]
         if cut:
             yield (buf[:cut] if cut < len(buf) else buf), False
+    if rest:
+        yield rest + b"\n", False
+
+
+def iter_line_views(
+    path: Path, chunk_bytes: int | None = None, threaded: bool = False
+) -> Iterator[tuple[bytes | memoryview, bool]]:
+    """:func:`iter_text_chunks`' lines, in pieces that may be views (no copy of the bulk).
+
+    Joining the cut line to the next piece and slicing at the last newline copies every byte twice,
+    which cost the fast path as much as its whole decode. Here each inflated piece gives two items:
+    the line cut at its start (the previous piece's rest joined to this piece's first line, one
+    line of bytes) and a ``memoryview`` of the piece from its second line to its last newline. The
+    concatenation of the items is the same text as :func:`iter_text_chunks` gives, and every item
+    ends on a line break; truncation is flagged the same way.
+    """
+    rest = b""
+    for text in _texts(path, chunk_bytes or VIEW_CHUNK_BYTES, threaded):
+        if text is None:
+            yield b"", True
+            return
+        first = text.find(b"\n") + 1
+        if not first:  # no line ends in this piece: it all belongs to the cut line
+            rest += text
+            continue
+        start = 0
+        if rest:
+            yield rest + text[:first], False
+            start = first
+        last = text.rfind(b"\n") + 1
+        if last > start:
+            yield memoryview(text)[start:last], False
+        rest = text[last:]
     if rest:
         yield rest + b"\n", False
