@@ -20,6 +20,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_CELERY_BACKEND`` | a Redis broker's database 1, else ``rpc://`` | the Celery result backend (run monitoring reads task states there) |
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process) |
+| ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process) |
 | ``EV_ENERGY_SHARDS`` | ``16`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 """
@@ -155,7 +156,16 @@ def log_level() -> str:
 
 def ingest_workers() -> int:
     """``EV_ENERGY_INGEST_WORKERS`` (default: the cores this process may run on): vehicle-day builders."""
-    raw = os.environ.get("EV_ENERGY_INGEST_WORKERS")
+    return _workers("EV_ENERGY_INGEST_WORKERS")
+
+
+def model_workers() -> int:
+    """``EV_ENERGY_MODEL_WORKERS`` (default: the cores this process may run on): the model fits' processes."""
+    return _workers("EV_ENERGY_MODEL_WORKERS")
+
+
+def _workers(variable: str) -> int:
+    raw = os.environ.get(variable)
     if not raw:
         return max(
             1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -163,9 +173,9 @@ def ingest_workers() -> int:
     try:
         workers = int(raw)
     except ValueError:
-        raise ValueError(f"EV_ENERGY_INGEST_WORKERS must be a whole number, got {raw!r}") from None
+        raise ValueError(f"{variable} must be a whole number, got {raw!r}") from None
     if workers < 1:
-        raise ValueError(f"EV_ENERGY_INGEST_WORKERS must be at least 1, got {workers}")
+        raise ValueError(f"{variable} must be at least 1, got {workers}")
     return workers
 
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from pipelines.models import parallel
 from pipelines.models.fingerprint import MODELS_VERSION, fit_fingerprint
 from pipelines.models.published import PublishedFit, coefficient_rows
 from pipelines.models.screening import (
@@ -95,6 +96,7 @@ def fit_all(
     previous: ModelOutputs | None = None,
     kfolds: int = 5,
     level: float = 0.99,
+    workers: int = 1,
 ) -> ModelOutputs:
     """Screen and fit every (model, year, vehicle) key and build the published tables.
 
@@ -107,6 +109,8 @@ def fit_all(
         vehicles, fleet: fit per vehicle, and pooled over the fleet (``vehicle_id`` None).
         previous: outputs of an earlier run; keys whose fingerprint is unchanged are copied from it.
         kfolds: folds of the cross-validation (0 = none); level: coverage of published intervals.
+        workers: processes for the independent fits (``pipelines.models.parallel``); the outputs are
+            the same to the bit and in the same order whatever the number.
 
     Returns:
         :class:`ModelOutputs`. Predictions: ``method`` is ``in_sample`` (the key's own fit, for all its
@@ -127,47 +131,54 @@ def fit_all(
     prov = {"run_id": run_id, "code_version": code_version, "models_version": MODELS_VERSION}
 
     prev_fits = previous.fits.set_index(KEY) if previous is not None and len(previous.fits) else None
-    fits, coefs, screens, preds = [], [], [], []
-    published: dict[tuple, dict] = {}
-    reused: list[tuple] = []
+    blind = blind_test_trips(trips_pd[trips_pd["year"].isin(ys)], evidence, dec)
+    screening = {"evidence": evidence, "decisions": dec, "rules": rules}
+    # Every fit that is not reused, and every model's cross-validation, is an independent task: all
+    # go to the pool at once (cross-validations first, they are the longest) and come back in order.
+    keyed, tasks = [], []
+    reusable: set[str] = set()  # models whose all-years fleet fit is unchanged
     for model in models:
         for year, vehicle in scopes:
             t = _subset(trips_pd, year, vehicle, ys)
             rows = units(model, t, seg_pd)
-            key = {"model": model, "year": year, "vehicle_id": vehicle}
             ktuple = (model, year, vehicle)
             start, end = _window(t)
             fp = fit_fingerprint(model, year, vehicle, rows, t, dec, rj)
             meta = {"fingerprint": fp, "data_start": start, "data_end": end, **prov}
             if prev_fits is not None and _same(prev_fits, ktuple, fp):
-                f_row, c_rows, s_rows, p_rows = _reuse(previous, ktuple, prov)
-                excluded = (
-                    set(s_rows.loc[s_rows["decision"] == "exclude", "trip_id"]) if len(s_rows) else set()
-                )
-                reused.append(ktuple)
+                keyed.append((ktuple, None))
+                if year is None and vehicle is None:
+                    reusable.add(model)
             else:
-                fit, excluded, s_rows = screen_and_fit(model, rows, evidence, dec, rules)
-                f_row = {**PublishedFit.from_fit(fit, key).to_row(), "n_excluded": len(excluded), **meta}
-                c_rows = pd.DataFrame(coefficient_rows(fit, key)).assign(**meta)
-                s_rows = s_rows.assign(**key, **meta)
-                p_rows = pd.DataFrame()
-                if fit.status != "not_estimable" and len(t):
-                    # From the written row, as `ev-energy predict` will: the table is what it reproduces.
-                    p_rows = PublishedFit.from_row(f_row).predict(t, seg_pd, level=level)
-                    p_rows = p_rows.assign(
-                        **key, method="in_sample", fold=None, level=level, df=f_row["df"], **meta
-                    )
-                    p_rows["excluded"] = p_rows["trip_id"].isin(excluded)
-            fits.append(f_row)
-            coefs.append(c_rows)
-            screens.append(s_rows)
-            preds.append(p_rows)
-            published[ktuple] = f_row
+                keyed.append((ktuple, len(tasks)))
+                # only the key's trips' segments travel to the worker (predict reads no others)
+                seg_t = None if seg_pd is None else seg_pd[seg_pd["trip_id"].isin(t["trip_id"])]
+                tasks.append((_fit_key, (ktuple, rows, t, seg_t, evidence, dec, rules, meta, level)))
+    everything = trips_pd[trips_pd["year"].isin(ys)]
+    cv_prev = _reusable_cv(previous, reusable, everything, kfolds, level)
+    cv_models = [m for m in models if fleet and m not in cv_prev]
+    cv = _cv_tasks(cv_models, everything, seg_pd, blind, kfolds, level, screening)
+    done = parallel.run([*(task for _, task in cv), *tasks], workers)
+    cv_done = dict(zip((m for m, _ in cv), done[: len(cv)], strict=True))
+    fitted = done[len(cv) :]
 
-    blind = blind_test_trips(trips_pd[trips_pd["year"].isin(ys)], evidence, dec)
-    screening = {"evidence": evidence, "decisions": dec, "rules": rules}
+    fits, coefs, screens, preds = [], [], [], []
+    published: dict[tuple, dict] = {}
+    reused: list[tuple] = []
+    for ktuple, i in keyed:
+        if i is None:
+            f_row, c_rows, s_rows, p_rows = _reuse(previous, ktuple, prov)
+            reused.append(ktuple)
+        else:
+            f_row, c_rows, s_rows, p_rows = fitted[i]
+        fits.append(f_row)
+        coefs.append(c_rows)
+        screens.append(s_rows)
+        preds.append(p_rows)
+        published[ktuple] = f_row
+
     oos, tests = _out_of_sample(
-        models, ys, published, trips_pd, blind, seg_pd, kfolds, level, prov, screening
+        models, ys, published, trips_pd, blind, seg_pd, kfolds, level, prov, cv_done, cv_prev
     )
     predictions = _concat(preds + oos)
     acc = pd.DataFrame()
@@ -192,13 +203,63 @@ def fit_all(
     )
 
 
+def _fit_key(
+    ktuple: tuple, rows: pd.DataFrame, t: pd.DataFrame, seg_t, evidence, dec, rules, meta: dict, level: float
+) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Screen and fit one key, and its in-sample predictions (a task of :func:`parallel.run`)."""
+    model, year, vehicle = ktuple
+    key = {"model": model, "year": year, "vehicle_id": vehicle}
+    fit, excluded, s_rows = screen_and_fit(model, rows, evidence, dec, rules)
+    f_row = {**PublishedFit.from_fit(fit, key).to_row(), "n_excluded": len(excluded), **meta}
+    c_rows = pd.DataFrame(coefficient_rows(fit, key)).assign(**meta)
+    s_rows = s_rows.assign(**key, **meta)
+    p_rows = pd.DataFrame()
+    if fit.status != "not_estimable" and len(t):
+        # From the written row, as `ev-energy predict` will: the table is what it reproduces.
+        p_rows = PublishedFit.from_row(f_row).predict(t, seg_t, level=level)
+        p_rows = p_rows.assign(**key, method="in_sample", fold=None, level=level, df=f_row["df"], **meta)
+        p_rows["excluded"] = p_rows["trip_id"].isin(excluded)
+    return f_row, c_rows, s_rows, p_rows
+
+
+def _cv_tasks(models, everything, seg_pd, blind, kfolds, level, screening) -> list[tuple[str, tuple]]:
+    """Each model's k-fold (or leave-one-trip-out) cross-validation as a task, by model."""
+    if not kfolds or len(everything) < 2 * kfolds:
+        return []
+    cv = "loto" if len(everything) < LOTO_MAX_TRIPS else "kfold"
+    folds = np.arange(len(everything)) if cv == "loto" else week_folds(everything, kfolds)
+    kwargs = {"level": level, **screening}
+    return [(m, (cross_validated, (m, everything, seg_pd, blind, folds), kwargs)) for m in models]
+
+
+def _reusable_cv(
+    previous: ModelOutputs | None, models: set[str], everything: pd.DataFrame, kfolds: int, level: float
+) -> dict[str, pd.DataFrame]:
+    """Cross-validated predictions of a previous run that hold as they are, by model.
+
+    A model's cross-validation reads exactly what its all-years fleet fit's fingerprint covers (those
+    trips and their segments, the screening evidence, decisions and rules; the folds are drawn from
+    the trips), so when that fit is reused its folds' predictions are too, with their run id, as
+    :func:`_reuse` keeps a reused fit's. Only for the same method and level (the stage always asks
+    for the same folds).
+    """
+    if previous is None or not models or not kfolds or not len(previous.predictions):
+        return {}
+    method = "loto" if len(everything) < LOTO_MAX_TRIPS else "kfold"
+    p = previous.predictions
+    mine = p[(p["method"] == method) & p["year"].isna() & p["vehicle_id"].isna() & (p["level"] == level)]
+    return {m: g for m, g in mine.groupby("model", sort=False) if m in models}
+
+
 def _out_of_sample(
-    models, ys, published, trips, blind, seg_pd, kfolds, level, prov, screening
+    models, ys, published, trips, blind, seg_pd, kfolds, level, prov, cv_done, cv_prev
 ) -> tuple[list[pd.DataFrame], dict[str, set]]:
     """Year-ahead, year-back and k-fold (or leave-one-trip-out) predictions of the fleet fits.
 
     Every model predicts the same residual-blind trips (``blind``) per method; returns the prediction
-    frames and, per method, the trip ids of its test set (for ``accuracy.n_test``).
+    frames and, per method, the trip ids of its test set (for ``accuracy.n_test``). ``cv_done``: each
+    model's cross-validated predictions (:func:`_cv_tasks`, run); ``cv_prev``: those reused as they
+    are (:func:`_reusable_cv`).
     """
     out: list[pd.DataFrame] = []
     tests: dict[str, set] = {}
@@ -221,9 +282,11 @@ def _out_of_sample(
             out.append(
                 _fleet_rows(p, model, train_year, method, train["fingerprint"], window, prov, **labels)
             )
-        if kfolds and len(everything) >= 2 * kfolds and (model, None, None) in published:
-            folds = np.arange(len(everything)) if cv == "loto" else week_folds(everything, kfolds)
-            p = cross_validated(model, everything, seg_pd, blind, folds, level=level, **screening)
+        if model in cv_prev:
+            tests.setdefault(cv, set()).update(blind["trip_id"])
+            out.append(cv_prev[model])
+        elif model in cv_done and (model, None, None) in published:
+            p = cv_done[model]
             tests.setdefault(cv, set()).update(blind["trip_id"])
             if len(p):  # fold and df come with the rows: each fold has its own fit
                 fingerprint = published[(model, None, None)]["fingerprint"]

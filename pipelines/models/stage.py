@@ -25,6 +25,7 @@ from pipelines.models.checks import term_set_problems
 from pipelines.models.physics import physics_checks
 from pipelines.models.tables import render_year
 from pipelines.quality import validate_frame
+from pipelines.settings import model_workers
 from pipelines.storage import atomic_path, atomic_write_text
 from pipelines.warehouse import Warehouse
 from pipelines.warehouse.store import read_table
@@ -110,6 +111,7 @@ def run_models_stage(
             run_id=run_id,
             code_version=code_version,
             previous=previous,
+            workers=model_workers(),
         )
         con.execute("BEGIN TRANSACTION")
         try:
