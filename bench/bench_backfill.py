@@ -25,6 +25,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from datetime import date, timedelta
 from pathlib import Path
 
@@ -63,8 +64,11 @@ def _tree_rss_mib(pid: int) -> float:
     return total / 1024
 
 
-def run_measured(args: list[str], env: dict[str, str]) -> tuple[float, float, int]:
-    """(wall s, peak RSS MiB of the process tree, exit code) of one command, sampled every 0.1 s."""
+def run_measured(
+    args: list[str], env: dict[str, str], every: float = 0.1, on_sample: Callable[[float], None] | None = None
+) -> tuple[float, float, int]:
+    """(wall s, peak RSS MiB of the process tree, exit code) of one command, sampled every ``every``
+    seconds; ``on_sample`` is given each sample (MiB) as it is taken."""
     started = time.perf_counter()
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     peak = 0.0
@@ -73,8 +77,11 @@ def run_measured(args: list[str], env: dict[str, str]) -> tuple[float, float, in
     def sample() -> None:
         nonlocal peak
         while not stop.is_set():
-            peak = max(peak, _tree_rss_mib(proc.pid))
-            stop.wait(0.1)
+            mib = _tree_rss_mib(proc.pid)
+            peak = max(peak, mib)
+            if on_sample is not None:
+                on_sample(mib)
+            stop.wait(every)
 
     t = threading.Thread(target=sample, daemon=True)
     t.start()

@@ -10,6 +10,10 @@ and the ratios, plus the peak memory (max RSS) of ours in a fresh child process.
     .venv/bin/python bench/bench_ingest.py --hours 24 --data-dir /tmp/leafbench24   # keeps the file
     .venv/bin/python bench/bench_ingest.py --generator mixed --hours 2   # the variant: bench/leafgen_mixed.py
     .venv/bin/python bench/bench_ingest.py --file /path/to/any.log.gz     # any candump -L log
+    .venv/bin/python bench/bench_ingest.py --generator mixed --base /tmp/main_copy   # + main's code
+
+``--base DIR`` also times another checkout's ``build_telemetry_day`` on the same file in the same run
+(a fresh process with ``PYTHONPATH=DIR``, kernel loaded first, as ours): ``base_s``, ``speedup_vs_base``.
 
 ``ours_s`` is one warm run (the compiled scan kernel already loaded in the process, as in a worker
 that has ingested a day before); ``kernel_load_s`` is what loading it costs a fresh process once.
@@ -20,6 +24,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -119,13 +125,21 @@ def bench_ours(vehicle_dir: Path, days=None) -> tuple[float, int, dict, list]:
     index = vehicle_dir.parent / "index.json"
     found = discover_days(vehicle_dir, cfg, index)  # the pipeline's sensor builds the file index beforehand
     rows, reports, issues = 0, [], []
-    t = time.perf_counter()
+    c, t = cpu_s(), time.perf_counter()
     for day in days or found:
         r = build_telemetry_day(vehicle_dir, cfg, day, index)
         rows += r.table.num_rows
         reports.append(r.report)
         issues += [str(i) for i in r.issues]
+    bench_ours.cpu_s = cpu_s() - c  # type: ignore[attr-defined]
     return time.perf_counter() - t, rows, reports, issues
+
+
+def cpu_s() -> float:
+    """CPU seconds of this process so far, every thread (user + system): on a loaded machine the
+    wall time follows the other jobs, the CPU time much less."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def bench_reference(path: Path, limit: int) -> tuple[float, int]:
@@ -134,7 +148,7 @@ def bench_reference(path: Path, limit: int) -> tuple[float, int]:
 
     db = cantools.database.load_file(str(REPO / "pipelines" / "can" / "leaf.dbc"))
     known = {m.frame_id for m in db.messages}
-    t = time.perf_counter()
+    c, t = cpu_s(), time.perf_counter()
     n = 0
     for msg in can.LogReader(str(path)):
         if msg.arbitration_id in known and not msg.is_fd and len(msg.data) == 8:
@@ -142,7 +156,44 @@ def bench_reference(path: Path, limit: int) -> tuple[float, int]:
         n += 1
         if n >= limit:
             break
+    bench_reference.cpu_s = cpu_s() - c  # type: ignore[attr-defined]
     return time.perf_counter() - t, n
+
+
+BASE_CHILD = """
+import sys, time, json, resource
+from pathlib import Path
+import numpy as np
+try:
+    from pipelines.ingest.formats import candump_scan
+    candump_scan.scan(np.frombuffer(b"(1.1) a 1#\\n", np.uint8), candump_scan.wanted_lut(None))
+except ImportError:
+    pass
+from pipelines.ingest import build_telemetry_day, discover_days, read_vehicle_config
+vd = Path(sys.argv[1]); cfg = read_vehicle_config(vd); ix = vd.parent / "index.json"
+days = discover_days(vd, cfg, ix)
+cpu = lambda: sum(resource.getrusage(resource.RUSAGE_SELF)[:2])
+c, t = cpu(), time.perf_counter()
+for d in days:
+    build_telemetry_day(vd, cfg, d, ix)
+print(json.dumps({"s": time.perf_counter() - t, "cpu_s": cpu() - c}))
+"""
+
+
+def bench_base(vehicle_dir: Path, base: Path) -> dict:
+    """Seconds (wall ``s``, CPU ``cpu_s``) another checkout (``base``) takes to build every day of the
+    folder (kernel loaded)."""
+    env = {**os.environ, "PYTHONPATH": str(base)}
+    out = subprocess.run(
+        [sys.executable, "-c", BASE_CHILD, str(vehicle_dir)],
+        env=env,
+        cwd=base,
+        capture_output=True,
+        text=True,
+    )
+    if out.returncode:
+        sys.exit(f"the base checkout failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def child_peak_rss(vehicle_dir: Path) -> float:
@@ -159,15 +210,18 @@ def child_peak_rss(vehicle_dir: Path) -> float:
     return int(out.stdout.strip().splitlines()[-1]) / 1024
 
 
-def measure(vd: Path, path: Path, reference_frames: int, memory: bool) -> dict:
+def measure(vd: Path, path: Path, reference_frames: int, memory: bool, base: Path | None = None) -> dict:
     """Every figure of one log, side by side: ours (warm), the reference, inflate alone, peak RSS."""
     t_load = load_kernel()
     t_isal = bench_inflate(path, isal_zlib)
     t_zlib = bench_inflate(path, zlib)
     t_ours, rows, reports, issues = bench_ours(vd)
+    ours_cpu = bench_ours.cpu_s  # type: ignore[attr-defined]
+    base_run = bench_base(vd, base) if base else None
     n = reports[0]["frames_read"] if reports else 0  # the first day reads the whole file
     t_ref, n_ref = bench_reference(path, reference_frames)
     ref_s = t_ref / max(n_ref, 1) * n
+    ref_cpu = bench_reference.cpu_s / max(n_ref, 1) * n  # type: ignore[attr-defined]
     res = {
         "file": str(path),
         "days": len(reports),
@@ -185,6 +239,20 @@ def measure(vd: Path, path: Path, reference_frames: int, memory: bool) -> dict:
         "speedup_vs_reference": ref_s / t_ours,
         "slowdown_vs_inflate": t_ours / t_isal,
         "fraction_of_inflate_floor": t_isal / t_ours,
+        "ours_cpu_s": ours_cpu,
+        "reference_cpu_s": ref_cpu,
+        "speedup_vs_reference_cpu": ref_cpu / ours_cpu,
+        **(
+            {
+                "base": str(base),
+                "base_s": base_run["s"],
+                "base_cpu_s": base_run["cpu_s"],
+                "speedup_vs_base": base_run["s"] / t_ours,
+                "speedup_vs_base_cpu": base_run["cpu_s"] / ours_cpu,
+            }
+            if base_run
+            else {}
+        ),
         "frames_dropped": sum(sum(r["frames_dropped"].values()) for r in reports),
         "issues": issues[:5],
     }
@@ -206,6 +274,12 @@ def print_table(res: dict) -> None:
         ratio = secs / res["ours_s"]
         rel = "-" if k == "ours" else (f"{ratio:.1f}x faster" if ratio >= 1 else f"{1 / ratio:.2f}x slower")
         print(f"{label:<26}{res['frames'] / secs / 1e6:>12.2f}{rel:>14}")
+    print(f"CPU s (every thread): ours {res['ours_cpu_s']:.2f}, reference {res['reference_cpu_s']:.1f} "
+          f"({res['speedup_vs_reference_cpu']:.1f}x)"
+          + (f", base {res['base_cpu_s']:.2f} ({res['speedup_vs_base_cpu']:.2f}x)" if "base_cpu_s" in res else ""))  # fmt: skip
+    if "base_s" in res:
+        print(f"{'base checkout':<26}{res['frames'] / res['base_s'] / 1e6:>12.2f}"
+              f"{res['speedup_vs_base']:>12.2f}x faster")  # fmt: skip
     if "peak_rss_mib" in res:
         print(f"peak RSS of ours (fresh process): {res['peak_rss_mib']:.0f} MiB")
 
@@ -220,6 +294,9 @@ def main() -> None:
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--file", type=Path, help="measure this candump -L log (plain or gzip) instead")
     ap.add_argument(
+        "--base", type=Path, help="also time this checkout (e.g. a copy of main) on the same file"
+    )
+    ap.add_argument(
         "--generator",
         choices=("uniform", "mixed"),
         default="uniform",
@@ -231,7 +308,7 @@ def main() -> None:
             vd = Path(tmp) / "bench"
             vd.mkdir()
             (vd / args.file.name).symlink_to(args.file.resolve())
-            res = measure(vd, args.file, args.reference_frames, not args.no_memory)
+            res = measure(vd, args.file, args.reference_frames, not args.no_memory, args.base)
         print(json.dumps(res, indent=2))
         print_table(res)
         return
@@ -256,7 +333,7 @@ def main() -> None:
             print(f"generated in {time.perf_counter() - g:.0f} s", flush=True)
         print(f"{path.stat().st_size / 2**20:.0f} MiB gzip ({args.generator}, {args.hours:g} h)", flush=True)
         res = {"generator": args.generator, "hours": args.hours}
-        res |= measure(vd, path, args.reference_frames, not args.no_memory)
+        res |= measure(vd, path, args.reference_frames, not args.no_memory, args.base)
         print(json.dumps(res, indent=2))
         print_table(res)
 
