@@ -38,13 +38,14 @@ t0 = time.perf_counter()
 from pipelines.models import api
 from pipelines.warehouse.store import read_table
 db, out, workers, kind, tables = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
+models = {"models": tuple(sys.argv[6].split(","))} if sys.argv[6] else {}
 if kind == "thread":
     run = api.parallel.run
     api.parallel.run = lambda tasks, workers: run(tasks, workers, kind="thread")
 with duckdb.connect(db, read_only=True) as con:
     trips, segments = read_table(con, "trips"), read_table(con, "segments")
 t_import = time.perf_counter() - t0
-kw = {} if kind == "base" else {"workers": workers}
+kw = ({} if kind == "base" else {"workers": workers}) | models
 t = time.perf_counter()
 res = api.fit_all(trips, segments, None, run_id="bench", code_version="bench", **kw)
 t_fit = time.perf_counter() - t
@@ -55,10 +56,10 @@ print(json.dumps({"fit_s": t_fit, "import_read_s": t_import, "trips": len(trips)
 """
 
 
-def run_config(db: Path, out: Path, workers: int, kind: str, code: Path) -> dict:
+def run_config(db: Path, out: Path, workers: int, kind: str, code: Path, models: str) -> dict:
     """One ``fit_all`` in a fresh process running the checkout ``code``; its figures (JSON)."""
     env = {**os.environ, "PYTHONPATH": str(code)}
-    args = [sys.executable, "-c", CHILD, str(db), str(out), str(workers), kind, ",".join(TABLES)]
+    args = [sys.executable, "-c", CHILD, str(db), str(out), str(workers), kind, ",".join(TABLES), models]
     res = subprocess.run(args, env=env, capture_output=True, text=True, cwd=code)
     if res.returncode:
         sys.exit(f"{kind} x{workers} failed:\n{res.stderr[-3000:]}")
@@ -84,6 +85,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, nargs="+", default=[2], help="worker counts to compare")
     ap.add_argument("--base", type=Path, help="another checkout whose serial fit_all is measured too")
     ap.add_argument("--no-threads", action="store_true", help="skip the thread-pool configurations")
+    ap.add_argument(
+        "--models", nargs="+", default=[], help="fit only these models (default: all, as the stage does)"
+    )
     args = ap.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="bench_models_"))
@@ -99,7 +103,7 @@ def main() -> None:
     rows = []
     for label, w, kind, code in configs:
         out = work / label.replace(" ", "_").replace("(", "").replace(")", "")
-        res = run_config(db, out, w, kind, code)
+        res = run_config(db, out, w, kind, code, ",".join(args.models))
         rows.append((label, res, out))
         print(f"{label}: {json.dumps(res)}", flush=True)
     serial = next(r for r in rows if r[0] == "serial")

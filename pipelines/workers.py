@@ -1,4 +1,4 @@
-"""The worker processes the ingest shares: one pool per process, started on first use and kept.
+"""The worker processes the ingest and the model fits share: one pool per process, started on first use and kept.
 
 Building vehicle-days and dating new uploads are CPU-bound (inflate, scan, decode) and independent
 file by file and day by day, so both cores take them. ``ev-energy run`` calls the telemetry stage
@@ -29,9 +29,10 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
     pool = _POOLS.get(workers)
     if pool is None:
         # forkserver, not fork: the caller runs Dagster's and polars' threads, which a forked child
-        # would inherit mid-lock; the server imports the ingest code once and forks each worker
+        # would inherit mid-lock; the server imports the ingest and model code once (statsmodels and
+        # scipy are most of it) and forks each worker with it, instead of every worker importing it
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["pipelines.ingest.build"])
+        ctx.set_forkserver_preload(["pipelines.ingest.build", "pipelines.models.api"])
         pool = _POOLS[workers] = ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=exit_with, initargs=(os.getpid(),)
         )
