@@ -19,8 +19,8 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_CELERY_BROKER`` | ``redis://127.0.0.1:6379/0`` | the Celery broker of the run launcher, the workers and ``EV_ENERGY_EXECUTOR=celery`` |
 | ``EV_ENERGY_CELERY_BACKEND`` | a Redis broker's database 1, else ``rpc://`` | the Celery result backend (run monitoring reads task states there) |
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
-| ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process) |
-| ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process) |
+| ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process; always 1 in a daemonic process) |
+| ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process; always 1 in a daemonic process, e.g. a Celery prefork worker) |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``16`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
@@ -28,6 +28,7 @@ a container without edits. Defaults put everything under the working directory's
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import shutil
 from datetime import date, timedelta
@@ -174,16 +175,19 @@ def model_workers() -> int:
 def _workers(variable: str) -> int:
     raw = os.environ.get(variable)
     if not raw:
-        return max(
+        workers = max(
             1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         )
-    try:
-        workers = int(raw)
-    except ValueError:
-        raise ValueError(f"{variable} must be a whole number, got {raw!r}") from None
-    if workers < 1:
-        raise ValueError(f"{variable} must be at least 1, got {workers}")
-    return workers
+    else:
+        try:
+            workers = int(raw)
+        except ValueError:
+            raise ValueError(f"{variable} must be a whole number, got {raw!r}") from None
+        if workers < 1:
+            raise ValueError(f"{variable} must be at least 1, got {workers}")
+    # A daemonic process may not start children ("daemonic processes are not allowed to have
+    # children"): a run executed inside a Celery prefork worker is one, so it works in-process there.
+    return 1 if multiprocessing.current_process().daemon else workers
 
 
 def dagster_home(home: Path | ObjectPath | None = None) -> Path:
