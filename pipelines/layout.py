@@ -9,6 +9,7 @@ HOME/.state/file_index/<vehicle_id>.json   the landing zone's file index (format
 HOME/.state/ingested/<vehicle_id>.json     the uploads `ev-energy run` ingested (size:mtime), for the sensor
 HOME/.dagster/                           the Dagster instance (unless DAGSTER_HOME says otherwise)
 HOME/.build/warehouse.duckdb (+ .lock)   the pipeline's private build database
+HOME/.build/duckdb_tmp/                  what its connections spill beyond EV_ENERGY_DUCKDB_MEMORY
 HOME/warehouse.duckdb                    the published copy analysts open read-only
 HOME/published/                          coefficient tables, fits, predictions, report.html
 HOME/logs/<run>.log                      the full log of one `ev-energy run`
@@ -181,6 +182,11 @@ class HomeLayout:
     @property
     def build_lock(self) -> Path:
         return self.build_dir / "warehouse.lock"
+
+    @property
+    def duckdb_temp_dir(self) -> Path:
+        """Where the build connections spill what exceeds their memory limit (local disk)."""
+        return self.build_dir / "duckdb_tmp"
 
     @property
     def warehouse(self) -> Path:

@@ -23,6 +23,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process; always 1 in a daemonic process, e.g. a Celery prefork worker) |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``16`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy |
+| ``EV_ENERGY_DUCKDB_MEMORY`` | ``512MB`` | memory limit of every read-write DuckDB connection of the pipeline (beyond it DuckDB spills to ``HOME/.build/duckdb_tmp``) |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 """
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import re
 import shutil
 from datetime import date, timedelta
 from pathlib import Path
@@ -188,6 +190,21 @@ def _workers(variable: str) -> int:
     # A daemonic process may not start children ("daemonic processes are not allowed to have
     # children"): a run executed inside a Celery prefork worker is one, so it works in-process there.
     return 1 if multiprocessing.current_process().daemon else workers
+
+
+_MEMORY = re.compile(r"\d+(\.\d+)?\s*(B|KB|MB|GB|TB|KIB|MIB|GIB|TIB)", re.IGNORECASE)
+
+
+def duckdb_memory() -> str:
+    """``EV_ENERGY_DUCKDB_MEMORY`` (default ``512MB``): DuckDB's ``memory_limit`` for the build database.
+
+    DuckDB's own default is 80 % of the machine's RAM, which it takes before it spills; the pipeline
+    shares the machine with its workers and the UI, so it asks for a bounded share (issue 16).
+    """
+    raw = os.environ.get("EV_ENERGY_DUCKDB_MEMORY", "512MB").strip()
+    if not _MEMORY.fullmatch(raw):
+        raise ValueError(f"EV_ENERGY_DUCKDB_MEMORY must be a size such as 512MB or 2GiB, got {raw!r}")
+    return raw
 
 
 def dagster_home(home: Path | ObjectPath | None = None) -> Path:

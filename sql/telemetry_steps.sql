@@ -95,23 +95,32 @@ soc_marks AS (
     -- per SOC percent of the logged steps (each at most $soc_bridge_s long, not charging) within
     -- $soc_window_s either side; the last mark at or before the row and the first one after it (SOC
     -- boundary, running logged energy there, running count of the steps not logged there).
+    --
+    -- Why DECIMAL: these sums run over one window of the whole pass, and DuckDB adds a frame's doubles
+    -- in blocks counted from the pass's first row, so the same second got other bits when the pass
+    -- started on another day (a range is built in batches, a daily run reads two days). Summed
+    -- exactly, in DECIMAL(38, 18) (1e-18 kWh or % per step, far below a double's precision here),
+    -- and rounded once, a second's values no longer depend on where its pass began.
     SELECT
         *,
-        sum(e_kwh) FILTER (WHERE logged AND dsoc IS NOT NULL) OVER soc_w AS e_window,
-        sum(dsoc) FILTER (WHERE logged AND e_kwh IS NOT NULL) OVER soc_w AS soc_window,
+        CAST(sum(CAST(e_kwh AS DECIMAL(38, 18))) FILTER (WHERE logged AND dsoc IS NOT NULL) OVER soc_w AS DOUBLE)
+            AS e_window,
+        CAST(sum(CAST(dsoc AS DECIMAL(38, 18))) FILTER (WHERE logged AND e_kwh IS NOT NULL) OVER soc_w AS DOUBLE)
+            AS soc_window,
         last_value(mark_soc IGNORE NULLS) OVER upto AS mark_before_soc,
-        last_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - e_kwh / 2 END IGNORE NULLS) OVER upto AS mark_before_e,
+        last_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - CAST(e_kwh / 2 AS DECIMAL(38, 18)) END IGNORE NULLS) OVER upto AS mark_before_e,
         last_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER upto AS mark_before_unlogged,
         last_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER upto AS mark_before_ts,
         first_value(mark_soc IGNORE NULLS) OVER after AS mark_after_soc,
-        first_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - e_kwh / 2 END IGNORE NULLS) OVER after AS mark_after_e,
+        first_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - CAST(e_kwh / 2 AS DECIMAL(38, 18)) END IGNORE NULLS) OVER after AS mark_after_e,
         first_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER after AS mark_after_unlogged,
         first_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER after AS mark_after_ts
     FROM (
         SELECT
             *,
             CASE WHEN logged AND dsoc <> 0 THEN (soc_pct + prev_soc_pct) / 2 END AS mark_soc,
-            sum(CASE WHEN logged THEN coalesce(e_kwh, 0) ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS e_run,
+            sum(CASE WHEN logged THEN coalesce(CAST(e_kwh AS DECIMAL(38, 18)), 0) ELSE 0 END)
+                OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS e_run,
             sum(CASE WHEN logged THEN 0 ELSE 1 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS unlogged_run
         FROM (SELECT *, coalesce(dt_s <= $soc_bridge_s AND NOT charging, false) AS logged FROM stepped)
     )
@@ -138,7 +147,7 @@ calibrated AS (
                 WHEN NOT soc_bridged OR NOT calibrated THEN e_kwh
                 WHEN marks_usable
                     THEN (avg(kwh_per_pct) OVER pair * (mark_before_soc - mark_after_soc)
-                          - (mark_after_e - mark_before_e)) * dt_s / sum(dt_s) OVER pair
+                          - CAST(mark_after_e - mark_before_e AS DOUBLE)) * dt_s / sum(dt_s) OVER pair
                 WHEN dsoc IS NOT NULL THEN kwh_per_pct * dsoc
                 ELSE e_kwh
             END AS e_kwh

@@ -122,7 +122,12 @@ trip_rows AS (
         s.*,
         sp.seq, sp.start_ts, sp.end_ts, sp.move_start_ts, sp.move_end_ts, sp.moving_s,
         s.ts > sp.start_ts AS is_step,
-        median(s.n_frames) OVER (PARTITION BY sp.seq) AS nominal_frames
+        -- Ordered by ts over the whole trip: the rows leave the window in time order, so the sums
+        -- below add them in one order whatever else the pass held (unordered, rows of one trip came
+        -- out in an order that changed with the pass's other trips, and so did their last bits).
+        median(s.n_frames) OVER (
+            PARTITION BY sp.seq ORDER BY s.ts ROWS BETWEEN UNBOUNDED PRECEDING AND UNBOUNDED FOLLOWING
+        ) AS nominal_frames
     FROM telemetry_steps AS s
     ASOF JOIN spans_kept AS sp ON s.ts >= sp.start_ts
     WHERE s.ts <= sp.end_ts

@@ -3,14 +3,15 @@
 Each call reads the Parquet partitions it needs once (the requested days plus their neighbours, see
 :func:`pipelines.warehouse.lake.context_days`), computes the rows in temporary tables, then deletes
 the requested vehicle-days and inserts the new rows in one transaction, so a rerun never duplicates
-and a reader of the database never sees half a day. The ``*_range`` variants do many days in one SQL
-pass (what the assets run, through :mod:`pipelines.warehouse.stage`); the single-day functions are the
-same code with one day.
+and a reader of the database never sees half a day. The ``*_range`` variants do many days, one SQL
+pass per batch of :data:`BATCH_DAYS` (what the assets run, through :mod:`pipelines.warehouse.stage`);
+the single-day functions are the same code with one day. A day's rows are the same to the bit
+whichever days shared its pass.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from datetime import date
 from pathlib import Path
 
@@ -28,8 +29,16 @@ __all__ = [
     "build_segments_range",
     "build_trips",
     "build_trips_range",
+    "day_batches",
     "load_telemetry_steps",
 ]
+
+
+# Days per SQL pass. A pass holds its steps in one temp table and sorts them in windows, about 8 MiB
+# per day of 1 Hz telemetry (72 days in one pass: 600 MiB; the two-year trips step peaked at 5.3 GiB),
+# so a range is built in batches, each reading its own neighbouring days as a single day does:
+# memory is flat in the days (72 days: 230 MiB in batches of 16, 170 MiB in batches of 8).
+BATCH_DAYS = 16
 
 
 def _days(days: Iterable[date]) -> list[date]:
@@ -37,6 +46,13 @@ def _days(days: Iterable[date]) -> list[date]:
     if not out:
         raise ValueError("no days given")
     return out
+
+
+def day_batches(days: Iterable[date], size: int = BATCH_DAYS) -> Iterator[list[date]]:
+    """``days`` sorted and cut into consecutive batches of at most ``size`` days."""
+    ordered = _days(days)
+    for i in range(0, len(ordered), size):
+        yield ordered[i : i + size]
 
 
 def load_telemetry_steps(
@@ -110,21 +126,24 @@ def _rebuild(
     rules: TripRules,
     table: str,
     stage: Callable[[list[date]], None],
+    batch_days: int,
 ) -> int:
-    """Stage ``table``'s rows of ``days`` from the telemetry, then replace those days in one transaction.
+    """Stage ``table``'s rows of ``days`` from the telemetry, then replace those days in one transaction,
+    ``batch_days`` days at a time; rows written.
 
     No telemetry (none logged, or all quarantined) stages no rows, so the write only deletes: a day whose
     upload vanished loses its rows instead of keeping stale ones.
     """
-    day_list = _days(days)
-    # The steps and the sums over them on one thread: a rebuild gives the same bits (single_threaded).
-    with single_threaded(con):
-        if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-            stage(day_list)
-        else:
-            _empty_staging(con, f"{table}_staging", table)
-    n = _write(con, f"{table}_write", f"{table}_staging", vehicle_id, day_list)
-    con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+    n = 0
+    for day_list in day_batches(days, batch_days):
+        # The steps and the sums over them on one thread: a rebuild gives the same bits (single_threaded).
+        with single_threaded(con):
+            if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+                stage(day_list)
+            else:
+                _empty_staging(con, f"{table}_staging", table)
+        n += _write(con, f"{table}_write", f"{table}_staging", vehicle_id, day_list)
+        con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
     return n
 
 
@@ -135,10 +154,12 @@ def build_trips_range(
     days: Iterable[date],
     timezone: str,
     rules: TripRules = DEFAULT_RULES,
+    batch_days: int = BATCH_DAYS,
 ) -> int:
     """Detect and write the trips of ``vehicle_id`` starting on any of ``days`` (local, ``timezone``).
 
-    Returns the number of trip rows written.
+    Returns the number of trip rows written. The days are built ``batch_days`` at a time; the rows
+    are the same to the bit whatever the batch (``tests/warehouse/test_repeatable.py``).
     """
     n = _rebuild(
         con,
@@ -148,6 +169,7 @@ def build_trips_range(
         rules,
         "trips",
         lambda d: _detect_trips(con, vehicle_id, d, timezone, rules),
+        batch_days,
     )
     # Parking places and park times depend on the vehicle's other trips: refilled from all of them.
     with single_threaded(con), transaction(con):
@@ -175,11 +197,13 @@ def build_segments_range(
     days: Iterable[date],
     rules: TripRules = DEFAULT_RULES,
     segment_minutes: Sequence[int] = SEGMENT_MINUTES,
+    batch_days: int = BATCH_DAYS,
 ) -> int:
     """Cut the trips of ``days`` (already in ``trips``) into blocks and write them; rows written.
 
     Reads the same telemetry as the trips and uses the same ``rules``, so the per-step quantities
     are the trips' exactly. No time zone: lake partitions and ``trips.date`` are already local days.
+    The days are built ``batch_days`` at a time, as the trips are.
     """
     return _rebuild(
         con,
@@ -189,6 +213,7 @@ def build_segments_range(
         rules,
         "segments",
         lambda d: _segments_staging(con, vehicle_id, d, segment_minutes),
+        batch_days,
     )
 
 

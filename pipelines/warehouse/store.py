@@ -31,6 +31,7 @@ import pandas as pd
 from pipelines.layout import HomeLayout, LakeLayout
 from pipelines.objectstore import ObjectPath, register
 from pipelines.quality.quarantine import quarantine_path
+from pipelines.settings import duckdb_memory
 from pipelines.storage import temp_path
 
 from .runner import install_macros, run_sql
@@ -159,6 +160,15 @@ class Warehouse:
         finally:
             os.close(fd)  # closing the descriptor releases the flock
 
+    def _open(self) -> duckdb.DuckDBPyConnection:
+        """The build database, read-write, within ``EV_ENERGY_DUCKDB_MEMORY`` (spilling to the build
+        folder beyond it): DuckDB's default limit is 80 % of the RAM, on a machine shared with the
+        run's workers."""
+        return duckdb.connect(
+            str(self.build_path),
+            config={"memory_limit": duckdb_memory(), "temp_directory": str(self.layout.duckdb_temp_dir)},
+        )
+
     @contextlib.contextmanager
     def connect(self) -> Iterator[duckdb.DuckDBPyConnection]:
         """A read-write connection to the build database, with the schema ensured; closed on exit.
@@ -166,7 +176,7 @@ class Warehouse:
         Holds the build lock for the duration, so publish() cannot copy mid-write.
         """
         with self._lock(self.lock_timeout_s):
-            con = duckdb.connect(str(self.build_path))
+            con = self._open()
             try:
                 ensure_schema(con)
                 install_macros(con)
@@ -206,7 +216,7 @@ class Warehouse:
         """
         self.home.mkdir(parents=True, exist_ok=True)
         with self._lock(wait_s):
-            con = duckdb.connect(str(self.build_path))
+            con = self._open()
             try:
                 ensure_schema(con)
                 run_sql(

@@ -91,3 +91,26 @@ def test_model_tables_do_not_depend_on_the_order_rows_were_written(
     result = compare_homes(homes[0], homes[1], ("coefficients", "predictions", "screening", "accuracy"))
     assert result["predictions"][0] > 100
     assert {t: d for t, (_, _, d) in result.items()} == dict.fromkeys(result, 0)
+
+
+def _build_in_batches(home: Path, lake: Path, days: dict, batch_days: int) -> None:
+    wh = Warehouse(home)
+    with wh.connect() as con:
+        for vehicle_id, vehicle_days in days.items():
+            build_trips_range(con, lake, vehicle_id, vehicle_days, "Europe/Brussels", batch_days=batch_days)
+            build_segments_range(con, lake, vehicle_id, vehicle_days, batch_days=batch_days)
+    wh.publish()
+
+
+def test_rows_do_not_depend_on_the_days_built_with_them(week_lake: tuple[Path, dict], tmp_path: Path) -> None:
+    # A range is built a batch of days at a time (bounded memory), a daily run reads two days, a
+    # backfill all of them: a trip's sums must not depend on which days shared its SQL pass (they did
+    # through running sums from the pass's first row and the order an aggregate took its rows in).
+    lake, days = week_lake
+    homes = {size: tmp_path / f"batch{size}" for size in (1, 2, 7)}
+    for size, home in homes.items():
+        _build_in_batches(home, lake, days, size)
+    for size in (1, 2):
+        result = compare_homes(homes[7], homes[size], ("trips", "segments"))
+        assert result["trips"][0] > 10 and result["segments"][0] > 100
+        assert {t: d for t, (_, _, d) in result.items()} == {"trips": 0, "segments": 0}, size
