@@ -1,9 +1,12 @@
-"""The worker processes the ingest and the model fits share: one pool per process, started on first use and kept.
+"""The worker processes the ingest and the model fits share: one pool per process, started on first use.
 
 Building vehicle-days and dating new uploads are CPU-bound (inflate, scan, decode) and independent
 file by file and day by day, so both cores take them. ``ev-energy run`` calls the telemetry stage
 once per vehicle and indexes each vehicle's folder before that: one pool serves them all, and a
-started worker has already imported the ingest code and loaded the scan kernel.
+started worker has already imported the ingest code and loaded the scan kernel. A stage that is done
+with the pool releases it (:func:`release_pool`): a worker that built days holds about 300 MiB, twice
+what it started with, and the warehouse steps after it need none; the fork server stays, so the next
+stage's workers start in milliseconds with the code already imported.
 
 A worker dies with the process that started it. Its task queue holds both ends of its own pipe, so
 a worker whose run was killed alone (the OOM killer takes the largest process, ``kill PID``) never
@@ -76,3 +79,11 @@ def drop_pool(workers: int) -> None:
     pool = _POOLS.pop(workers, None)
     if pool is not None:
         pool.shutdown(wait=False, cancel_futures=True)
+
+
+def release_pool(workers: int) -> None:
+    """Stop the pool of ``workers`` processes once its tasks are done (idle workers hold memory); the
+    next :func:`shared_pool` forks fresh ones from the fork server."""
+    pool = _POOLS.pop(workers, None)
+    if pool is not None:
+        pool.shutdown(wait=True)

@@ -60,6 +60,7 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
     assert submitted == []
     two = ingest_vehicle_days(landing, tmp_path / "two", {"leaf01": days}, "r2", log, batch_days=3, workers=2)
     assert submitted == days  # every day was built by a worker, in order
+    assert not pools  # and the stage released its workers (idle, they would hold their memory)
     for pool in pools.values():
         pool.shutdown()
     assert one.with_data == two.with_data >= 6 and one.rows == two.rows > 0

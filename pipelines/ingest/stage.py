@@ -4,7 +4,7 @@ A backfill hands the asset hundreds of partitions at once. They are processed in
 pass per batch, then written), so memory stays bounded by a batch, not by the whole history.
 
 The days are built in a pool of worker processes (``EV_ENERGY_INGEST_WORKERS``, default the
-cores; ``pipelines.workers``, started once per process and kept for the next call): a day's build is CPU-bound (inflate,
+cores; ``pipelines.workers``, released when the stage is done): a day's build is CPU-bound (inflate,
 scan, decode) and independent of the others. Each
 worker builds one day at a time with the bounded-memory stream engine, and at most two days per
 worker are in flight, so memory stays bounded per worker. Only the built tables come back: the
@@ -41,7 +41,7 @@ from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
 from pipelines.storage import clean_temporaries
-from pipelines.workers import drop_pool, shared_pool
+from pipelines.workers import drop_pool, release_pool, shared_pool
 
 BATCH_DAYS = 31
 POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
@@ -104,7 +104,8 @@ def _pool(workers: int, n_days: int) -> Iterator[ProcessPoolExecutor | None]:
     """The shared worker pool for ``n_days`` builds, or None to build them in this process.
 
     A pool a crashed worker broke is dropped (the stage fails with the cause); the next call starts
-    a fresh one.
+    a fresh one. Released when the builds are done: its idle workers would hold their memory through
+    the warehouse steps.
     """
     if workers < 2 or n_days < POOL_MIN_DAYS:
         yield None
@@ -114,6 +115,7 @@ def _pool(workers: int, n_days: int) -> Iterator[ProcessPoolExecutor | None]:
     except BrokenProcessPool:
         drop_pool(workers)
         raise
+    release_pool(workers)
 
 
 def _built_days(

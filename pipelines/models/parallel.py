@@ -15,7 +15,7 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from pipelines.workers import drop_pool, shared_pool
+from pipelines.workers import drop_pool, release_pool, shared_pool
 
 # (function, args) or (function, args, kwargs); the function must be importable (pickled by name)
 Task = tuple[Callable[..., Any], tuple] | tuple[Callable[..., Any], tuple, dict]
@@ -36,10 +36,12 @@ def run(tasks: Sequence[Task], workers: int, kind: str = "process") -> list[Any]
     if kind != "process":
         raise ValueError(f"kind must be 'process' or 'thread', got {kind!r}")
     try:
-        return _gather(shared_pool(workers), tasks)
+        results = _gather(shared_pool(workers), tasks)
     except BrokenProcessPool:
         drop_pool(workers)
         raise
+    release_pool(workers)  # idle, its workers would hold their memory through the report
+    return results
 
 
 def _call(task: Task) -> Any:
