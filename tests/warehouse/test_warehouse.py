@@ -33,6 +33,23 @@ def test_paths(tmp_path: Path) -> None:
     assert wh.published_path == tmp_path.resolve() / "warehouse.duckdb"
 
 
+def test_build_connections_are_bounded_by_the_memory_setting(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    wh = Warehouse(tmp_path)
+    with wh.connect() as con:  # the default: 512MB, spilling under the build folder
+        limit, temp = con.execute(
+            "SELECT current_setting('memory_limit'), current_setting('temp_directory')"
+        ).fetchone()
+    assert limit in ("488.2 MiB", "512.0 MB") and Path(temp) == tmp_path / ".build" / "duckdb_tmp"
+    monkeypatch.setenv("EV_ENERGY_DUCKDB_MEMORY", "1GiB")
+    with wh.connect() as con:
+        assert con.execute("SELECT current_setting('memory_limit')").fetchone()[0] == "1.0 GiB"
+    monkeypatch.setenv("EV_ENERGY_DUCKDB_MEMORY", "lots")
+    with pytest.raises(ValueError, match=r"EV_ENERGY_DUCKDB_MEMORY.*'lots'"):
+        wh.connect().__enter__()
+
+
 def test_load_sql_and_override(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert "CREATE TABLE IF NOT EXISTS trips" in load_sql("schema/trips")
     (tmp_path / "x.sql").write_text("SELECT 1;")
