@@ -15,6 +15,7 @@ import socket
 import threading
 import time
 import uuid
+from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -40,13 +41,14 @@ from pipelines.landing import (
 )
 from pipelines.layout import HomeLayout
 from pipelines.models.stage import MODEL_OUTPUTS, print_coefficient_tables
+from pipelines.objectstore import ObjectPath
 from pipelines.runlog import RunSummary, compact_tables
 from pipelines.storage import process_alive
 
 console = Console(stderr=False, highlight=False, soft_wrap=True)
 
 # The progress bars: which asset's materializations advance which bar. The ingest bar follows the
-# ingest reports the telemetry stage writes day by day (IngestWatch), so it moves during the step.
+# vehicle-days the telemetry stage stages and writes (IngestWatch), so it moves during the step.
 INGEST, TRIPS, MODELS = "ingest", "trips", "models"
 BAR_OF_ASSET = {
     "telemetry_1hz": INGEST,
@@ -138,22 +140,31 @@ class RunWatcher:
 
 
 class IngestWatch:
-    """Moves the ingest bar while a vehicle's telemetry step runs: counts the days whose ingest report
-    (written for every day, with data or not) is newer than the run's start."""
+    """Moves the ingest bar while a shard's telemetry step runs: counts the vehicle-days staged since
+    the run's start (``HOME/.build/lake-staging``, one report file each, with data or not) plus those
+    whose shard-day reports object is newer than the start (the staged ones are removed once written)."""
 
-    def __init__(self, progress: Progress, task: TaskID, reports: list[Path]) -> None:
-        self.progress, self.task, self.reports = progress, task, reports
+    def __init__(
+        self, progress: Progress, task: TaskID, reports: Counter[Path | ObjectPath], staging: Path
+    ) -> None:
+        self.progress, self.task, self.reports, self.staging = progress, task, reports, staging
         self.base = progress.tasks[task].completed if task in progress.task_ids else 0
         self.since = time.time() - 1
+        self.best = 0
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._loop, daemon=True)
 
+    def _newer(self, path: Path | ObjectPath) -> bool:
+        with suppress(OSError):
+            return path.stat().st_mtime >= self.since
+        return False
+
     def count(self) -> int:
-        n = 0
-        for path in self.reports:
-            with suppress(OSError):
-                n += path.stat().st_mtime >= self.since
-        return n
+        done = sum(n for path, n in self.reports.items() if self._newer(path))
+        staged = sum(self._newer(p) for p in self.staging.glob("*/*/*/*.json"))
+        # Monotone and capped: a shard-day is briefly both staged and written while its folder goes.
+        self.best = max(self.best, min(done + staged, sum(self.reports.values())))
+        return self.best
 
     def _loop(self) -> None:
         while not self.stop.wait(1.0):
@@ -278,15 +289,15 @@ def _run_all(
         job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
         for shard, first, last, members in plan:
             log.write(f"shard {shard}: {first} to {last}, vehicles {', '.join(members)}\n")
-            reports = [
-                layout.lake.report(vehicle_id, day)
+            reports = Counter(
+                layout.lake.reports(vehicle_id, day)
                 for vehicle_id, vehicle_days in selections[shard].days.items()
                 for day in vehicle_days
-            ]
+            )
             tags = partition_range_tags(shard, first, last)
             if len(members) == 1:
                 tags[VEHICLE_TAG] = members[0]
-            with IngestWatch(progress, watcher.bars[INGEST], reports):
+            with IngestWatch(progress, watcher.bars[INGEST], reports, layout.lake_staging):
                 result = _execute(job, instance, watcher, verbose, tags, vehicle_filter_config(members))
             summary.vehicle_days += (last - first).days + 1
             # Recorded when every stage ran, also when all the days were quarantined (the blocking

@@ -43,17 +43,19 @@ QUARANTINE_CHECK = "telemetry_1hz_quarantine"
 def telemetry_1hz(
     context: dg.AssetExecutionContext, config: VehicleFilter, landing: LandingZone, home: Home
 ) -> dg.MaterializeResult:
-    """1 Hz telemetry per vehicle and local day, as Hive-partitioned Parquet under
-    `HOME/lake/telemetry_1hz/vehicle=<id>/date=<YYYY-MM-DD>/`.
+    """1 Hz telemetry per vehicle and local day, one Parquet object per shard-day,
+    `HOME/lake/telemetry_1hz/date=<YYYY-MM-DD>/shard=<sNN>/part.parquet` (a row group per vehicle).
 
     Partitioned by local day × vehicle shard; the run config's `vehicles` names which vehicles of
     the shards to process (none: all). Only the vehicle-days with data (or processed before) are
-    built, each replaced whole, and each one's outcome is recorded in the warehouse table
-    `vehicle_days` (status ok / quarantined / empty / refused, reason, files, run).
+    built, each replacing only its own rows in its shard-day object (each object written once per
+    run), and each one's outcome is recorded in the warehouse table `vehicle_days` (status ok /
+    quarantined / empty / refused, reason, files, run).
 
     CAN frames are CRC-checked and decoded against the vehicle's signal database, GPS joined by UTC,
-    power taken as the mean of per-frame V·I, current stored + = discharge. Each partition's ingest
-    report (frames read, dropped and why, lapses, GPS loss) sits beside it under `lake/ingest_reports/`.
+    power taken as the mean of per-frame V·I, current stored + = discharge. Each vehicle-day's ingest
+    report (frames read, dropped and why, lapses, GPS loss) is in its shard-day's
+    `lake/ingest_reports/date=<D>/shard=<S>/reports.json`, keyed by vehicle.
     Bad input never fails the run: it is named (file, line) in the logs and in the quarantine.
     """
     shard_run = ingest_shard_days(

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import duckdb
 
+from pipelines.ingest.lake import lake_vehicle_days
 from pipelines.warehouse import (
     Warehouse,
     build_segments,
@@ -41,12 +42,11 @@ TZ = "Europe/Brussels"
 
 
 def _lake_days(lake: Path, vehicle_id: str) -> list[date]:
-    root = lake / "telemetry_1hz" / f"vehicle={vehicle_id}"
-    return sorted(date.fromisoformat(p.name[5:]) for p in root.iterdir() if p.name.startswith("date="))
+    return lake_vehicle_days(lake).get(vehicle_id, [])
 
 
 def _vehicles(lake: Path) -> list[str]:
-    return sorted(p.name[8:] for p in (lake / "telemetry_1hz").iterdir() if p.name.startswith("vehicle="))
+    return list(lake_vehicle_days(lake))
 
 
 def setup_sim_lake(base: Path, vehicles: int, start: date, end: date, seed: int) -> Path:

@@ -37,7 +37,9 @@ def stage_figures(landing: Path, home: Path, vehicle_id: str) -> dict:
     days = sorted(discover_days(vehicle_dir, read_vehicle_config(vehicle_dir)))
     result = ingest_vehicle_days(landing, home, {vehicle_id: days}, None, log)
     reports = [
-        json.loads(p.read_text()) for p in sorted((home / "lake" / "ingest_reports").rglob("report.json"))
+        report
+        for p in sorted((home / "lake" / "ingest_reports").rglob("reports.json"))
+        for _, report in sorted(json.loads(p.read_text()).items())
     ]
     by_reason: dict[str, float] = {}
     seconds = flagged = 0

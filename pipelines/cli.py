@@ -137,6 +137,16 @@ def build_parser() -> argparse.ArgumentParser:
         "backfill and the run config that limits the run to it: what `ev-energy run --vehicle V "
         "--start A --end B` launches, for the UI's launchpad.",
     )
+    migrate = sub.add_parser(
+        "migrate-lake",
+        help="move a lake of one file per vehicle-day into shard-day objects (once, after upgrading)",
+        description="Move HOME/lake/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet and its ingest "
+        "reports into one object per shard-day (telemetry_1hz/date=<D>/shard=<S>/part.parquet), then "
+        "refresh and republish the warehouse's telemetry view. Idempotent: each object is written "
+        "atomically before the old files of its shard-day are removed, so a rerun after a crash finishes "
+        "the job. Stop the pipeline (sensor, schedule, runs) while it runs.",
+    )
+    migrate.add_argument("home", type=_home, help="the HOME of the lake (a folder, or s3://bucket/prefix)")
     shard.add_argument("vehicle", help="vehicle id (its landing folder)")
     shard.add_argument("--start", type=_date, help="first day of the backfill")
     shard.add_argument("--end", type=_date, help="last day of the backfill")
@@ -234,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
             return _predict(args)
         if args.command == "sql":
             return _sql(args)
+        if args.command == "migrate-lake":
+            return _migrate_lake(args)
         if args.command == "shard-of":
             from pipelines.backfill import launchpad_text  # late: see the module docstring
 
@@ -368,6 +380,26 @@ def _home(value: str) -> object:
     from pipelines import settings  # late: see the module docstring
 
     return settings.home_location(value)
+
+
+def _migrate_lake(args: argparse.Namespace) -> int:
+    from pipelines.ingest.lake import migrate_lake  # late: see the module docstring
+    from pipelines.ingest.stage import shard_locks
+    from pipelines.layout import HomeLayout
+    from pipelines.warehouse.store import Warehouse
+
+    layout = HomeLayout(args.home)
+    done = migrate_lake(layout.lake.root, lock=shard_locks(layout))
+    print(
+        f"moved {done.files} vehicle-day file(s) and {done.reports} report(s) into "
+        f"{len(done.objects)} shard-day object(s) under {layout.lake.telemetry_root}"
+    )
+    if done.objects and layout.build_db.exists():
+        warehouse = Warehouse(layout.root)
+        with warehouse.connect() as con:
+            warehouse.refresh_telemetry_view(con, layout.lake.root)
+        print(f"republished {warehouse.publish()} with the telemetry view over the new objects")
+    return 0
 
 
 def _sql(args: argparse.Namespace) -> int:

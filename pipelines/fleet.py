@@ -18,6 +18,7 @@ from datetime import date
 from pathlib import Path
 from typing import Any
 
+from pipelines.ingest.lake import read_reports
 from pipelines.ingest.stage import TelemetryStageResult, ingest_vehicle_days
 from pipelines.landing import days_with_data
 from pipelines.layout import HomeLayout, LandingLayout
@@ -86,16 +87,24 @@ def select_vehicle_days(
     for r in landing_days.refused:
         if r.day is None and r.file is None:
             selection.refused[r.vehicle_id] = r.reason
-    lake = HomeLayout(home).lake
+    lake_root = HomeLayout(home).lake.root
+    reported: dict[tuple[date, str], set[str]] = {}  # shard-day -> the vehicles its reports name
+
+    def was_processed(vehicle_id: str, day: date) -> bool:
+        key = (day, shard_key(shard_of(vehicle_id)))
+        if key not in reported:
+            reported[key] = set(read_reports(lake_root, *key))
+        return vehicle_id in reported[key]
+
     for vehicle_id in candidates:
         run_days = days_by_shard[shard_key(shard_of(vehicle_id))]
         selection.run_days[vehicle_id] = run_days
         if vehicle_id in selection.refused:
             continue
         with_data = set(landing_days.get(vehicle_id, ())) & set(run_days)
-        # A day an earlier run processed (its ingest report exists) is rebuilt even without data
-        # now: its upload was deleted or moved, and rebuilding it empty clears what it left.
-        seen = {d for d in run_days if d not in with_data and lake.report(vehicle_id, d).is_file()}
+        # A day an earlier run processed (its shard-day's reports name the vehicle) is rebuilt even
+        # without data now: its upload was deleted or moved, and rebuilding it empty clears what it left.
+        seen = {d for d in run_days if d not in with_data and was_processed(vehicle_id, d)}
         days = sorted(with_data | seen)
         if days:
             selection.days[vehicle_id] = days

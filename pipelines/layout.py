@@ -2,11 +2,13 @@
 
 ```
 LANDING/<vehicle_id>/...                 raw uploads (read-only to us), vehicle.toml
-HOME/lake/telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet
-HOME/lake/ingest_reports/vehicle=<id>/date=<D>/report.json
+HOME/lake/telemetry_1hz/date=<D>/shard=<S>/part.parquet   every vehicle of shard S on day D
+HOME/lake/ingest_reports/date=<D>/shard=<S>/reports.json   their ingest reports, keyed by vehicle
 HOME/lake/quarantine/<asset>.parquet
 HOME/.state/file_index/<vehicle_id>.json   the landing zone's file index (format, time span per file)
 HOME/.state/ingested/<vehicle_id>.json     the uploads `ev-energy run` ingested (size:mtime), for the sensor
+HOME/.state/locks/<name>.lock             advisory locks of the lake's read-replace-write objects
+HOME/.build/lake-staging/<pid>.<random>/  a telemetry stage's vehicle-days before they join their objects
 HOME/.dagster/                           the Dagster instance (unless DAGSTER_HOME says otherwise)
 HOME/.build/warehouse.duckdb (+ .lock)   the pipeline's private build database
 HOME/warehouse.duckdb                    the published copy analysts open read-only
@@ -29,11 +31,17 @@ from datetime import date
 from pathlib import Path, PurePosixPath
 
 from pipelines.objectstore import ObjectPath, is_uri
+from pipelines.shards import shard_key, shard_of
 
 VEHICLE_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 VEHICLE_CONFIG = "vehicle.toml"
 # Files a user may keep beside the logs (their own DBC, notes, exports) that are not uploads.
 NOT_UPLOADS = (".dbc", ".json", ".md", ".toml")
+# The old lake layout's first folder level (one file per vehicle-day): what migrate-lake looks for.
+LEGACY_PREFIX = "vehicle="
+SHARD_DAY_OBJECT = "part.parquet"
+# Every shard-day object under telemetry_1hz/ (what the warehouse's telemetry view reads).
+SHARD_DAY_GLOB = f"date=*/shard=*/{SHARD_DAY_OBJECT}"
 
 
 def is_upload(relative: str | PurePosixPath) -> bool:
@@ -93,15 +101,46 @@ class LakeLayout:
     def telemetry_root(self) -> Path | ObjectPath:
         return self.root / "telemetry_1hz"
 
-    def vehicle_telemetry(self, vehicle_id: str) -> Path | ObjectPath:
-        return self.telemetry_root / f"vehicle={vehicle_id}"
+    def shard_day(self, day: date, shard: str) -> Path | ObjectPath:
+        """The one telemetry object of a shard-day: every vehicle of ``shard`` on ``day``, a row group each."""
+        return self.telemetry_root / f"date={day.isoformat()}" / f"shard={shard}" / SHARD_DAY_OBJECT
 
     def partition(self, vehicle_id: str, day: date) -> Path | ObjectPath:
-        return self.vehicle_telemetry(vehicle_id) / f"date={day.isoformat()}" / "part-0.parquet"
+        """The object that holds ``vehicle_id``'s telemetry of ``day`` (its shard's, shared)."""
+        return self.shard_day(day, shard_key(shard_of(vehicle_id)))
 
-    def report(self, vehicle_id: str, day: date) -> Path | ObjectPath:
+    def shard_reports(self, day: date, shard: str) -> Path | ObjectPath:
+        """The ingest reports of a shard-day, one JSON object keyed by vehicle."""
+        return self.root / "ingest_reports" / f"date={day.isoformat()}" / f"shard={shard}" / "reports.json"
+
+    def reports(self, vehicle_id: str, day: date) -> Path | ObjectPath:
+        """The object that holds ``vehicle_id``'s ingest report of ``day`` (its shard's, shared)."""
+        return self.shard_reports(day, shard_key(shard_of(vehicle_id)))
+
+    def legacy_telemetry(self) -> list[Path | ObjectPath]:
+        """The vehicle-day files of the old layout, ``telemetry_1hz/vehicle=<id>/date=<D>/part-0.parquet``
+        (``ev-energy migrate-lake`` moves them into shard-day objects)."""
+        return sorted(self.telemetry_root.glob(f"{LEGACY_PREFIX}*/date=*/*.parquet"))
+
+    def refuse_legacy(self) -> None:
+        """Refuse a lake that still holds the old per-vehicle-day layout, naming it and the fix."""
+        root = self.telemetry_root
+        old = next(iter(root.glob(f"{LEGACY_PREFIX}*")), None) if root.is_dir() else None
+        if old is not None:
+            raise ValueError(
+                f"{old} is the old lake layout (one file per vehicle-day, telemetry_1hz/vehicle=<id>/date=<D>/); "
+                "this version writes one object per shard-day: run `ev-energy migrate-lake HOME` once "
+                "(it moves every vehicle-day into its shard-day object, then removes the old files)"
+            )
+
+    def legacy_report(self, vehicle_id: str, day: date) -> Path | ObjectPath:
+        """An old layout's ingest report, ``ingest_reports/vehicle=<id>/date=<D>/report.json``."""
         return (
-            self.root / "ingest_reports" / f"vehicle={vehicle_id}" / f"date={day.isoformat()}" / "report.json"
+            self.root
+            / "ingest_reports"
+            / f"{LEGACY_PREFIX}{vehicle_id}"
+            / f"date={day.isoformat()}"
+            / "report.json"
         )
 
     def quarantine(self, asset: str = "telemetry_1hz") -> Path | ObjectPath:
@@ -203,6 +242,15 @@ class HomeLayout:
         """
         trees = [self.state_dir, self.build_dir]
         return trees if self.remote else [self.lake.root, self.published_dir, *trees]
+
+    def lock(self, name: str) -> Path:
+        """An advisory lock file (``pipelines.storage.file_lock``) on this host's disk."""
+        return self.state_dir / "locks" / f"{name}.lock"
+
+    @property
+    def lake_staging(self) -> Path:
+        """Where a telemetry stage keeps its built vehicle-days until it writes their shard-day objects."""
+        return self.build_dir / "lake-staging"
 
     def run_log(self, name: str) -> Path:
         """The full log of one `ev-energy run` (Dagster's records and the pipeline's warnings)."""

@@ -7,9 +7,13 @@ Locally: a temporary file beside the target, fsync, rename. In an object store
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import os
 import re
+import shutil
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -99,6 +103,54 @@ def clean_temporaries(trees: Iterable[Path], folders: Iterable[Path] = ()) -> li
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
                 removed.append(path)
+    return removed
+
+
+class LockTimeoutError(TimeoutError):
+    """Another holder kept an advisory lock longer than the caller would wait."""
+
+
+@contextlib.contextmanager
+def file_lock(path: Path, timeout_s: float, what: str | None = None) -> Iterator[None]:
+    """Hold an exclusive advisory ``flock`` on ``path`` (created if missing) for the block.
+
+    Waits at most ``timeout_s`` and then raises :class:`LockTimeoutError` naming ``what`` (default the
+    lock file). A flock belongs to the open file description, so two holders in one process exclude
+    each other as two processes do; the kernel releases it when its holder dies, so a killed run
+    never leaves a lock behind. It serialises processes of one host only.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except OSError as e:
+                if e.errno not in (errno.EAGAIN, errno.EACCES) or time.monotonic() >= deadline:
+                    raise LockTimeoutError(f"{what or path} is held by another writer (lock {path})") from e
+                time.sleep(0.05)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the flock
+
+
+def staging_dir(root: Path) -> Path:
+    """A new private folder under ``root`` named ``<pid>.<random>``, for :func:`clean_staging`."""
+    root.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f"{os.getpid()}.", dir=root))
+
+
+def clean_staging(root: Path) -> list[Path]:
+    """Remove the staging folders under ``root`` (:func:`staging_dir`) whose process died; returns them."""
+    removed = []
+    with contextlib.suppress(FileNotFoundError):
+        for entry in os.scandir(root):
+            pid = entry.name.split(".", 1)[0]
+            if entry.is_dir() and pid.isdigit() and not process_alive(int(pid)):
+                shutil.rmtree(entry.path, ignore_errors=True)
+                removed.append(Path(entry.path))
     return removed
 
 

@@ -2,7 +2,7 @@
 -- DuckDB cannot prepare CREATE VIEW, so the one value here, the lake glob, is written into the text by
 -- pipelines.warehouse.store as a quoted string literal (quotes doubled), never spliced raw.
 CREATE OR REPLACE VIEW telemetry AS
-SELECT t.* EXCLUDE (vehicle)
+SELECT t.* EXCLUDE (shard)
 -- quality_flags is new in ingest-2: the empty relation gives it (NULL) to a lake of older partitions
 FROM (
     FROM read_parquet($lake_glob, hive_partitioning = true, union_by_name = true)

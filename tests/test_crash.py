@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from datetime import date
 from pathlib import Path
 
 import dagster as dg
@@ -95,9 +96,12 @@ def test_kill_during_the_sql_loses_nothing_and_the_rerun_cleans_up(
         [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
     )
     pid = int(dead.stdout)
-    partition = next(HomeLayout(home).lake.telemetry_root.rglob("part-0.parquet"))
+    partition = next(HomeLayout(home).lake.telemetry_root.rglob("part.parquet"))
+    staging = HomeLayout(home).lake_staging / f"{pid}.k1ll3d" / "2013-01-01" / "s00"
+    staging.mkdir(parents=True)
+    (staging / "v.json").write_text("{}")  # a killed stage's staged vehicle-day
     leftovers = [
-        partition.with_name(f".part-0.parquet.{pid}.abc123.tmp"),
+        partition.with_name(f".part.parquet.{pid}.abc123.tmp"),
         HomeLayout(home).warehouse.with_name(f".warehouse.duckdb.tmp-{pid}"),
         HomeLayout(home).published_dir / f".coefficients.csv.{pid}.x_y9.tmp",
     ]
@@ -109,6 +113,7 @@ def test_kill_during_the_sql_loses_nothing_and_the_rerun_cleans_up(
     assert "its process died" in proc.stdout
     after = check_home(home)
     assert after.whole and after.temporaries == [] and not any(p.exists() for p in leftovers)
+    assert not staging.parent.parent.exists()  # swept by the next telemetry stage
     assert all(d == 0 for _, _, d in compare_homes(first, home, TABLES).values())
     with dg.DagsterInstance.from_config(str(HomeLayout(home).dagster_home)) as instance:
         statuses = [r.status for r in instance.get_runs()]
@@ -118,7 +123,7 @@ def test_kill_during_the_sql_loses_nothing_and_the_rerun_cleans_up(
 
 def test_check_home_finds_a_cut_parquet_and_a_half_csv(tmp_path: Path) -> None:
     layout = HomeLayout(tmp_path)
-    part = layout.lake.telemetry_root / "vehicle=v" / "date=2013-01-01" / "part-0.parquet"
+    part = layout.lake.shard_day(date(2013, 1, 1), "s00")
     part.parent.mkdir(parents=True)
     pq.write_table(pa.table({"x": list(range(1000))}), part)
     layout.published_dir.mkdir()

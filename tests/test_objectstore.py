@@ -20,10 +20,11 @@ import pytest
 from services import S3, ServiceUnavailable, s3_server, temp_root
 
 from pipelines import settings
-from pipelines.ingest.lake import TELEMETRY_SCHEMA, write_partition
+from pipelines.ingest.lake import TELEMETRY_SCHEMA, ShardDayWriter, read_reports, write_partition
 from pipelines.layout import HomeLayout
 from pipelines.objectstore import ObjectPath, register
 from pipelines.quality import quarantine
+from pipelines.shards import shard_of
 from pipelines.storage import atomic_path, atomic_write_text
 from pipelines.warehouse.lake import telemetry_files
 from pipelines.warehouse.store import Warehouse
@@ -161,3 +162,30 @@ def test_the_lake_and_quarantine_on_s3_read_as_they_do_on_disk(home: ObjectPath)
     register(published, home)  # the published view names s3:// objects: a reader registers the same fs
     assert published.execute("SELECT count(*) FROM telemetry").fetchone() == (10,)
     published.close()
+
+
+def test_a_shard_day_object_is_put_once_per_stage_with_every_vehicle(
+    home: ObjectPath, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Three vehicles of one shard over two days staged by one stage: one PUT per shard-day object
+    (and one per reports object), each holding every vehicle, one row group per vehicle."""
+    vehicles = [v for v in (f"car{i:03d}" for i in range(200)) if shard_of(v, 16) == 3][:3]
+    monkeypatch.setenv("EV_ENERGY_SHARDS", "16")
+    puts: list[str] = []
+    upload = ObjectPath.upload
+    monkeypatch.setattr(ObjectPath, "upload", lambda self, f: (puts.append(self.uri), upload(self, f))[1])
+    lake = HomeLayout(home).lake
+    days = [date(2013, 1, 5), date(2013, 1, 6)]
+    writer = ShardDayWriter(lake.root, tmp_path / "staging")
+    for v in vehicles:
+        for i, day in enumerate(days):
+            writer.add(v, day, _day(v, day, 5 + i), {"day": str(day)})
+    assert puts == []  # nothing reaches the store before the stage flushes
+    writer.flush()
+    objects = [str(lake.shard_day(d, "s03")) for d in days]
+    assert sorted(puts) == sorted(objects + [str(lake.shard_reports(d, "s03")) for d in days])
+    for day, uri in zip(days, objects, strict=True):
+        with ObjectPath(uri, endpoint=home.endpoint).open("rb") as handle:
+            meta = pq.ParquetFile(handle).metadata
+        assert meta.num_row_groups == 3 and meta.num_rows == 3 * (5 + days.index(day))
+        assert set(read_reports(lake.root, day, "s03")) == set(vehicles)

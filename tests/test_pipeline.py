@@ -17,6 +17,7 @@ from assets.partitions import shard_day_key
 from assets.resources import build_resources
 from assets.telemetry import EXPECTATIONS_CHECK, telemetry_1hz
 from assets.trips import segments, trips
+from pipelines.layout import LakeLayout
 from pipelines.quality import telemetry as telemetry_quality
 from pipelines.shards import shard_key, shard_of
 
@@ -181,8 +182,8 @@ def test_one_run_over_many_partitions_equals_one_run_per_partition(
             # DuckDB's parallel sums may add in another order: equal to the last few bits.
             assert _close(a, b), (a, b)
     for day in days:
-        part = f"telemetry_1hz/vehicle={VEHICLE_ID}/date={day}/part-0.parquet"
-        assert pq.read_table(together / "lake" / part).equals(pq.read_table(apart / "lake" / part))
+        part = LakeLayout(Path("lake")).partition(VEHICLE_ID, date.fromisoformat(str(day)))
+        assert pq.read_table(together / part).equals(pq.read_table(apart / part))
 
 
 def _number(value: object) -> bool:

@@ -8,18 +8,26 @@ cores; ``pipelines.workers``, started once per process and kept for the next cal
 scan, decode) and independent of the others. Each
 worker builds one day at a time with the bounded-memory stream engine, and at most two days per
 worker are in flight, so memory stays bounded per worker. Only the built tables come back: the
-GX pass, the Parquet writes and the quarantine stay in this process, one batch after another.
+GX pass, the staging and the quarantine stay in this process, one batch after another.
 A run with few days builds them here (starting workers costs more than it saves).
+
+The lake holds one object per shard-day (``pipelines.ingest.lake``): each built vehicle-day is staged
+on local disk, and once every day is built the stage writes each shard-day object it touched once,
+replacing only its vehicles' rows, under a per-shard lock (``HOME/.state/locks``) so two runs of one
+shard on this host cannot lose each other's vehicles; across hosts the run queue serialises runs of
+one shard (``deploy/dagster-postgres.yaml``, docs/deploy.md). The quarantine is updated after the
+objects, under its own lock.
 """
 
 from __future__ import annotations
 
 import logging
+import shutil
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
@@ -33,19 +41,22 @@ from pipelines.ingest import (
     build_index,
     build_telemetry_day,
     read_vehicle_config,
-    write_partition,
 )
 from pipelines.ingest.discover import FileEntry
+from pipelines.ingest.lake import ShardDayWriter
 from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
-from pipelines.storage import clean_temporaries
+from pipelines.storage import clean_staging, clean_temporaries, file_lock, staging_dir
 from pipelines.workers import drop_pool, shared_pool
 
 BATCH_DAYS = 31
 POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
 IN_FLIGHT_PER_WORKER = 2  # days submitted ahead per worker: busy while this process writes, bounded
+# How long a run waits for another run's write of a shard-day object (or of the quarantine) on this host:
+# one object's read-replace-write takes seconds, so a longer wait means a stuck writer.
+LAKE_LOCK_TIMEOUT_S = 600.0
 
 
 @dataclass
@@ -144,6 +155,17 @@ def _built_days(
             f.cancel()
 
 
+def shard_locks(layout: HomeLayout) -> Callable[[str], AbstractContextManager[None]]:
+    """shard -> this host's lock on the read-replace-write of its shard-day objects
+    (``HOME/.state/locks/lake-<shard>.lock``); the telemetry stage and migrate-lake hold it."""
+
+    def lock(shard: str) -> AbstractContextManager[None]:
+        where = f"shard {shard} of {layout.lake.root}"
+        return file_lock(layout.lock(f"lake-{shard}"), LAKE_LOCK_TIMEOUT_S, where)
+
+    return lock
+
+
 def ingest_vehicle_days(
     landing_dir: Path,
     home: Path,
@@ -167,73 +189,103 @@ def ingest_vehicle_days(
         # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).
         for path in clean_temporaries(layout.written_trees, folders=[layout.local_root]):
             log.info(f"removed {path}, a temporary file a killed run left")
+        for path in clean_staging(layout.lake_staging):
+            log.info(f"removed {path}, the staging folder of a killed run")
+        layout.lake.refuse_legacy()
         result = TelemetryStageResult()
         logged: set[str] = set()
-        for vehicle_id, days in days_by_vehicle.items():
-            vehicle_dir = landing_dir / vehicle_id
-            try:
-                config = read_vehicle_config(vehicle_dir)
-                entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-            except (IngestError, OSError) as exc:  # one vehicle that cannot be read never stops the others
-                reason = (
-                    str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
-                )
-                result.refused[vehicle_id] = reason
-                log.error(f"{vehicle_id}: refused: {reason}")
-                continue
-            builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
-            for batch in _batches(days, batch_days):
-                tables, reports, errors = {}, {}, {}
-                for day, built in zip(batch, builds, strict=False):
-                    tables[(vehicle_id, day)] = built.table
-                    reports[(vehicle_id, day)] = built.report
-                    for issue in built.issues:
-                        if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
-                            errors.setdefault((vehicle_id, day), []).append(str(issue))
-                        # A file that belongs to no day in particular (an unreadable README beside the logs)
-                        # is reported by every day's build: say it once per run, not once per day.
-                        if f"{vehicle_id}:{issue}" in logged:
-                            continue
-                        logged.add(f"{vehicle_id}:{issue}")
-                        text = f"{vehicle_id} {day}: {issue}"
-                        if issue.severity == "error":
-                            log.error(text)
-                        else:
-                            result.warnings.append(text)
-                            log.warning(text)
-                verdict = judge_partitions(tables, reports, run_id=run_id)
-                for (v, d), table in tables.items():
-                    write_partition(lake_root, v, d, table, reports[(v, d)])
-                # An ingest error quarantines a day only when it left the day without data: an unreadable
-                # file beside good ones is named in the log, but must not hold back what the good files make.
-                entries_q = verdict.quarantined + [
-                    quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
-                    for (v, d), msgs in errors.items()
-                    if tables[(v, d)].num_rows == 0
-                ]
-                quarantine.update(lake_root, validated=tables.keys(), entries=entries_q)
-                result.partitions += len(tables)
-                result.with_data += sum(t.num_rows > 0 for t in tables.values())
-                result.rows += sum(t.num_rows for t in tables.values())
-                result.passed += verdict.passed
-                result.suite_errors += [f.describe() for f in verdict.outcome.failures]
-                result.flagged.update(
-                    {
-                        f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
-                        for (v, d), t in tables.items()
-                        if t.num_rows
-                    }
-                )
-                result.failures.update(verdict.outcome.partition_failures)
-                result.built.update(
-                    {
-                        key: (t.num_rows, list(reports[key].get("files_read") or []))
-                        for key, t in tables.items()
-                    }
-                )
-                for e in entries_q:
-                    key = f"{e.vehicle_id}|{e.date}"
-                    result.quarantined[key] = (
-                        f"{result.quarantined[key]}; {e.reason}" if key in result.quarantined else e.reason
+
+        def shard_lock(shard: str) -> AbstractContextManager[None]:
+            return file_lock(
+                layout.lock(f"lake-{shard}"), LAKE_LOCK_TIMEOUT_S, f"shard {shard} of {lake_root}"
+            )
+
+        staging = staging_dir(layout.lake_staging)
+        writer = ShardDayWriter(lake_root, staging, lock=shard_lock)
+        validated: list[tuple[str, date]] = []
+        quarantined: list[quarantine.QuarantineEntry] = []
+        try:
+            for vehicle_id, days in days_by_vehicle.items():
+                vehicle_dir = landing_dir / vehicle_id
+                try:
+                    config = read_vehicle_config(vehicle_dir)
+                    entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+                except (
+                    IngestError,
+                    OSError,
+                ) as exc:  # one vehicle that cannot be read never stops the others
+                    reason = (
+                        str(exc.issue())
+                        if isinstance(exc, IngestError)
+                        else f"cannot index the folder ({exc})"
                     )
+                    result.refused[vehicle_id] = reason
+                    log.error(f"{vehicle_id}: refused: {reason}")
+                    continue
+                builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
+                for batch in _batches(days, batch_days):
+                    tables, reports, errors = {}, {}, {}
+                    for day, built in zip(batch, builds, strict=False):
+                        tables[(vehicle_id, day)] = built.table
+                        reports[(vehicle_id, day)] = built.report
+                        for issue in built.issues:
+                            if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
+                                errors.setdefault((vehicle_id, day), []).append(str(issue))
+                            # A file that belongs to no day in particular (an unreadable README beside the logs)
+                            # is reported by every day's build: say it once per run, not once per day.
+                            if f"{vehicle_id}:{issue}" in logged:
+                                continue
+                            logged.add(f"{vehicle_id}:{issue}")
+                            text = f"{vehicle_id} {day}: {issue}"
+                            if issue.severity == "error":
+                                log.error(text)
+                            else:
+                                result.warnings.append(text)
+                                log.warning(text)
+                    verdict = judge_partitions(tables, reports, run_id=run_id)
+                    for (v, d), table in tables.items():
+                        writer.add(v, d, table, reports[(v, d)])
+                    # An ingest error quarantines a day only when it left the day without data: an unreadable
+                    # file beside good ones is named in the log, but must not hold back what the good files make.
+                    entries_q = verdict.quarantined + [
+                        quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
+                        for (v, d), msgs in errors.items()
+                        if tables[(v, d)].num_rows == 0
+                    ]
+                    validated += tables.keys()
+                    quarantined += entries_q
+                    result.partitions += len(tables)
+                    result.with_data += sum(t.num_rows > 0 for t in tables.values())
+                    result.rows += sum(t.num_rows for t in tables.values())
+                    result.passed += verdict.passed
+                    result.suite_errors += [f.describe() for f in verdict.outcome.failures]
+                    result.flagged.update(
+                        {
+                            f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
+                            for (v, d), t in tables.items()
+                            if t.num_rows
+                        }
+                    )
+                    result.failures.update(verdict.outcome.partition_failures)
+                    result.built.update(
+                        {
+                            key: (t.num_rows, list(reports[key].get("files_read") or []))
+                            for key, t in tables.items()
+                        }
+                    )
+                    for e in entries_q:
+                        key = f"{e.vehicle_id}|{e.date}"
+                        result.quarantined[key] = (
+                            f"{result.quarantined[key]}; {e.reason}"
+                            if key in result.quarantined
+                            else e.reason
+                        )
+            # The objects first, then the verdicts: a crash between them leaves the old verdicts over new
+            # data, which the rerun corrects, never a day let through on data it was not judged on.
+            writer.flush()
+            if validated or quarantined:
+                with file_lock(layout.lock("quarantine"), LAKE_LOCK_TIMEOUT_S, "the lake's quarantine"):
+                    quarantine.update(lake_root, validated=validated, entries=quarantined)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
         return result

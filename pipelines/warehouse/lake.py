@@ -1,4 +1,4 @@
-"""Find the telemetry_1hz partitions of a vehicle's days in the Parquet lake, minus the quarantine."""
+"""Find the telemetry_1hz objects of a vehicle's days in the Parquet lake, minus the quarantine."""
 
 from __future__ import annotations
 
@@ -36,13 +36,13 @@ def context_days(days: Iterable[date]) -> list[date]:
 
 
 def telemetry_files(lake_root: Path | ObjectPath, vehicle_id: str, days: Iterable[date]) -> list[str]:
-    """Absolute paths (or ``s3://`` URIs) of the existing, non-quarantined Parquet files of
-    ``vehicle_id`` on ``days``."""
-    root = LakeLayout(LakeLayout(lake_root).root.resolve()).vehicle_telemetry(vehicle_id)
+    """Absolute paths (or ``s3://`` URIs) of the existing shard-day objects that hold ``vehicle_id``'s
+    non-quarantined ``days``, in date order.
+
+    An object holds the other vehicles of the shard too: a reader filters on ``vehicle_id``, which
+    the row groups' statistics turn into reading this vehicle's row group only.
+    """
+    lake = LakeLayout(LakeLayout(lake_root).root.resolve())
     bad = quarantined_days(lake_root, vehicle_id)
-    files: list[str] = []
-    for d in sorted(set(days)):
-        if d in bad:
-            continue
-        files.extend(str(p) for p in sorted((root / f"date={d.isoformat()}").glob("*.parquet")))
-    return files
+    paths = (lake.partition(vehicle_id, d) for d in sorted(set(days)) if d not in bad)
+    return [str(p) for p in paths if p.exists()]

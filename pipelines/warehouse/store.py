@@ -16,11 +16,8 @@ while a connection is open, because the copy must not race a write.
 from __future__ import annotations
 
 import contextlib
-import errno
-import fcntl
 import os
 import shutil
-import time
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -28,10 +25,10 @@ from pathlib import Path
 import duckdb
 import pandas as pd
 
-from pipelines.layout import HomeLayout, LakeLayout
+from pipelines.layout import SHARD_DAY_GLOB, HomeLayout, LakeLayout
 from pipelines.objectstore import ObjectPath, register
 from pipelines.quality.quarantine import quarantine_path
-from pipelines.storage import temp_path
+from pipelines.storage import LockTimeoutError, file_lock, temp_path
 
 from .runner import install_macros, run_sql
 from .sql import load_sql, split_statements, sql_dir
@@ -75,9 +72,9 @@ def _sql_string(value: str) -> str:
 
 
 def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path | ObjectPath) -> None:
-    """(Re)create the ``telemetry`` view over ``lake_root/telemetry_1hz/**/*.parquet``.
+    """(Re)create the ``telemetry`` view over the shard-day objects ``lake_root/telemetry_1hz/date=*/shard=*/``.
 
-    Hive partitioning gives the ``date`` column (local day); quarantined vehicle-days are left out
+    Hive partitioning gives the ``date`` column (local day; ``shard`` is left out); quarantined vehicle-days are left out
     through a copy of the quarantine list (``telemetry_quarantine``) taken now, so the view needs no
     quarantine file at query time. The glob is absolute, so the view works from any working
     directory, including in the published copy. With no Parquet file yet the view is empty but typed.
@@ -91,9 +88,10 @@ def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path | Obj
         run_sql(con, "telemetry_quarantine", {"path": str(qpath)})
     else:
         run_sql(con, "telemetry_quarantine_clear")
+    LakeLayout(lake_root).refuse_legacy()
     root = LakeLayout(lake_root).telemetry_root
-    if root.is_dir() and next(root.glob("**/*.parquet"), None) is not None:
-        glob = _sql_string(str(root / "**" / "*.parquet"))
+    if root.is_dir() and next(iter(root.glob(SHARD_DAY_GLOB)), None) is not None:
+        glob = _sql_string(str(root / SHARD_DAY_GLOB))
         con.execute(load_sql("telemetry_view").replace("$lake_glob", glob))
     else:
         run_sql(con, "telemetry_view_empty")
@@ -141,23 +139,11 @@ class Warehouse:
 
     @contextlib.contextmanager
     def _lock(self, timeout_s: float) -> Iterator[None]:
-        self.lock_path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            deadline = time.monotonic() + timeout_s
-            while True:
-                try:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    break
-                except OSError as e:
-                    if e.errno not in (errno.EAGAIN, errno.EACCES) or time.monotonic() >= deadline:
-                        raise WarehouseBusyError(
-                            f"{self.build_path} is held by another connection (lock {self.lock_path})"
-                        ) from e
-                    time.sleep(0.05)
-            yield
-        finally:
-            os.close(fd)  # closing the descriptor releases the flock
+            with file_lock(self.lock_path, timeout_s, what=str(self.build_path)):
+                yield
+        except LockTimeoutError as e:
+            raise WarehouseBusyError(str(e).replace("another writer", "another connection")) from e
 
     @contextlib.contextmanager
     def connect(self) -> Iterator[duckdb.DuckDBPyConnection]:

@@ -20,6 +20,8 @@ from assets.resources import build_resources
 from assets.telemetry import QUARANTINE_CHECK, telemetry_1hz
 from assets.trips import segments, trips
 from pipelines.fleet import days_of_run, select_vehicle_days
+from pipelines.ingest.lake import vehicle_rows
+from pipelines.layout import LakeLayout
 from pipelines.shards import shard_key, shard_of
 
 # leaf01, leaf08 and leaf10 share a shard (s12 of 16); leaf02 is in s05.
@@ -83,10 +85,9 @@ def test_a_filtered_run_touches_only_its_vehicles_and_a_rerun_replaces(
         trips_before = _rows(home, "SELECT * FROM trips ORDER BY trip_id")
         segments_before = _rows(home, "SELECT * FROM segments ORDER BY ALL")
         leaf08_days = _rows(home, "SELECT * FROM vehicle_days WHERE vehicle_id = 'leaf08' ORDER BY date")
-        leaf08_part = (
-            home / "lake" / "telemetry_1hz" / "vehicle=leaf08" / f"date={days[0]}" / "part-0.parquet"
-        )
-        mtime = leaf08_part.stat().st_mtime_ns
+        shard_day = LakeLayout(home / "lake").partition("leaf08", days[0])  # leaf01's object too
+        leaf08_rows = vehicle_rows(shard_day, "leaf08")
+        assert len(leaf08_rows) and len(vehicle_rows(shard_day, "leaf01"))
 
         again = _run(instance, landing, home, days[0], days[-1], ["leaf01"])
         assert again.success
@@ -95,7 +96,8 @@ def test_a_filtered_run_touches_only_its_vehicles_and_a_rerun_replaces(
             _rows(home, "SELECT * FROM vehicle_days WHERE vehicle_id = 'leaf08' ORDER BY date") == leaf08_days
         )
         assert {r[-3] for r in leaf08_days} == {whole.run_id}
-        assert leaf08_part.stat().st_mtime_ns == mtime
+        # The shard-day object was rewritten for leaf01, with leaf08's rows carried over as they were.
+        assert vehicle_rows(shard_day, "leaf08").equals(leaf08_rows)
         # leaf01's were replaced by the second run, not added to: the same trips, once each.
         assert _rows(home, "SELECT DISTINCT run_id FROM vehicle_days WHERE vehicle_id = 'leaf01'") == [
             (again.run_id,)

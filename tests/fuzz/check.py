@@ -21,6 +21,7 @@ from pathlib import Path
 import duckdb
 import polars as pl
 
+from pipelines.ingest.lake import lake_vehicle_days, vehicle_rows
 from pipelines.ingest.stage import ingest_vehicle_days
 from pipelines.landing import days_with_data
 from pipelines.layout import HomeLayout
@@ -81,9 +82,10 @@ def hash_tree(root: Path) -> dict[str, str]:
 
 def good_telemetry(home: Path) -> pl.DataFrame:
     """The good vehicle's telemetry as ingest wrote it, sorted."""
-    root = HomeLayout(home).lake.vehicle_telemetry(GOOD)
-    parts = sorted(root.rglob("*.parquet"))
-    return pl.concat([pl.read_parquet(p) for p in parts]).sort("ts") if parts else pl.DataFrame()
+    lake = HomeLayout(home).lake
+    days = lake_vehicle_days(lake.root).get(GOOD, [])
+    parts = [pl.from_arrow(vehicle_rows(lake.partition(GOOD, d), GOOD)) for d in days]
+    return pl.concat(parts).sort("ts") if parts else pl.DataFrame()
 
 
 def ingest(landing: Path, home: Path) -> tuple[list[str], object]:

@@ -19,6 +19,7 @@ from pipelines.ingest import (
     read_vehicle_config,
     write_partition,
 )
+from pipelines.shards import shard_key, shard_of
 
 from .leafgen import candump_lines, make_drive, nmea_lines, write_text
 
@@ -70,17 +71,19 @@ def test_write_partition_atomic_replace_and_metadata(landing: Path, tmp_path: Pa
     r = _build(landing)
     lake = tmp_path / "lake"
     path = write_partition(lake, "leaf01", DAY, r.table, r.report)
-    assert path == lake / "telemetry_1hz" / "vehicle=leaf01" / "date=2013-03-05" / "part-0.parquet"
+    shard = shard_key(shard_of("leaf01"))
+    assert path == lake / "telemetry_1hz" / "date=2013-03-05" / f"shard={shard}" / "part.parquet"
     meta = json.loads(pq.read_schema(path).metadata[b"ev_energy"])
     assert meta["sign_convention"]["battery_current_a"] == "+ = discharge"
-    assert meta["source_files"] == ["a.log"] and meta["units"]["speed_kmh"] == "km/h"
+    assert meta["source_files"] == {"leaf01": ["a.log"]} and meta["units"]["speed_kmh"] == "km/h"
     assert pq.read_table(path).num_rows == 120
     write_partition(lake, "leaf01", DAY, r.table.slice(0, 10), r.report)  # rerun replaces
     assert pq.read_table(path).num_rows == 10
-    assert [p.name for p in path.parent.iterdir()] == ["part-0.parquet"]  # no temp files left
+    assert [p.name for p in path.parent.iterdir()] == ["part.parquet"]  # no temp files left
     write_partition(lake, "leaf01", DAY, r.table.slice(0, 0), r.report)
     assert not path.exists()
-    assert (lake / "ingest_reports" / "vehicle=leaf01" / "date=2013-03-05" / "report.json").exists()
+    reports = lake / "ingest_reports" / "date=2013-03-05" / f"shard={shard}" / "reports.json"
+    assert set(json.loads(reports.read_text())) == {"leaf01"}
 
 
 def test_no_gps_side_file_uses_can_speed(landing: Path) -> None:

@@ -15,8 +15,10 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pipelines.ingest.lake import lake_vehicle_days, vehicle_rows
 from pipelines.ingest.stage import ingest_vehicle_days
 from pipelines.landing import days_with_data
+from pipelines.layout import HomeLayout
 from pipelines.simulate import simulate
 from pipelines.simulate.faults import FaultConfig
 
@@ -132,9 +134,10 @@ def test_hostile_landing(landing: tuple[Path, str], tmp_path: Path) -> None:
     assert "far outside the file's own time span" in jump and "day.log:" in jump  # file and line
     assert "clock jumps back" not in " ".join(result.warnings)  # the real frames after it are kept
     # the good vehicle's data present once, every day passing
-    parts = sorted((home / "lake" / "telemetry_1hz" / f"vehicle={good}").rglob("*.parquet"))
-    tel = pl.concat([pl.read_parquet(p) for p in parts])
-    assert len(parts) == 2 and tel["ts"].is_unique().all()
+    lake = HomeLayout(home).lake
+    days = lake_vehicle_days(lake.root)[good]
+    tel = pl.concat([pl.from_arrow(vehicle_rows(lake.partition(good, d), good)) for d in days])
+    assert len(days) == 2 and tel["ts"].is_unique().all()
     assert not [k for k in result.quarantined if k.startswith(good + "|")]
     assert result.contract_held
     # raw files unchanged
@@ -171,9 +174,6 @@ def test_hostile_landing_runs_to_the_end(
     ours = trips.filter(pl.col("vehicle_id") == good)
     assert len(ours) > 0 and ours["trip_id"].is_unique().all()
     assert set(ours["date"].to_list()) <= {START, END}
-    days = {
-        date.fromisoformat(p.name.removeprefix("date="))
-        for p in (home / "lake" / "telemetry_1hz").glob("vehicle=*/date=*")
-    }
+    days = {d for ds in lake_vehicle_days(HomeLayout(home).lake.root).values() for d in ds}
     assert days <= {START, END, date(2013, 3, 6)}
     assert _hash_tree(landing) == before

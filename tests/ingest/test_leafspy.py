@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, date, datetime
 from pathlib import Path
 
@@ -159,8 +160,9 @@ def test_a_realistic_owner_corpus_keeps_its_rows_and_days(tmp_path: Path) -> Non
         build_trips_range(con, tmp_path / "home" / "lake", "leaf2013", days, cfg.timezone)
         (trip_km,) = con.execute("SELECT sum(distance_km) FROM trips").fetchone()
     assert trip_km >= 0.98 * truth["distance_km"]
-    reports = [p.read_text() for p in (tmp_path / "home" / "lake" / "ingest_reports").rglob("report.json")]
-    assert all('"profile": "leaf_aze0_24"' in r for r in reports)
+    lake_reports = (tmp_path / "home" / "lake" / "ingest_reports").rglob("reports.json")
+    reports = [r for p in lake_reports for r in json.loads(p.read_text()).values()]
+    assert len(reports) == len(days) and all(r["profile"] == "leaf_aze0_24" for r in reports)
 
 
 def test_a_clock_jump_row_is_dropped_and_named_not_a_day(tmp_path: Path) -> None:

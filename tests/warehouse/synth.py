@@ -18,10 +18,9 @@ from pathlib import Path
 from zoneinfo import ZoneInfo
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
-from pipelines.ingest import TELEMETRY_SCHEMA
+from pipelines.ingest import TELEMETRY_SCHEMA, write_partition
 from pipelines.ingest.derive import MAX_INTEGRATE_GAP_S
 
 # The lake's own contract (docs/contracts.md §2): the synthetic partitions are what ingest writes.
@@ -120,7 +119,7 @@ class Timeline:
         return ts.astimezone(ZoneInfo(self.timezone)).date()
 
     def write(self, lake_root: Path) -> list[Path]:
-        """Write one Parquet partition per local day; returns the files."""
+        """Write each local day into its shard-day object (other vehicles' rows stay); returns the objects."""
         by_day: dict[date, list[Row]] = {}
         for r in self.rows:
             by_day.setdefault(self.local_date(r.ts), []).append(r)
@@ -170,15 +169,8 @@ class Timeline:
                 for k, v in vals.items():
                     cols[k].append(v)
                 prev = r
-            path = (
-                lake_root
-                / "telemetry_1hz"
-                / f"vehicle={self.vehicle_id}"
-                / f"date={d.isoformat()}"
-                / "part-0.parquet"
-            )
-            path.parent.mkdir(parents=True, exist_ok=True)
-            pq.write_table(pa.table(cols, schema=SCHEMA), path)
+            # Through the lake's own writer: the synthetic vehicle joins its shard-day objects.
+            path = write_partition(lake_root, self.vehicle_id, d, pa.table(cols, schema=SCHEMA), {})
             out.append(path)
         return out
 

@@ -14,6 +14,7 @@ import duckdb
 import pytest
 
 from pipelines import vehicles
+from pipelines.ingest.lake import lake_vehicle_days
 from pipelines.warehouse import Warehouse, build_segments_stage, build_trips_stage
 
 simulate_mod = pytest.importorskip("pipelines.simulate")
@@ -38,12 +39,7 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Pat
 def test_trips_match_truth(simulated: tuple[Path, Path, Path]) -> None:
     base, truth, lake = simulated
     wh = Warehouse(base / "home")
-    days = {
-        vdir.name.removeprefix("vehicle="): sorted(
-            date.fromisoformat(p.name.removeprefix("date=")) for p in vdir.iterdir()
-        )
-        for vdir in sorted((lake / "telemetry_1hz").iterdir())
-    }
+    days = lake_vehicle_days(lake)
     build_trips_stage(wh, lake, days, vehicles.timezones(base / "landing", days))
     assert build_segments_stage(wh, lake, days).offending == []
     with wh.connect() as con:
