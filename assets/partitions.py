@@ -31,6 +31,10 @@ DATE = "date"
 SHARD = "shard"
 # The tag that names the one vehicle of a backfill run: the UI's run list filters on it.
 VEHICLE_TAG = "ev-energy/vehicle"
+# The tag that names a run's one shard: a cluster's run queue lets one run per shard at a time
+# (deploy/dagster-postgres.yaml, tag_concurrency_limits), because runs of one shard read, replace and
+# write the same shard-day objects and a lock on one host's disk cannot serialise them across hosts.
+SHARD_TAG = "ev-energy/shard"
 RANGE_START_TAG = "dagster/asset_partition_range_start"
 RANGE_END_TAG = "dagster/asset_partition_range_end"
 
@@ -83,11 +87,13 @@ def partition_range_tags(shard: str, first: date, last: date) -> dict[str, str]:
     """Run tags that make one run cover the days ``first``..``last`` of one shard.
 
     A multi-partition range is a rectangle (dates × a run of shards); one shard per run keeps it
-    exact, and the asset bodies receive every key in ``context.partition_keys``.
+    exact, and the asset bodies receive every key in ``context.partition_keys``; :data:`SHARD_TAG`
+    lets the run queue serialise the runs of one shard.
     """
     return {
         RANGE_START_TAG: str(shard_day_key(shard, first)),
         RANGE_END_TAG: str(shard_day_key(shard, last)),
+        SHARD_TAG: shard,
     }
 
 

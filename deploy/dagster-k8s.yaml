@@ -66,6 +66,14 @@ concurrency:
     default_limit: 1
   runs:
     max_concurrent_runs: 16
+    # One run per shard at a time (the tag ev-energy/shard, assets/partitions.py): runs of one shard
+    # read, replace and write the same shard-day lake objects, and the lock that serialises them on one
+    # host (HOME/.state/locks) does not reach across hosts. Runs of different shards still run at once.
+    tag_concurrency_limits:
+      - key: ev-energy/shard
+        value:
+          applyLimitPerUniqueValue: true
+        limit: 1
 
 run_monitoring:
   enabled: true

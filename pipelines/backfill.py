@@ -36,6 +36,7 @@ def launchpad_text(vehicle_id: str, first: date | None = None, last: date | None
         start, end = range_keys(vehicle_id, first, last)
         lines.append(f"partition range (job vehicle_days): {start} ... {end}")
     lines.append(f"tag: ev-energy/vehicle={vehicle_id}")
+    lines.append(f"tag: ev-energy/shard={shard}  (a cluster's queue runs one run per shard at a time)")
     # JSON is valid YAML: the launchpad's config editor takes it as is.
     lines.append("launchpad config:")
     lines.append(json.dumps(vehicle_filter_config([vehicle_id])))

@@ -130,3 +130,41 @@ def test_shard_of_prints_the_launchpad_run_of_one_vehicle(capsys: pytest.Capture
         == ("partition range (job vehicle_days): 2014-01-01|s12 ... 2014-03-31|s12")
     )
     assert json.loads(out[-1]) == config
+
+
+def test_migrate_lake_moves_an_old_layout_into_shard_day_objects(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`ev-energy migrate-lake HOME`: two vehicles of one shard-day in old per-vehicle-day files become
+    one object holding both; a second call finds nothing left to move."""
+    import json
+    from datetime import UTC, date, datetime
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pipelines.ingest.lake import TELEMETRY_SCHEMA, vehicle_rows
+    from pipelines.layout import HomeLayout
+
+    lake = HomeLayout(tmp_path).lake
+    day = date(2014, 1, 2)
+    for vehicle_id, n in (("leaf01", 3), ("leaf08", 5)):  # one shard (s12 of 16)
+        columns = {f.name: pa.nulls(n, f.type) for f in TELEMETRY_SCHEMA}
+        columns["vehicle_id"] = pa.array([vehicle_id] * n)
+        columns["ts"] = pa.array([datetime(2014, 1, 2, 8, 0, i, tzinfo=UTC) for i in range(n)])
+        folder = f"vehicle={vehicle_id}/date={day}"
+        (lake.telemetry_root / folder).mkdir(parents=True)
+        pq.write_table(
+            pa.table(columns, schema=TELEMETRY_SCHEMA), lake.telemetry_root / folder / "part-0.parquet"
+        )
+        (lake.root / "ingest_reports" / folder).mkdir(parents=True)
+        (lake.root / "ingest_reports" / folder / "report.json").write_text(json.dumps({"rows": n}))
+    assert main(["migrate-lake", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.startswith(
+        "moved 2 vehicle-day file(s) and 2 report(s) into 1 shard-day object(s)"
+    )
+    path = lake.partition("leaf01", day)
+    assert [len(vehicle_rows(path, v)) for v in ("leaf01", "leaf08")] == [3, 5]
+    assert not (lake.telemetry_root / "vehicle=leaf01").exists()
+    assert main(["migrate-lake", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.startswith("moved 0 vehicle-day file(s)")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import shutil
+from datetime import date
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,7 @@ import yaml
 from dagster._core.instance.config import dagster_instance_config
 
 from assets.execution import executor_from_env
+from assets.partitions import SHARD_TAG, partition_range_tags
 from pipelines import settings
 
 BROKER = "redis://broker.example:6390/0"
@@ -52,6 +54,10 @@ def test_the_cluster_instance_files_are_valid(name: str, tmp_path: Path) -> None
     # A lost worker is retried; a step that failed on its data is not (it would fail again).
     assert config["run_retries"]["retry_on_asset_or_op_failure"] is False
     assert config["concurrency"]["pools"]["default_limit"] == 1  # the warehouse pool: one writer
+    # One run per shard at a time across the cluster: its runs rewrite the same shard-day objects.
+    limits = config["concurrency"]["runs"]["tag_concurrency_limits"]
+    assert {"key": SHARD_TAG, "value": {"applyLimitPerUniqueValue": True}, "limit": 1} in limits
+    assert partition_range_tags("s03", date(2013, 1, 1), date(2013, 1, 2))[SHARD_TAG] == "s03"
 
 
 def test_a_new_dagster_home_is_seeded_by_ev_energy_instance(
