@@ -12,7 +12,9 @@ to ingest). On a fresh SQLite Dagster instance it times:
 - one vehicle's backfill (``ev-energy run --vehicle V --start A --end B``'s run: one run over
   ``A|shard(V)``..``B|shard(V)``, the vehicle_days job only), and the partitions it recorded;
 - the partition keys one asset carries for a year, and the time to list them, in both schemes (the old
-  one is built here as a MultiPartitionsDefinition of days × a dynamic vehicle dimension of N keys).
+  one is built here as a MultiPartitionsDefinition of days × a dynamic vehicle dimension of N keys);
+- every key one asset carries from ``EV_ENERGY_START_DATE`` (2013-01-01 here unless set) to today, and
+  the time to list them: what the default of ``EV_ENERGY_SHARDS`` is chosen by (docs/deploy.md).
 
 Prints one table with the fleets side by side. Nothing is asserted: figures, not tests.
 """
@@ -83,6 +85,12 @@ def _new_scheme_keys() -> tuple[int, float]:
     return len(keys), seconds
 
 
+def _all_keys() -> tuple[int, float]:
+    """Every key one asset carries, from EV_ENERGY_START_DATE to today, and listing them."""
+    keys, seconds = _timed(shard_day_partitions.get_partition_keys)
+    return len(keys), seconds
+
+
 def measure(root: Path, source: Path, n: int, days: int) -> dict[str, float | int]:
     landing = _landing(root, source, n)
     home = root / f"home-{n}"
@@ -122,6 +130,7 @@ def measure(root: Path, source: Path, n: int, days: int) -> dict[str, float | in
         )
         out["old_keys_per_year"], out["old_list_s"] = _old_scheme_keys(inst, n)
     out["new_keys_per_year"], out["new_list_s"] = _new_scheme_keys()
+    out["all_keys"], out["all_list_s"] = _all_keys()
     return out
 
 
@@ -136,6 +145,8 @@ ROWS = [
     ("partitions recorded (3 assets)", "partitions_recorded", "{:d}"),
     ("keys/asset/year, date x shard", "new_keys_per_year", "{:d}"),
     ("  listing them (s)", "new_list_s", "{:.3f}"),
+    ("keys/asset since the start date", "all_keys", "{:d}"),
+    ("  listing them (s)", "all_list_s", "{:.3f}"),
     ("keys/asset/year, vehicle x day", "old_keys_per_year", "{:d}"),
     ("  listing them (s)", "old_list_s", "{:.3f}"),
 ]

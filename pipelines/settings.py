@@ -22,7 +22,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process; always 1 in a daemonic process) |
 | ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process; always 1 in a daemonic process, e.g. a Celery prefork worker) |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
-| ``EV_ENERGY_SHARDS`` | ``16`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy |
+| ``EV_ENERGY_SHARDS`` | ``4`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy; a shard-day is one lake object and one partition (docs/deploy.md: 16 for 10 000 cars) |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 """
 

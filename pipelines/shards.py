@@ -11,11 +11,14 @@ from __future__ import annotations
 import hashlib
 import os
 
-DEFAULT_SHARDS = 16
+# 4, not 16: from the default start date (2010-12-01) 16 shards carry about 94 000 partition keys per
+# asset today, near Dagster's advised 100 000 and past where its UI is known to slow; 4 carry 23 500.
+# A large fleet sets more together with EV_ENERGY_START_DATE at its first day (docs/deploy.md).
+DEFAULT_SHARDS = 4
 
 
 def shard_count() -> int:
-    """``EV_ENERGY_SHARDS`` (default 16): fixed at deploy; changing it re-homes every vehicle."""
+    """``EV_ENERGY_SHARDS`` (default 4): fixed at deploy; changing it re-homes every vehicle."""
     raw = os.environ.get("EV_ENERGY_SHARDS", str(DEFAULT_SHARDS))
     try:
         n = int(raw)

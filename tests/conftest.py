@@ -11,6 +11,9 @@ import pytest
 from pipelines import settings
 
 os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
+# The suite's fleets are laid out on 16 shards (leaf01, leaf08 and leaf10 share s12, leaf02 is in s05):
+# the fleet scale the shards exist for; tests/lib/test_shards.py checks the default (4) itself.
+os.environ.setdefault("EV_ENERGY_SHARDS", "16")
 
 VENDORED = Path(__file__).resolve().parent / "data"  # tests/data/SOURCE.md: a subset, with attribution
 

@@ -8,7 +8,7 @@ from collections import Counter
 
 import pytest
 
-from pipelines.shards import shard_count, shard_key, shard_keys, shard_of
+from pipelines.shards import DEFAULT_SHARDS, shard_count, shard_key, shard_keys, shard_of
 
 
 def test_shard_is_stable_across_processes():
@@ -33,6 +33,8 @@ def test_shard_keys_sort_like_numbers():
 
 
 def test_shard_count_from_environment(monkeypatch):
+    monkeypatch.delenv("EV_ENERGY_SHARDS", raising=False)
+    assert shard_count() == DEFAULT_SHARDS == 4  # under 100 000 keys per asset for decades (docs/deploy.md)
     monkeypatch.setenv("EV_ENERGY_SHARDS", "4")
     assert shard_count() == 4 and len(shard_keys()) == 4
     assert all(0 <= shard_of(f"v{i}") < 4 for i in range(100))
