@@ -20,7 +20,14 @@ import pytest
 from services import S3, ServiceUnavailable, s3_server, temp_root
 
 from pipelines import settings
-from pipelines.ingest.lake import TELEMETRY_SCHEMA, ShardDayWriter, read_reports, write_partition
+from pipelines.ingest.lake import (
+    TELEMETRY_SCHEMA,
+    ShardDayWriter,
+    migrate_lake,
+    read_reports,
+    vehicle_rows,
+    write_partition,
+)
 from pipelines.layout import HomeLayout
 from pipelines.objectstore import ObjectPath, register
 from pipelines.quality import quarantine
@@ -189,3 +196,22 @@ def test_a_shard_day_object_is_put_once_per_stage_with_every_vehicle(
             meta = pq.ParquetFile(handle).metadata
         assert meta.num_row_groups == 3 and meta.num_rows == 3 * (5 + days.index(day))
         assert set(read_reports(lake.root, day, "s03")) == set(vehicles)
+
+
+def test_an_old_layout_lake_on_s3_migrates_into_shard_day_objects(home: ObjectPath) -> None:
+    lake = HomeLayout(home).lake
+    day = date(2013, 1, 5)
+    for vehicle_id, n in (("leaf01", 4), ("leaf08", 6)):  # one shard (s12 of 16)
+        folder = f"vehicle={vehicle_id}/date={day}"
+        sink = pa.BufferOutputStream()
+        pq.write_table(_day(vehicle_id, day, n), sink)
+        (lake.telemetry_root / folder / "part-0.parquet").write_bytes(sink.getvalue().to_pybytes())
+        (lake.root / "ingest_reports" / folder / "report.json").write_text(f'{{"rows": {n}}}')
+    with pytest.raises(ValueError, match="migrate-lake"):
+        lake.refuse_legacy()
+    done = migrate_lake(lake.root)
+    assert (done.files, done.reports, len(done.objects)) == (2, 2, 1)
+    lake.refuse_legacy()  # nothing of the old layout is left
+    path = lake.partition("leaf01", day)
+    assert [len(vehicle_rows(path, v)) for v in ("leaf01", "leaf08")] == [4, 6]
+    assert read_reports(lake.root, day, "s12") == {"leaf01": {"rows": 4}, "leaf08": {"rows": 6}}

@@ -273,7 +273,8 @@ def write_shard_day(
                 sources[vehicle_id] = list(_sources(rows.schema))
                 loaders[vehicle_id] = [functools.partial(_given, rows)]
             else:
-                sources[vehicle_id] = list(_sources(pq.read_schema(rows)))
+                with rows.open("rb") as handle:  # a local Path or an object: both open for reading
+                    sources[vehicle_id] = list(_sources(pq.ParquetFile(handle).schema_arrow))
                 loaders[vehicle_id] = [functools.partial(_read_parquet, rows)]
         if not loaders:
             path.unlink(missing_ok=True)
