@@ -20,10 +20,18 @@ import pytest
 from services import S3, ServiceUnavailable, s3_server, temp_root
 
 from pipelines import settings
-from pipelines.ingest.lake import TELEMETRY_SCHEMA, write_partition
+from pipelines.ingest.lake import (
+    TELEMETRY_SCHEMA,
+    ShardDayWriter,
+    migrate_lake,
+    read_reports,
+    vehicle_rows,
+    write_partition,
+)
 from pipelines.layout import HomeLayout
 from pipelines.objectstore import ObjectPath, register
 from pipelines.quality import quarantine
+from pipelines.shards import shard_of
 from pipelines.storage import atomic_path, atomic_write_text
 from pipelines.warehouse.lake import telemetry_files
 from pipelines.warehouse.store import Warehouse
@@ -161,3 +169,49 @@ def test_the_lake_and_quarantine_on_s3_read_as_they_do_on_disk(home: ObjectPath)
     register(published, home)  # the published view names s3:// objects: a reader registers the same fs
     assert published.execute("SELECT count(*) FROM telemetry").fetchone() == (10,)
     published.close()
+
+
+def test_a_shard_day_object_is_put_once_per_stage_with_every_vehicle(
+    home: ObjectPath, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Three vehicles of one shard over two days staged by one stage: one PUT per shard-day object
+    (and one per reports object), each holding every vehicle, one row group per vehicle."""
+    vehicles = [v for v in (f"car{i:03d}" for i in range(200)) if shard_of(v, 16) == 3][:3]
+    monkeypatch.setenv("EV_ENERGY_SHARDS", "16")
+    puts: list[str] = []
+    upload = ObjectPath.upload
+    monkeypatch.setattr(ObjectPath, "upload", lambda self, f: (puts.append(self.uri), upload(self, f))[1])
+    lake = HomeLayout(home).lake
+    days = [date(2013, 1, 5), date(2013, 1, 6)]
+    writer = ShardDayWriter(lake.root, tmp_path / "staging")
+    for v in vehicles:
+        for i, day in enumerate(days):
+            writer.add(v, day, _day(v, day, 5 + i), {"day": str(day)})
+    assert puts == []  # nothing reaches the store before the stage flushes
+    writer.flush()
+    objects = [str(lake.shard_day(d, "s03")) for d in days]
+    assert sorted(puts) == sorted(objects + [str(lake.shard_reports(d, "s03")) for d in days])
+    for day, uri in zip(days, objects, strict=True):
+        with ObjectPath(uri, endpoint=home.endpoint).open("rb") as handle:
+            meta = pq.ParquetFile(handle).metadata
+        assert meta.num_row_groups == 3 and meta.num_rows == 3 * (5 + days.index(day))
+        assert set(read_reports(lake.root, day, "s03")) == set(vehicles)
+
+
+def test_an_old_layout_lake_on_s3_migrates_into_shard_day_objects(home: ObjectPath) -> None:
+    lake = HomeLayout(home).lake
+    day = date(2013, 1, 5)
+    for vehicle_id, n in (("leaf01", 4), ("leaf08", 6)):  # one shard (s12 of 16)
+        folder = f"vehicle={vehicle_id}/date={day}"
+        sink = pa.BufferOutputStream()
+        pq.write_table(_day(vehicle_id, day, n), sink)
+        (lake.telemetry_root / folder / "part-0.parquet").write_bytes(sink.getvalue().to_pybytes())
+        (lake.root / "ingest_reports" / folder / "report.json").write_text(f'{{"rows": {n}}}')
+    with pytest.raises(ValueError, match="migrate-lake"):
+        lake.refuse_legacy()
+    done = migrate_lake(lake.root)
+    assert (done.files, done.reports, len(done.objects)) == (2, 2, 1)
+    lake.refuse_legacy()  # nothing of the old layout is left
+    path = lake.partition("leaf01", day)
+    assert [len(vehicle_rows(path, v)) for v in ("leaf01", "leaf08")] == [4, 6]
+    assert read_reports(lake.root, day, "s12") == {"leaf01": {"rows": 4}, "leaf08": {"rows": 6}}
