@@ -24,6 +24,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``4`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy; a shard-day is one lake object and one partition (docs/deploy.md: 16 for 10 000 cars) |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
+| ``DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS`` | ``true`` | Dagster's own switch: one "materialization planned" event per asset for a run over a partition range, not one per partition (:data:`DAGSTER_DEFAULTS`) |
 """
 
 from __future__ import annotations
@@ -44,6 +45,12 @@ DAGSTER_YAML = REPO_ROOT / "deploy" / "dagster.yaml"
 DAGSTER_POSTGRES_YAML = REPO_ROOT / "deploy" / "dagster-postgres.yaml"
 INSTANCES = {"sqlite": DAGSTER_YAML, "postgres": DAGSTER_POSTGRES_YAML}
 DEFAULT_BROKER = "redis://127.0.0.1:6379/0"
+# Dagster settings that only its environment sets, defaulted for every process that creates runs (the
+# command line here; the UI and daemon through scripts/ui.sh and docs/deploy.md). A run over a range of
+# partitions otherwise writes one planned event per asset and partition before its first step: 2 184
+# events and 96 s of a 10-minute two-year run. The price: a failed run's partitions show as missing,
+# not failed, in the UI; nothing here reads that status (the run's outcome is in ``vehicle_days``).
+DAGSTER_DEFAULTS = {"DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS": "true"}
 
 
 def _path(name: str, default: Path) -> Path:
@@ -198,9 +205,17 @@ def dagster_home(home: Path | ObjectPath | None = None) -> Path:
     return _path("DAGSTER_HOME", HomeLayout(home_location(home) if home else home_dir()).dagster_home)
 
 
+def apply_dagster_defaults() -> None:
+    """Set each of :data:`DAGSTER_DEFAULTS` in this process's environment unless already set."""
+    for name, value in DAGSTER_DEFAULTS.items():
+        os.environ.setdefault(name, value)
+
+
 def prepare_dagster_home(home: Path | ObjectPath | None = None) -> Path:
     """The instance folder of :func:`dagster_home`, created and seeded with the ``deploy/`` yaml of
-    ``EV_ENERGY_INSTANCE`` (``dagster.yaml``, or ``dagster-postgres.yaml`` for a cluster)."""
+    ``EV_ENERGY_INSTANCE`` (``dagster.yaml``, or ``dagster-postgres.yaml`` for a cluster); applies
+    :func:`apply_dagster_defaults` to this process, which is about to open it."""
+    apply_dagster_defaults()
     path = dagster_home(home)
     path.mkdir(parents=True, exist_ok=True)
     if not (path / "dagster.yaml").exists():

@@ -10,4 +10,7 @@ export EV_ENERGY_HOME="${EV_ENERGY_HOME:-$PWD/data/home}"
 # Created and seeded with deploy/dagster.yaml when new.
 DAGSTER_HOME="$(.venv/bin/python -c 'from pipelines import settings; print(settings.prepare_dagster_home())')"
 export DAGSTER_HOME
+# Runs the UI and its daemon create write one planned event per asset, not per partition
+# (pipelines/settings.py, DAGSTER_DEFAULTS, says why).
+export DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS="${DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS:-true}"
 exec .venv/bin/dagster dev -w workspace.yaml "$@"

@@ -99,7 +99,7 @@ def cluster_env(
     root: Path, landing: Path, broker: str, postgres: Postgres, s3: S3, bucket: str
 ) -> dict[str, str]:
     """The environment every process of the cluster shares (as every host of a deployment would)."""
-    env = dict(os.environ)
+    env = {**settings.DAGSTER_DEFAULTS, **os.environ}
     env.update(postgres.env())
     env.update(s3.env())
     env.update(

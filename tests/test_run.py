@@ -120,6 +120,17 @@ def test_a_quarantined_day_exits_0_with_a_summary_and_the_sensor_requests_nothin
         models_run = next(r for r in runs if r.job_name == "models")
         assert "1 quarantined" in models_run.tags["ev_energy/summary"]
         assert instance.get_latest_materialization_event(dg.AssetKey("coefficients")) is not None
+        # One "planned" event per asset for the run's two days, not one per partition
+        # (settings.DAGSTER_DEFAULTS: per partition, a two-year run spent 96 s on them).
+        days_run = next(r for r in runs if r.job_name != "models")
+        planned = instance.get_records_for_run(
+            days_run.run_id, of_type=dg.DagsterEventType.ASSET_MATERIALIZATION_PLANNED
+        ).records
+        assert sorted(r.event_log_entry.dagster_event.asset_key.path[-1] for r in planned) == [
+            "segments",
+            "telemetry_1hz",
+            "trips",
+        ]
         records = instance.fetch_observations(dg.AssetKey("report"), limit=1).records
         metadata = records[0].asset_observation.metadata
         assert metadata["days_quarantined"].value == 1

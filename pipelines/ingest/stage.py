@@ -194,26 +194,18 @@ def ingest_vehicle_days(
         layout.lake.refuse_legacy()
         result = TelemetryStageResult()
         logged: set[str] = set()
-
-        def shard_lock(shard: str) -> AbstractContextManager[None]:
-            return file_lock(
-                layout.lock(f"lake-{shard}"), LAKE_LOCK_TIMEOUT_S, f"shard {shard} of {lake_root}"
-            )
-
         staging = staging_dir(layout.lake_staging)
-        writer = ShardDayWriter(lake_root, staging, lock=shard_lock)
+        writer = ShardDayWriter(lake_root, staging, lock=shard_locks(layout))
         validated: list[tuple[str, date]] = []
         quarantined: list[quarantine.QuarantineEntry] = []
         try:
             for vehicle_id, days in days_by_vehicle.items():
                 vehicle_dir = landing_dir / vehicle_id
+                # One vehicle that cannot be read never stops the others.
                 try:
                     config = read_vehicle_config(vehicle_dir)
                     entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-                except (
-                    IngestError,
-                    OSError,
-                ) as exc:  # one vehicle that cannot be read never stops the others
+                except (IngestError, OSError) as exc:
                     reason = (
                         str(exc.issue())
                         if isinstance(exc, IngestError)
