@@ -88,33 +88,16 @@ stepped AS (
         prev_soc_pct - soc_pct AS dsoc
     FROM lagged
 ),
-soc_marks AS (
-    -- What the battery's own count says around each step. A reported SOC is quantised (0.1 % on a
+soc_numbered AS (
+    -- What the battery's own count says around a lapse. A reported SOC is quantised (0.1 % on a
     -- Leaf, about 24 Wh), but where it steps from one value to the next the true SOC is at the
-    -- boundary between them, within the second: such a step is an exact mark. Per row: the energy
-    -- per SOC percent of the logged steps (each at most $soc_bridge_s long, not charging) within
-    -- $soc_window_s either side; the last mark at or before the row and the first one after it (SOC
-    -- boundary, running logged energy there, running count of the steps not logged there).
-    --
-    -- Why DECIMAL: these sums run over one window of the whole pass, and DuckDB adds a frame's doubles
-    -- in blocks counted from the pass's first row, so the same second got other bits when the pass
-    -- started on another day (a range is built in batches, a daily run reads two days). Summed
-    -- exactly, in DECIMAL(38, 18) (1e-18 kWh or % per step, far below a double's precision here),
-    -- and rounded once, a second's values no longer depend on where its pass began.
-    SELECT
-        *,
-        CAST(sum(CAST(e_kwh AS DECIMAL(38, 18))) FILTER (WHERE logged AND dsoc IS NOT NULL) OVER soc_w AS DOUBLE)
-            AS e_window,
-        CAST(sum(CAST(dsoc AS DECIMAL(38, 18))) FILTER (WHERE logged AND e_kwh IS NOT NULL) OVER soc_w AS DOUBLE)
-            AS soc_window,
-        last_value(mark_soc IGNORE NULLS) OVER upto AS mark_before_soc,
-        last_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - CAST(e_kwh / 2 AS DECIMAL(38, 18)) END IGNORE NULLS) OVER upto AS mark_before_e,
-        last_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER upto AS mark_before_unlogged,
-        last_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER upto AS mark_before_ts,
-        first_value(mark_soc IGNORE NULLS) OVER after AS mark_after_soc,
-        first_value(CASE WHEN mark_soc IS NOT NULL THEN e_run - CAST(e_kwh / 2 AS DECIMAL(38, 18)) END IGNORE NULLS) OVER after AS mark_after_e,
-        first_value(CASE WHEN mark_soc IS NOT NULL THEN unlogged_run END IGNORE NULLS) OVER after AS mark_after_unlogged,
-        first_value(CASE WHEN mark_soc IS NOT NULL THEN ts END IGNORE NULLS) OVER after AS mark_after_ts
+    -- boundary between them, within the second: such a step is an exact mark. mark_idx numbers the
+    -- last mark at or before the row. Why DECIMAL: DuckDB adds a window frame's doubles in blocks
+    -- counted from the pass's first row, so the same second got other bits when its pass started on
+    -- another day (a range is built in batches, a daily run reads two days). Summed exactly, in
+    -- DECIMAL(38, 18) (1e-18 kWh or % per step, far below a double's precision here), and rounded
+    -- once, a second's values no longer depend on where its pass began, nor on the order of a sum.
+    SELECT *, count(mark_soc) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS mark_idx
     FROM (
         SELECT
             *,
@@ -124,10 +107,51 @@ soc_marks AS (
             sum(CASE WHEN logged THEN 0 ELSE 1 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS unlogged_run
         FROM (SELECT *, coalesce(dt_s <= $soc_bridge_s AND NOT charging, false) AS logged FROM stepped)
     )
-    WINDOW
-        soc_w AS (ORDER BY ts RANGE BETWEEN to_seconds($soc_window_s) PRECEDING AND to_seconds($soc_window_s) FOLLOWING),
-        upto AS (ORDER BY ts ROWS UNBOUNDED PRECEDING),
-        after AS (ORDER BY ts ROWS BETWEEN 1 FOLLOWING AND UNBOUNDED FOLLOWING)
+),
+soc_mark_rows AS (
+    -- Each mark: SOC boundary, running logged energy there, running count of the steps not logged there.
+    SELECT
+        mark_idx, mark_soc, e_run - CAST(e_kwh / 2 AS DECIMAL(38, 18)) AS mark_e, unlogged_run AS mark_unlogged,
+        ts AS mark_ts
+    FROM soc_numbered
+    WHERE mark_soc IS NOT NULL
+),
+soc_windows AS (
+    -- The energy per SOC percent of the logged steps (each at most $soc_bridge_s long, not charging)
+    -- within $soc_window_s either side of a bridged step, the only steps that use it: by a join, not
+    -- a window over every row (a one-hour frame at 1 Hz is 3 600 rows for each of them).
+    SELECT
+        b.ts,
+        CAST(sum(CAST(n.e_kwh AS DECIMAL(38, 18))) FILTER (WHERE n.logged AND n.dsoc IS NOT NULL) AS DOUBLE)
+            AS e_window,
+        CAST(sum(CAST(n.dsoc AS DECIMAL(38, 18))) FILTER (WHERE n.logged AND n.e_kwh IS NOT NULL) AS DOUBLE)
+            AS soc_window
+    FROM soc_numbered AS b
+    JOIN soc_numbered AS n
+        ON n.ts BETWEEN b.ts - to_seconds($soc_window_s) AND b.ts + to_seconds($soc_window_s)
+    WHERE b.soc_bridged
+    GROUP BY b.ts
+),
+soc_marks AS (
+    -- Per row: the window's energy per percent (bridged steps), the last mark at or before the row
+    -- (number mark_idx) and the first one after it (mark_idx + 1), joined by number rather than found
+    -- by last_value/first_value IGNORE NULLS over unbounded frames, which scan every parked hour.
+    SELECT
+        n.*,
+        w.e_window,
+        w.soc_window,
+        pb.mark_soc AS mark_before_soc,
+        pb.mark_e AS mark_before_e,
+        pb.mark_unlogged AS mark_before_unlogged,
+        pb.mark_ts AS mark_before_ts,
+        pa.mark_soc AS mark_after_soc,
+        pa.mark_e AS mark_after_e,
+        pa.mark_unlogged AS mark_after_unlogged,
+        pa.mark_ts AS mark_after_ts
+    FROM soc_numbered AS n
+    LEFT JOIN soc_windows AS w ON w.ts = n.ts
+    LEFT JOIN soc_mark_rows AS pb ON pb.mark_idx = n.mark_idx
+    LEFT JOIN soc_mark_rows AS pa ON pa.mark_idx = n.mark_idx + 1
 ),
 calibrated AS (
     -- A lapse's energy (a step longer than $soc_bridge_s, up to $gap_s) from the battery's own count
