@@ -14,7 +14,7 @@ import re
 import shutil
 import tempfile
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from pipelines.objectstore import ObjectPath
@@ -111,11 +111,18 @@ class LockTimeoutError(TimeoutError):
 
 
 @contextlib.contextmanager
-def file_lock(path: Path, timeout_s: float, what: str | None = None) -> Iterator[None]:
+def file_lock(
+    path: Path,
+    timeout_s: float,
+    what: str | None = None,
+    holder: str = "writer",
+    error: Callable[[str], Exception] = LockTimeoutError,
+) -> Iterator[None]:
     """Hold an exclusive advisory ``flock`` on ``path`` (created if missing) for the block.
 
-    Waits at most ``timeout_s`` and then raises :class:`LockTimeoutError` naming ``what`` (default the
-    lock file). A flock belongs to the open file description, so two holders in one process exclude
+    Waits at most ``timeout_s`` and then raises ``error`` (default :class:`LockTimeoutError`) saying
+    ``what`` (default the lock file) is held by another ``holder``; only waiting raises it, never the
+    block. A flock belongs to the open file description, so two holders in one process exclude
     each other as two processes do; the kernel releases it when its holder dies, so a killed run
     never leaves a lock behind. It serialises processes of one host only.
     """
@@ -129,7 +136,7 @@ def file_lock(path: Path, timeout_s: float, what: str | None = None) -> Iterator
                 break
             except OSError as e:
                 if e.errno not in (errno.EAGAIN, errno.EACCES) or time.monotonic() >= deadline:
-                    raise LockTimeoutError(f"{what or path} is held by another writer (lock {path})") from e
+                    raise error(f"{what or path} is held by another {holder} (lock {path})") from e
                 time.sleep(0.05)
         yield
     finally:

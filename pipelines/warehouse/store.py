@@ -29,7 +29,7 @@ from pipelines.layout import SHARD_DAY_GLOB, HomeLayout, LakeLayout
 from pipelines.objectstore import ObjectPath, register
 from pipelines.quality.quarantine import quarantine_path
 from pipelines.settings import duckdb_memory
-from pipelines.storage import LockTimeoutError, file_lock, temp_path
+from pipelines.storage import file_lock, temp_path
 
 from .runner import install_macros, run_sql
 from .sql import load_sql, split_statements, sql_dir
@@ -140,11 +140,14 @@ class Warehouse:
 
     @contextlib.contextmanager
     def _lock(self, timeout_s: float) -> Iterator[None]:
-        try:
-            with file_lock(self.lock_path, timeout_s, what=str(self.build_path)):
-                yield
-        except LockTimeoutError as e:
-            raise WarehouseBusyError(str(e).replace("another writer", "another connection")) from e
+        with file_lock(
+            self.lock_path,
+            timeout_s,
+            what=str(self.build_path),
+            holder="connection",
+            error=WarehouseBusyError,
+        ):
+            yield
 
     def _open(self) -> duckdb.DuckDBPyConnection:
         """The build database, read-write, within ``EV_ENERGY_DUCKDB_MEMORY`` (spilling to the build
