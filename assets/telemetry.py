@@ -25,7 +25,7 @@ QUARANTINE_CHECK = "telemetry_1hz_quarantine"
             blocking=True,
             description=(
                 "GX suite expectations/telemetry_1hz.json over every partition of the run, in one pass. "
-                "Failing partitions are quarantined (lake/quarantine/telemetry_1hz.parquet) and left out "
+                "Failing partitions are quarantined (lake/quarantine/telemetry_1hz/, one object per shard) and left out "
                 "downstream: a quarantine is data, not a failure. The check blocks the downstream step only "
                 "when the suite could not judge the data (an expectation raised, or a table-level "
                 "expectation such as a contract column failed)."

@@ -392,9 +392,10 @@ def _migrate_lake(args: argparse.Namespace) -> int:
     done = migrate_lake(layout.lake.root, lock=shard_locks(layout))
     print(
         f"moved {done.files} vehicle-day file(s) and {done.reports} report(s) into "
-        f"{len(done.objects)} shard-day object(s) under {layout.lake.telemetry_root}"
+        f"{len(done.objects)} shard-day object(s) under {layout.lake.telemetry_root}, and "
+        f"{done.quarantine_rows} quarantined vehicle-day(s) into their shards' quarantine objects"
     )
-    if done.objects and layout.build_db.exists():
+    if (done.objects or done.quarantine_rows) and layout.build_db.exists():
         warehouse = Warehouse(layout.root)
         with warehouse.connect() as con:
             warehouse.refresh_telemetry_view(con, layout.lake.root)

@@ -4,7 +4,7 @@
 LANDING/<vehicle_id>/...                 raw uploads (read-only to us), vehicle.toml
 HOME/lake/telemetry_1hz/date=<D>/shard=<S>/part.parquet   every vehicle of shard S on day D
 HOME/lake/ingest_reports/date=<D>/shard=<S>/reports.json   their ingest reports, keyed by vehicle
-HOME/lake/quarantine/<asset>.parquet
+HOME/lake/quarantine/<asset>/shard=<S>.parquet   the vehicle-days of shard S that failed, with why
 HOME/.state/file_index/<vehicle_id>.json   the landing zone's file index (format, time span per file)
 HOME/.state/ingested/<vehicle_id>.json     the uploads `ev-energy run` ingested (size:mtime), for the sensor
 HOME/.state/locks/<name>.lock             advisory locks of the lake's read-replace-write objects
@@ -133,6 +133,12 @@ class LakeLayout:
                 "this version writes one object per shard-day: run `ev-energy migrate-lake HOME` once "
                 "(it moves every vehicle-day into its shard-day object, then removes the old files)"
             )
+        if self.legacy_quarantine().exists():
+            raise ValueError(
+                f"{self.legacy_quarantine()} is the old lake-wide quarantine; this version keeps one "
+                "object per shard (quarantine/telemetry_1hz/shard=<S>.parquet): run "
+                "`ev-energy migrate-lake HOME` once (it splits it, then removes the old object)"
+            )
 
     def legacy_report(self, vehicle_id: str, day: date) -> Path | ObjectPath:
         """An old layout's ingest report, ``ingest_reports/vehicle=<id>/date=<D>/report.json``."""
@@ -144,7 +150,17 @@ class LakeLayout:
             / "report.json"
         )
 
-    def quarantine(self, asset: str = "telemetry_1hz") -> Path | ObjectPath:
+    def quarantine(self, shard: str, asset: str = "telemetry_1hz") -> Path | ObjectPath:
+        """The quarantine object of one shard: written only under that shard's lock, like its shard-days."""
+        return self.root / "quarantine" / asset / f"shard={shard}.parquet"
+
+    def quarantine_objects(self, asset: str = "telemetry_1hz") -> list[Path | ObjectPath]:
+        """Every shard's quarantine object of ``asset`` that exists, sorted."""
+        folder = self.root / "quarantine" / asset
+        return sorted(folder.glob("shard=*.parquet")) if folder.is_dir() else []
+
+    def legacy_quarantine(self, asset: str = "telemetry_1hz") -> Path | ObjectPath:
+        """The old lake-wide quarantine object, ``quarantine/<asset>.parquet`` (migrate-lake splits it)."""
         return self.root / "quarantine" / f"{asset}.parquet"
 
 

@@ -143,6 +143,12 @@ def file_lock(
         os.close(fd)  # closing the descriptor releases the flock
 
 
+def no_lock(name: str) -> contextlib.AbstractContextManager[None]:
+    """A lock factory that locks nothing: for a caller that is the only writer (a test, a one-off tool)."""
+    del name
+    return contextlib.nullcontext()
+
+
 def staging_dir(root: Path) -> Path:
     """A new private folder under ``root`` named ``<pid>.<random>``, for :func:`clean_staging`."""
     root.mkdir(parents=True, exist_ok=True)

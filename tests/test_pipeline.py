@@ -19,6 +19,7 @@ from assets.telemetry import EXPECTATIONS_CHECK, telemetry_1hz
 from assets.trips import segments, trips
 from pipelines.layout import LakeLayout
 from pipelines.quality import telemetry as telemetry_quality
+from pipelines.quality.quarantine import load as load_quarantine
 from pipelines.shards import shard_key, shard_of
 
 VEHICLE_ID = "leaf01"
@@ -134,7 +135,7 @@ def test_one_bad_day_is_quarantined_and_the_other_flows(
     keys = [str(shard_day_key(SHARD, d)) for d in (good, bad)]
     result = _materialize(landing, home, keys)
     assert result.success
-    quarantine = pq.read_table(home / "lake" / "quarantine" / "telemetry_1hz.parquet").to_pylist()
+    quarantine = load_quarantine(home / "lake").to_pylist()
     assert [(q["vehicle_id"], q["date"]) for q in quarantine] == [(VEHICLE_ID, bad)]
     assert "crc_pass_rate" in quarantine[0]["reason"]
     assert _trip_days(home) == {good}

@@ -24,8 +24,9 @@ import pyarrow.parquet as pq
 
 from pipelines.layout import LEGACY_PREFIX, SHARD_DAY_GLOB, LakeLayout
 from pipelines.objectstore import ObjectPath
+from pipelines.quality import quarantine
 from pipelines.shards import shard_key, shard_of
-from pipelines.storage import atomic_path, atomic_write_text
+from pipelines.storage import atomic_path, atomic_write_text, no_lock
 
 INGEST_VERSION = "ingest-2"
 
@@ -304,11 +305,6 @@ def write_partition(
     return write_shard_day(lake_root, day, shard, {vehicle_id: table}, {vehicle_id: report})
 
 
-def _no_lock(shard: str) -> contextlib.AbstractContextManager[None]:
-    del shard
-    return contextlib.nullcontext()
-
-
 class ShardDayWriter:
     """The lake writes of one telemetry stage: each vehicle-day is staged on local disk as it is
     built, and :meth:`flush` writes every shard-day object the stage touched once.
@@ -323,7 +319,7 @@ class ShardDayWriter:
         self,
         lake_root: Path | ObjectPath,
         staging: Path,
-        lock: Callable[[str], contextlib.AbstractContextManager[None]] = _no_lock,
+        lock: Callable[[str], contextlib.AbstractContextManager[None]] = no_lock,
     ) -> None:
         self.lake_root, self.staging, self.lock = lake_root, Path(staging), lock
         self.pending: dict[tuple[date, str], set[str]] = {}
@@ -373,14 +369,15 @@ class Migration:
     files: int = 0
     reports: int = 0
     objects: list[Path | ObjectPath] = field(default_factory=list)
+    quarantine_rows: int = 0  # rows of the old lake-wide quarantine moved into its shards' objects
 
 
 def migrate_lake(
     lake_root: Path | ObjectPath,
-    lock: Callable[[str], contextlib.AbstractContextManager[None]] = _no_lock,
+    lock: Callable[[str], contextlib.AbstractContextManager[None]] = no_lock,
 ) -> Migration:
     """Move an old-layout lake (``vehicle=<id>/date=<D>/part-0.parquet`` and its ``report.json``) into
-    shard-day objects; one-off and idempotent.
+    shard-day objects, and the old lake-wide quarantine into one object per shard; one-off and idempotent.
 
     Each shard-day object is written atomically with its vehicles' rows (replacing those vehicles'
     rows if a newer object already holds them, keeping the others), then its reports; only then are
@@ -424,6 +421,7 @@ def migrate_lake(
                 done.files += path.suffix == ".parquet"
                 done.reports += path.suffix == ".json"
                 _remove_empty_parents(path, stop=layout.root)
+    done.quarantine_rows = quarantine.split_legacy(lake_root, lock)
     return done
 
 

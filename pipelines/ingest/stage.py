@@ -16,7 +16,7 @@ on local disk, and once every day is built the stage writes each shard-day objec
 replacing only its vehicles' rows, under a per-shard lock (``HOME/.state/locks``) so two runs of one
 shard on this host cannot lose each other's vehicles; across hosts the run queue serialises runs of
 one shard (``deploy/dagster-postgres.yaml``, docs/deploy.md). The quarantine is updated after the
-objects, under its own lock.
+objects, one object per shard under the same lock.
 """
 
 from __future__ import annotations
@@ -278,8 +278,9 @@ def ingest_vehicle_days(
             # data, which the rerun corrects, never a day let through on data it was not judged on.
             writer.flush()
             if validated or quarantined:
-                with file_lock(layout.lock("quarantine"), LAKE_LOCK_TIMEOUT_S, "the lake's quarantine"):
-                    quarantine.update(lake_root, validated=validated, entries=quarantined)
+                quarantine.update(
+                    lake_root, validated=validated, entries=quarantined, lock=shard_locks(layout)
+                )
         finally:
             shutil.rmtree(staging, ignore_errors=True)
         return result

@@ -27,7 +27,7 @@ import pandas as pd
 
 from pipelines.layout import SHARD_DAY_GLOB, HomeLayout, LakeLayout
 from pipelines.objectstore import ObjectPath, register
-from pipelines.quality.quarantine import quarantine_path
+from pipelines.quality.quarantine import quarantine_objects
 from pipelines.settings import duckdb_memory
 from pipelines.storage import file_lock, temp_path
 
@@ -84,12 +84,12 @@ def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path | Obj
     """
     lake_root = LakeLayout(lake_root).root.resolve()
     register(con, lake_root)
-    qpath = quarantine_path(lake_root)
-    if qpath.is_file():
-        run_sql(con, "telemetry_quarantine", {"path": str(qpath)})
+    LakeLayout(lake_root).refuse_legacy()
+    objects = quarantine_objects(lake_root)
+    if objects:
+        run_sql(con, "telemetry_quarantine", {"paths": [str(p) for p in objects]})
     else:
         run_sql(con, "telemetry_quarantine_clear")
-    LakeLayout(lake_root).refuse_legacy()
     root = LakeLayout(lake_root).telemetry_root
     if root.is_dir() and next(iter(root.glob(SHARD_DAY_GLOB)), None) is not None:
         glob = _sql_string(str(root / SHARD_DAY_GLOB))

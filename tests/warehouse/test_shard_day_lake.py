@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import threading
-from datetime import date
+from datetime import UTC, date, datetime
 from pathlib import Path
 
 import pyarrow as pa
@@ -24,6 +24,7 @@ from pipelines.ingest.lake import (
 )
 from pipelines.ingest.stage import ingest_vehicle_days, shard_locks
 from pipelines.layout import HomeLayout, LakeLayout
+from pipelines.quality import quarantine
 from pipelines.shards import shard_key, shard_of
 from pipelines.warehouse import Warehouse
 
@@ -152,3 +153,95 @@ def test_an_old_layout_lake_is_refused_then_migrates_to_the_same_tables(
             tables.append(trips)
     assert tables[0].equals(tables[1])
     assert pc.sum(tables[0]["energy_kwh"]).as_py() > 0
+
+
+THIRD = next(f"leaf{i:02d}" for i in range(2, 99) if shard_of(f"leaf{i:02d}") != shard_of(VEHICLE))
+
+
+def test_the_quarantine_is_one_object_per_shard_and_two_runs_of_a_shard_keep_both_verdicts(
+    home: Path,
+) -> None:
+    layout = HomeLayout(home)
+    lake = layout.lake.root
+    day = date(2013, 1, 7)
+    quarantine.update(
+        lake,
+        validated=[],
+        entries=[
+            quarantine.QuarantineEntry(VEHICLE, day, "crc"),
+            quarantine.QuarantineEntry(THIRD, day, "gap"),
+        ],
+    )
+    objects = quarantine.quarantine_objects(lake)
+    assert [p.name for p in objects] == sorted(
+        f"shard={shard_key(shard_of(v))}.parquet" for v in (VEHICLE, THIRD)
+    )
+    third_object = layout.lake.quarantine(shard_key(shard_of(THIRD)))
+    third_bytes = third_object.read_bytes()
+
+    # Two runs of one shard (two threads, as two runs on one host are two processes) each rewrite the
+    # shard's object 8 times, quarantining and clearing their own vehicle: both verdicts survive.
+    errors: list[BaseException] = []
+
+    def run(vehicle_id: str) -> None:
+        try:
+            for k in range(8):
+                entry = quarantine.QuarantineEntry(vehicle_id, day, f"run {k}")
+                quarantine.update(
+                    lake, validated=[(vehicle_id, day)], entries=[entry], lock=shard_locks(layout)
+                )
+        except BaseException as exc:  # reported by the main thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run, args=(v,)) for v in (VEHICLE, OTHER)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    rows = {(r["vehicle_id"], r["reason"]) for r in quarantine.load(lake).to_pylist()}
+    assert rows == {(VEHICLE, "run 7"), (OTHER, "run 7"), (THIRD, "gap")}
+    assert third_object.read_bytes() == third_bytes  # the other shard's object was never rewritten
+
+    # A day that passes leaves; a shard with nothing left keeps no object.
+    quarantine.update(lake, validated=[(THIRD, day)], entries=[])
+    assert not third_object.exists()
+    assert {r["vehicle_id"] for r in quarantine.load(lake).to_pylist()} == {VEHICLE, OTHER}
+
+
+def test_an_old_lake_wide_quarantine_is_refused_then_split_into_its_shards(lake: Path) -> None:
+    days = [date(2013, 1, 6), date(2013, 1, 7)]
+    rows = [
+        {
+            "vehicle_id": v,
+            "date": d,
+            "reason": f"{v} {d}",
+            "report": "{}",
+            "run_id": "old",
+            "recorded_at": datetime(2014, 1, 1, tzinfo=UTC),
+        }
+        for v in (VEHICLE, THIRD)
+        for d in days
+    ]
+    legacy = LakeLayout(lake).legacy_quarantine()
+    legacy.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.Table.from_pylist(rows, schema=quarantine.SCHEMA), legacy)
+    wh = Warehouse(lake.parent)
+    with wh.connect() as con, pytest.raises(ValueError, match=r"old lake-wide quarantine.*migrate-lake"):
+        wh.refresh_telemetry_view(con, lake)
+
+    assert migrate_lake(lake).quarantine_rows == 4
+    assert not legacy.exists()
+    assert migrate_lake(lake).quarantine_rows == 0  # idempotent
+    moved = sorted((r["vehicle_id"], r["date"], r["reason"]) for r in quarantine.load(lake).to_pylist())
+    assert moved == sorted((r["vehicle_id"], r["date"], r["reason"]) for r in rows)
+    assert len(quarantine.quarantine_objects(lake)) == 2
+    with wh.connect() as con:  # the view now leaves the moved days out
+        wh.refresh_telemetry_view(con, lake)
+        left = {
+            d
+            for (d,) in con.execute(
+                "SELECT DISTINCT date FROM telemetry WHERE vehicle_id = ?", [VEHICLE]
+            ).fetchall()
+        }
+    assert left.isdisjoint(days)

@@ -6,10 +6,9 @@ from dataclasses import replace
 from datetime import UTC, date, datetime
 from pathlib import Path
 
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
+from pipelines.quality import quarantine
 from pipelines.warehouse import TripRules, Warehouse, build_trips, build_trips_range
 
 from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, Scenario
@@ -125,11 +124,7 @@ def test_source_trip_change_splits(wh: Warehouse, lake: Path, scenario: Scenario
 def test_quarantine_and_missing_partitions(wh: Warehouse, lake: Path) -> None:
     with wh.connect() as con:
         assert build_trips(con, lake, VEHICLE, D, TZ) == 6
-        q = lake / "quarantine" / "telemetry_1hz.parquet"
-        q.parent.mkdir(parents=True)
-        pq.write_table(
-            pa.table({"vehicle_id": [VEHICLE], "date": [D], "reason": ["test"], "report": ["{}"]}), q
-        )
+        quarantine.update(lake, validated=[], entries=[quarantine.QuarantineEntry(VEHICLE, D, "test")])
         # Rebuilding a quarantined day removes its trips (and nothing else).
         assert build_trips(con, lake, VEHICLE, D, TZ) == 0
         assert con.execute("SELECT count(*) FROM trips").fetchone()[0] == 0

@@ -9,10 +9,9 @@ import time
 from pathlib import Path
 
 import duckdb
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
+from pipelines.quality import quarantine
 from pipelines.warehouse import (
     Warehouse,
     WarehouseBusyError,
@@ -108,9 +107,7 @@ def test_telemetry_view_empty_lake_then_files_then_quarantine(tmp_path: Path, la
         wh.refresh_telemetry_view(con, lake)
         per_day = dict(con.execute("SELECT date, count(*) FROM telemetry GROUP BY ALL").fetchall())
         assert set(per_day) == {D_PREV, D, D_NEXT}
-        q = lake / "quarantine" / "telemetry_1hz.parquet"
-        q.parent.mkdir(parents=True)
-        pq.write_table(pa.table({"vehicle_id": [VEHICLE], "date": [D], "reason": ["bad"]}), q)
+        quarantine.update(lake, validated=[], entries=[quarantine.QuarantineEntry(VEHICLE, D, "bad")])
         wh.refresh_telemetry_view(con, lake)
         assert set(dict(con.execute("SELECT date, count(*) FROM telemetry GROUP BY ALL").fetchall())) == {
             D_PREV,
