@@ -17,7 +17,7 @@ lies in the landing zone, so loading the definitions reads no data and older upl
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from datetime import date
 
 import dagster as dg
@@ -97,11 +97,21 @@ def partition_range_tags(shard: str, first: date, last: date) -> dict[str, str]:
     }
 
 
+def shard_backfill(
+    shard: str, first: date, last: date, vehicles: Sequence[str]
+) -> tuple[dict[str, str], dict]:
+    """Tags and run config of one shard run: the shard-days ``first|S``..``last|S``, processing only
+    ``vehicles`` (a one-vehicle run is tagged with its vehicle, for the UI's run list)."""
+    tags = partition_range_tags(shard, first, last)
+    if len(vehicles) == 1:
+        tags[VEHICLE_TAG] = vehicles[0]
+    return tags, vehicle_filter_config(vehicles)
+
+
 def vehicle_backfill(vehicle_id: str, first: date, last: date) -> tuple[dict[str, str], dict]:
     """Tags and run config of the one run that backfills one vehicle's ``first``..``last``.
 
     The run covers the shard-days ``first|shard(V)``..``last|shard(V)`` and processes only ``V``:
     what ``ev-energy run --vehicle V --start A --end B`` launches, and what a launchpad user types.
     """
-    tags = {**partition_range_tags(shard_key(shard_of(vehicle_id)), first, last), VEHICLE_TAG: vehicle_id}
-    return tags, vehicle_filter_config([vehicle_id])
+    return shard_backfill(shard_key(shard_of(vehicle_id)), first, last, [vehicle_id])

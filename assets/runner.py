@@ -29,9 +29,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextC
 
 from assets.definitions import build_definitions
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
-from assets.partitions import VEHICLE, VEHICLE_TAG, partition_range_tags, vehicle_filter_config
+from assets.partitions import VEHICLE, shard_backfill
 from pipelines import settings
-from pipelines.fleet import select_vehicle_days, shards_with_vehicles
+from pipelines.fleet import select_vehicle_days, shard_runs
 from pipelines.landing import (
     LandingDays,
     days_with_data,
@@ -258,16 +258,9 @@ def _run_all(
             continue
         spans[vehicle_id] = (first, last)
     summary.vehicles = list(spans)
-    # One run per shard over the union of its vehicles' spans, with those vehicles in its filter. Runs
-    # go in the order of their first vehicle: the model stage reads trips in the order they were
-    # written, so a fleet of one vehicle per shard writes them as before and fits the same to the bit.
-    plan = sorted(
-        (
-            (shard, min(spans[v][0] for v in members), max(spans[v][1] for v in members), members)
-            for shard, members in shards_with_vehicles(spans).items()
-        ),
-        key=lambda p: p[3][0],
-    )
+    # The sensor's plan: a run per shard over its vehicles' overlapping spans, so a fleet pays a run's
+    # fixed cost per shard, not per vehicle (the model stage reads trips in key order, whatever the runs').
+    plan = shard_runs(spans)
 
     # Line-buffered: the log of a run that was killed shows how far it got.
     with open(log_path, "w", encoding="utf-8", buffering=1) as log, _progress(verbose) as progress:
@@ -275,30 +268,29 @@ def _run_all(
         log.writelines(f"refused: {r}\n" for r in days.refused)  # whole, however many the summary shows
         watcher = RunWatcher(summary, progress, log)
         selections = {
-            shard: select_vehicle_days(
+            run.shard: select_vehicle_days(
                 landing,
                 home,
-                {shard: [first + timedelta(days=i) for i in range((last - first).days + 1)]},
-                members,
+                {run.shard: [run.first + timedelta(days=i) for i in range((run.last - run.first).days + 1)]},
+                run.vehicles,
             )
-            for shard, first, last, members in plan
+            for run in plan
         }
         watcher.add_bar(INGEST, sum(s.pairs for s in selections.values()))
-        watcher.add_bar(TRIPS, sum((last - first).days + 1 for _, first, last, _ in plan))
+        watcher.add_bar(TRIPS, sum((run.last - run.first).days + 1 for run in plan))
         watcher.add_bar(MODELS, len(MODEL_OUTPUTS) + 1)
         job = defs.resolve_job_def(VEHICLE_DAYS_JOB)
-        for shard, first, last, members in plan:
-            log.write(f"shard {shard}: {first} to {last}, vehicles {', '.join(members)}\n")
+        for run in plan:
+            first, last, members = run.first, run.last, run.vehicles
+            log.write(f"shard {run.shard}: {first} to {last}, vehicles {', '.join(members)}\n")
             reports = Counter(
                 layout.lake.reports(vehicle_id, day)
-                for vehicle_id, vehicle_days in selections[shard].days.items()
+                for vehicle_id, vehicle_days in selections[run.shard].days.items()
                 for day in vehicle_days
             )
-            tags = partition_range_tags(shard, first, last)
-            if len(members) == 1:
-                tags[VEHICLE_TAG] = members[0]
+            tags, config = shard_backfill(run.shard, first, last, members)
             with IngestWatch(progress, watcher.bars[INGEST], reports, layout.lake_staging):
-                result = _execute(job, instance, watcher, verbose, tags, vehicle_filter_config(members))
+                result = _execute(job, instance, watcher, verbose, tags, config)
             summary.vehicle_days += (last - first).days + 1
             # Recorded when every stage ran, also when all the days were quarantined (the blocking
             # check stops the run, but the files were read and judged): the sensor need not redo them.

@@ -9,7 +9,7 @@ the model tables to ``--rtol``, default 0 = to the bit):
 - **local**: ``ev-energy run`` (``assets.runner.run_pipeline``): in-process, SQLite instance, HOME on disk.
 - **cluster**: a Postgres instance, the daemon's QueuedRunCoordinator, CeleryRunLauncher over Redis to
   ``--workers`` worker processes, the lake and ``published/`` on moto's S3 server, the warehouse local
-  (``tests/cluster.py``: one vehicle_days run per vehicle, then the models run, as ``ev-energy run`` does).
+  (``tests/cluster.py``: one vehicle_days run per shard (``pipelines.fleet.shard_runs``), then the models run, as ``ev-energy run`` does).
   Its time runs from the first ``dagster job launch`` to the end of the last run; the servers' start-up
   is shown apart.
 
@@ -90,7 +90,7 @@ def main() -> int:
             t0 = time.perf_counter()
             with running_cluster(env, work / "cluster", workers=args.workers) as cluster:
                 up_s = time.perf_counter() - t0
-                runs, cluster_s = run_fleet(cluster, [(v, start, end) for v in vehicles])
+                runs, cluster_s = run_fleet(cluster, dict.fromkeys(vehicles, (start, end)))
             ok = all(r.status.value == "SUCCESS" for r in runs)
             remote = settings.home_location(env["EV_ENERGY_HOME"])
             differ = compare_homes(work / "local", remote, tables=("trips", "segments"))

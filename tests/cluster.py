@@ -25,8 +25,9 @@ import dagster as dg
 from services import S3, VENV_BIN, Postgres
 
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
-from assets.partitions import VEHICLE, vehicle_backfill
+from assets.partitions import VEHICLE, shard_backfill
 from pipelines import settings
+from pipelines.fleet import shard_runs
 
 REPO = Path(__file__).resolve().parents[1]
 WORKSPACE = REPO / "workspace.yaml"
@@ -174,16 +175,17 @@ def running_cluster(env: dict[str, str], root: Path, workers: int = 2) -> Iterat
         cluster.stop()
 
 
-def run_fleet(cluster: Cluster, plan: list[tuple[str, date, date]]) -> tuple[list[dg.DagsterRun], float]:
-    """`ev-energy run` on the cluster: one vehicle_days run per vehicle (its shard-days, filtered to it),
-    then the models run once they all finished. Returns every run and the seconds from the first launch to the last end."""
-    cluster.instance().add_dynamic_partitions(VEHICLE, [v for v, _, _ in plan])
+def run_fleet(cluster: Cluster, spans: dict[str, tuple[date, date]]) -> tuple[list[dg.DagsterRun], float]:
+    """`ev-energy run` on the cluster: its runs (``pipelines.fleet.shard_runs``: one per shard over its
+    vehicles' spans, filtered to them), then the models run once they all finished. Returns every run
+    and the seconds from the first launch to the last end."""
+    cluster.instance().add_dynamic_partitions(VEHICLE, sorted(spans))
+    plan = shard_runs(spans)
     batch = uuid.uuid4().hex[:12]
     started = time.perf_counter()
     launches = []
-    for vehicle, first, last in plan:
-        # The one-vehicle backfill of `ev-energy run --vehicle`: its shard's days, only that vehicle.
-        tags, config = vehicle_backfill(vehicle, first, last)
+    for run in plan:
+        tags, config = shard_backfill(run.shard, run.first, run.last, run.vehicles)
         launches.append(cluster.launch(VEHICLE_DAYS_JOB, {**tags, BATCH_TAG: batch}, config))
     for proc in launches:
         _, err = proc.communicate(timeout=300)

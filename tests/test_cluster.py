@@ -72,7 +72,7 @@ def test_small_fleet_on_celery_and_s3_matches_the_local_run(
         if name.startswith(("DAGSTER_", "EV_ENERGY_", "AWS_")):
             monkeypatch.setenv(name, value)
     with running_cluster(env, tmp_path, workers=2) as cluster:
-        runs, _seconds = run_fleet(cluster, [(v, START, END) for v in vehicles])
+        runs, _seconds = run_fleet(cluster, dict.fromkeys(vehicles, (START, END)))
         failed = [(r.job_name, r.run_id[:8], r.status.value) for r in runs if r.status.value != "SUCCESS"]
         assert not failed, f"runs failed (logs in {cluster.logs}): {failed}"
         # Each run went through the broker to a worker, not through the daemon's own process.
@@ -81,9 +81,9 @@ def test_small_fleet_on_celery_and_s3_matches_the_local_run(
     remote = settings.home_location(env["EV_ENERGY_HOME"])
     inputs = compare_homes(local_home, remote, tables=("trips", "segments"))
     assert {t: d for t, (_, _, d) in inputs.items() if d} == {}
-    # The workers write the vehicles' trips in the order they finish, and the model stage reads them
-    # without ORDER BY: its sums may then differ in the last bits (docs/deploy.md), never more.
-    models = compare_homes(local_home, remote, tables=MODEL_TABLES, rtol=1e-9)
+    # The workers write the shards' trips in the order they finish; the model stage reads them in key
+    # order (pipelines.warehouse.store.read_table), so its tables are the local run's to the bit.
+    models = compare_homes(local_home, remote, tables=MODEL_TABLES, rtol=0)
     assert {t: d for t, (_, _, d) in models.items() if d} == {}
     assert inputs["trips"][0] > 0 and models["coefficients"][0] > 0
 
