@@ -140,8 +140,8 @@ class RunWatcher:
 
 
 class IngestWatch:
-    """Moves the ingest bar while a shard's telemetry step runs: counts the vehicle-days staged since
-    the run's start (``HOME/.build/lake-staging``, one report file each, with data or not) plus those
+    """Moves the ingest bar while a shard's telemetry step runs: counts the vehicle-days this process
+    staged since the run's start (``HOME/.build/lake-staging``, one report file each, with data or not) plus those
     whose shard-day reports object is newer than the start (the staged ones are removed once written)."""
 
     def __init__(
@@ -161,7 +161,9 @@ class IngestWatch:
 
     def count(self) -> int:
         done = sum(n for path, n in self.reports.items() if self._newer(path))
-        staged = sum(self._newer(p) for p in self.staging.glob("*/*/*/*.json"))
+        # This process's staging only (the steps run in-process: pipelines.storage.staging_dir names
+        # its folder by pid), not another run's on the same HOME.
+        staged = sum(self._newer(p) for p in self.staging.glob(f"{os.getpid()}.*/*/*/*.json"))
         # Monotone and capped: a shard-day is briefly both staged and written while its folder goes.
         self.best = max(self.best, min(done + staged, sum(self.reports.values())))
         return self.best

@@ -182,3 +182,20 @@ def test_a_vehicle_whose_only_day_is_quarantined_exits_0(
     out = capsys.readouterr().out
     assert "succeeded" in out and "vehicle-days ok:  0 of 1" in out and "quarantined:      1 days" in out
     assert (home / ".state" / "ingested" / f"{VEHICLE_ID}.json").exists()
+
+
+def test_the_ingest_bar_counts_this_runs_staged_days_not_another_runs(tmp_path: Path) -> None:
+    from rich.progress import Progress
+
+    from assets.runner import IngestWatch
+
+    staging = tmp_path / "lake-staging"
+    for owner, n in ((os.getpid(), 2), (os.getpid() + 1, 5)):  # this process's staging, another run's
+        for i in range(n):
+            report = staging / f"{owner}.abc" / f"2013-01-0{i + 1}" / "s00" / "leaf01.json"
+            report.parent.mkdir(parents=True)
+            report.write_text("{}")
+    with Progress(disable=True) as progress:
+        task = progress.add_task("ingest", total=10)
+        watch = IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
+        assert watch.count() == 2
