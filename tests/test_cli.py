@@ -136,18 +136,28 @@ def test_migrate_lake_moves_an_old_layout_into_shard_day_objects(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """`ev-energy migrate-lake HOME`: two vehicles of one shard-day in old per-vehicle-day files become
-    one object holding both; a second call finds nothing left to move."""
+    one object holding both, the old lake-wide quarantine its shard's object, and the published
+    warehouse's telemetry view reads the new objects; a second call finds nothing left to move."""
     import json
     from datetime import UTC, date, datetime
 
+    import duckdb
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from pipelines.ingest.lake import TELEMETRY_SCHEMA, vehicle_rows
     from pipelines.layout import HomeLayout
+    from pipelines.quality import quarantine
+    from pipelines.warehouse import Warehouse
 
+    with Warehouse(tmp_path).connect():  # a HOME that already has a build database, as after a run
+        pass
     lake = HomeLayout(tmp_path).lake
     day = date(2014, 1, 2)
+    old_quarantine = [{"vehicle_id": "leaf08", "date": date(2014, 1, 3), "reason": "crc", "report": "",
+                       "run_id": "old", "recorded_at": datetime(2014, 1, 4, tzinfo=UTC)}]  # fmt: skip
+    lake.legacy_quarantine().parent.mkdir(parents=True)
+    pq.write_table(pa.Table.from_pylist(old_quarantine, schema=quarantine.SCHEMA), lake.legacy_quarantine())
     for vehicle_id, n in (("leaf01", 3), ("leaf08", 5)):  # one shard (s12 of 16)
         columns = {f.name: pa.nulls(n, f.type) for f in TELEMETRY_SCHEMA}
         columns["vehicle_id"] = pa.array([vehicle_id] * n)
@@ -166,5 +176,11 @@ def test_migrate_lake_moves_an_old_layout_into_shard_day_objects(
     path = lake.partition("leaf01", day)
     assert [len(vehicle_rows(path, v)) for v in ("leaf01", "leaf08")] == [3, 5]
     assert not (lake.telemetry_root / "vehicle=leaf01").exists()
+    assert quarantine.load(lake.root).to_pylist() == old_quarantine and not lake.legacy_quarantine().exists()
+    with duckdb.connect(str(HomeLayout(tmp_path).warehouse), read_only=True) as con:
+        assert con.execute("SELECT count(*) FROM telemetry").fetchone() == (8,)
+        assert con.execute("SELECT vehicle_id, date FROM telemetry_quarantine").fetchall() == [
+            ("leaf08", date(2014, 1, 3))
+        ]
     assert main(["migrate-lake", str(tmp_path)]) == 0
     assert capsys.readouterr().out.startswith("moved 0 vehicle-day file(s)")
