@@ -22,9 +22,17 @@ import os
 import select
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from typing import Any
 
 _POOLS: dict[int, ProcessPoolExecutor] = {}  # by worker count
+
+# (function, args) or (function, args, kwargs); the function must be importable (pickled by name)
+Task = tuple[Callable[..., Any], tuple] | tuple[Callable[..., Any], tuple, dict]
 
 
 def shared_pool(workers: int) -> ProcessPoolExecutor:
@@ -35,7 +43,9 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         # would inherit mid-lock; the server imports the ingest and model code once (statsmodels and
         # scipy are most of it) and forks each worker with it, instead of every worker importing it
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["pipelines.ingest.build", "pipelines.models.api"])
+        ctx.set_forkserver_preload(
+            ["pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts"]
+        )
         pool = _POOLS[workers] = ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=exit_with, initargs=(os.getpid(),)
         )
@@ -87,3 +97,53 @@ def release_pool(workers: int) -> None:
     pool = _POOLS.pop(workers, None)
     if pool is not None:
         pool.shutdown(wait=True)
+
+
+@contextmanager
+def worker_pool(workers: int, tasks: int, min_tasks: int = 2) -> Iterator[ProcessPoolExecutor | None]:
+    """The shared pool for ``tasks`` tasks, or None to run them in this process.
+
+    In this process when ``workers`` < 2 or there are fewer than ``min_tasks`` tasks: starting workers
+    would cost more than they save. A pool a crashed worker broke is dropped (the caller fails with
+    the cause; the next call starts a fresh one). Released when the block is done: its idle workers
+    would hold their memory through the stages after it.
+    """
+    if workers < 2 or tasks < min_tasks:
+        yield None
+        return
+    try:
+        yield shared_pool(workers)
+    except BrokenProcessPool:
+        drop_pool(workers)
+        raise
+    release_pool(workers)
+
+
+def call(task: Task) -> Any:
+    """Run one task here."""
+    fn, args, *kw = task
+    return fn(*args, **(kw[0] if kw else {}))
+
+
+def in_order(pool: Executor | None, tasks: Iterable[Task], ahead: int) -> Iterator[Any]:
+    """The results of ``tasks`` in their order; in ``pool`` at most ``ahead`` of them run ahead of the
+    consumer (bounded memory); without a pool each runs here when its result is wanted.
+
+    A consumer that stops early (an exception) leaves no work behind: the tasks still queued are
+    cancelled.
+    """
+    if pool is None:
+        for task in tasks:
+            yield call(task)
+        return
+    window: deque[Future] = deque()
+    try:
+        for fn, args, *kw in tasks:
+            window.append(pool.submit(fn, *args, **(kw[0] if kw else {})))
+            if len(window) >= max(1, ahead):
+                yield window.popleft().result()
+        while window:
+            yield window.popleft().result()
+    finally:
+        for f in window:
+            f.cancel()

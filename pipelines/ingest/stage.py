@@ -23,11 +23,9 @@ from __future__ import annotations
 
 import logging
 import shutil
-from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-from contextlib import AbstractContextManager, contextmanager
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
@@ -49,7 +47,7 @@ from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
 from pipelines.quality.telemetry import judge_partitions
 from pipelines.storage import clean_staging, clean_temporaries, file_lock, staging_dir
-from pipelines.workers import drop_pool, release_pool, shared_pool
+from pipelines.workers import in_order, worker_pool
 
 BATCH_DAYS = 31
 POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
@@ -110,25 +108,6 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
         yield days[i : i + size]
 
 
-@contextmanager
-def _pool(workers: int, n_days: int) -> Iterator[ProcessPoolExecutor | None]:
-    """The shared worker pool for ``n_days`` builds, or None to build them in this process.
-
-    A pool a crashed worker broke is dropped (the stage fails with the cause); the next call starts
-    a fresh one. Released when the builds are done: its idle workers would hold their memory through
-    the warehouse steps.
-    """
-    if workers < 2 or n_days < POOL_MIN_DAYS:
-        yield None
-        return
-    try:
-        yield shared_pool(workers)
-    except BrokenProcessPool:
-        drop_pool(workers)
-        raise
-    release_pool(workers)
-
-
 def _built_days(
     pool: ProcessPoolExecutor | None,
     workers: int,
@@ -138,23 +117,8 @@ def _built_days(
     entries: list[FileEntry],
 ) -> Iterator[IngestResult]:
     """The builds of ``days`` in their order; in ``pool`` a bounded window of them runs ahead."""
-    if pool is None:
-        for day in days:
-            yield build_telemetry_day(vehicle_dir, config, day, entries=entries)
-        return
-    window: deque[Future] = deque()
-    todo = iter(days)
-    limit = IN_FLIGHT_PER_WORKER * workers
-    try:
-        for day in todo:
-            window.append(pool.submit(build_telemetry_day, vehicle_dir, config, day, entries=entries))
-            if len(window) >= limit:
-                yield window.popleft().result()
-        while window:
-            yield window.popleft().result()
-    finally:
-        for f in window:  # a consumer that stopped early (an exception): no work left behind
-            f.cancel()
+    tasks = ((build_telemetry_day, (vehicle_dir, config, day), {"entries": entries}) for day in days)
+    return in_order(pool, tasks, IN_FLIGHT_PER_WORKER * workers)
 
 
 def shard_locks(layout: HomeLayout) -> Callable[[str], AbstractContextManager[None]]:
@@ -184,7 +148,7 @@ def ingest_vehicle_days(
     ``settings.ingest_workers()``; 1 builds them in this process).
     """
     workers = settings.ingest_workers() if workers is None else workers
-    with _pool(workers, sum(len(d) for d in days_by_vehicle.values())) as pool:
+    with worker_pool(workers, sum(len(d) for d in days_by_vehicle.values()), POOL_MIN_DAYS) as pool:
         layout = HomeLayout(home)
         lake_root = layout.lake.root
         # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
