@@ -48,12 +48,11 @@ def trips(
     vehicle-day is replaced in one transaction; trip ids are stable across reruns. Only the
     vehicles of the run's filter (none named: every vehicle of its shards) are touched.
     The rule that cuts trips is `sql/trips.sql`, shown in full in this materialization's metadata.
+    Worker processes compute the trips and the segments of each 16-day pass; this step loads the
+    trips and leaves the segments for the `segments` step of the same run (docs/warehouse.md).
     """
-    by_vehicle = days_of_run(
-        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles, context.run_id
-    )
     result = build_trips_stage(
-        home.warehouse(), home.lake_root, by_vehicle, vehicles.timezones(landing.path, by_vehicle)
+        home.warehouse(), home.lake_root, *_run_days(context, config, landing, home), run_id=context.run_id
     )
     return dg.MaterializeResult(
         metadata=_metadata(result, {"trips_written": result.written}),
@@ -84,12 +83,12 @@ def segments(
     """Consecutive 2, 5 and 10-minute blocks of every trip from its start (table `segments`), with
     the micro regressors (CMF⁺ and CMF⁻ apart); the last, shorter block is kept and flagged
     `partial`, so a trip's segments add up to the trip. The rule is `sql/segments.sql`, shown in full
-    in this materialization's metadata.
+    in this materialization's metadata. Loads what the `trips` step of the same run computed; a pass
+    without its part (segments materialized alone) is computed again.
     """
-    by_vehicle = days_of_run(
-        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles, context.run_id
+    result = build_segments_stage(
+        home.warehouse(), home.lake_root, *_run_days(context, config, landing, home), run_id=context.run_id
     )
-    result = build_segments_stage(home.warehouse(), home.lake_root, by_vehicle)
     offending = result.offending
     return dg.MaterializeResult(
         metadata=_metadata(result, {"segments_written": result.written}),
@@ -107,6 +106,16 @@ def segments(
             ),
         ],
     )
+
+
+def _run_days(
+    context: dg.AssetExecutionContext, config: VehicleFilter, landing: LandingZone, home: Home
+) -> tuple[dict[str, list], dict[str, str]]:
+    """The run's days by vehicle and the vehicles' time zones (both steps of a run get the same)."""
+    by_vehicle = days_of_run(
+        landing.path, home.layout.root, days_by_shard(context.partition_keys), config.vehicles, context.run_id
+    )
+    return by_vehicle, vehicles.timezones(landing.path, by_vehicle)
 
 
 def _metadata(result: WarehouseStageResult, written: dict[str, int]) -> dict:

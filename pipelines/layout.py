@@ -9,6 +9,7 @@ HOME/.state/file_index/<vehicle_id>.json   the landing zone's file index (format
 HOME/.state/ingested/<vehicle_id>.json     the uploads `ev-energy run` ingested (size:mtime), for the sensor
 HOME/.state/locks/<name>.lock             advisory locks of the lake's read-replace-write objects
 HOME/.build/lake-staging/<pid>.<random>/  a telemetry stage's vehicle-days before they join their objects
+HOME/.build/warehouse-parts/run-<run_id>/ a run's trips and segments parts, until the writer loads them
 HOME/.dagster/                           the Dagster instance (unless DAGSTER_HOME says otherwise)
 HOME/.build/warehouse.duckdb (+ .lock)   the pipeline's private build database
 HOME/.build/duckdb_tmp/                  what its connections spill beyond EV_ENERGY_DUCKDB_MEMORY
@@ -257,6 +258,11 @@ class HomeLayout:
     def lake_staging(self) -> Path:
         """Where a telemetry stage keeps its built vehicle-days until it writes their shard-day objects."""
         return self.build_dir / "lake-staging"
+
+    @property
+    def warehouse_parts(self) -> Path:
+        """Where the warehouse stages' workers write their trips and segments parts (``pipelines.warehouse.parts``)."""
+        return self.build_dir / "warehouse-parts"
 
     def run_log(self, name: str) -> Path:
         """The full log of one `ev-energy run` (Dagster's records and the pipeline's warnings)."""

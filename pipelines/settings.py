@@ -21,9 +21,10 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process; always 1 in a daemonic process) |
 | ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process; always 1 in a daemonic process, e.g. a Celery prefork worker) |
+| ``EV_ENERGY_WAREHOUSE_WORKERS`` | the cores | processes that compute the trips and segments passes in parallel (1: in-process; always 1 in a daemonic process); the build database keeps one writer |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``4`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy; a shard-day is one lake object and one partition (docs/deploy.md: 16 for 10 000 cars) |
-| ``EV_ENERGY_DUCKDB_MEMORY`` | ``512MB`` | memory limit of every read-write DuckDB connection of the pipeline (beyond it DuckDB spills to ``HOME/.build/duckdb_tmp``) |
+| ``EV_ENERGY_DUCKDB_MEMORY`` | ``512MB`` | memory limit of every read-write DuckDB connection of the pipeline and of each warehouse worker's in-memory one (beyond it DuckDB spills to ``HOME/.build/duckdb_tmp``) |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 | ``DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS`` | ``true`` | Dagster's own switch: one "materialization planned" event per asset for a run over a partition range, not one per partition (:data:`DAGSTER_DEFAULTS`) |
 """
@@ -179,6 +180,12 @@ def ingest_workers() -> int:
 def model_workers() -> int:
     """``EV_ENERGY_MODEL_WORKERS`` (default: the cores this process may run on): the model fits' processes."""
     return _workers("EV_ENERGY_MODEL_WORKERS")
+
+
+def warehouse_workers() -> int:
+    """``EV_ENERGY_WAREHOUSE_WORKERS`` (default: the cores this process may run on): the processes that
+    compute the trips and segments passes (``pipelines.warehouse.parts``)."""
+    return _workers("EV_ENERGY_WAREHOUSE_WORKERS")
 
 
 def _workers(variable: str) -> int:

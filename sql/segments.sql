@@ -1,5 +1,6 @@
 -- segments_staging: the 2/5/10-minute blocks (micro-trips) of the trips of the requested days,
--- from telemetry_steps (sql/telemetry_steps.sql) and the trips table.
+-- from telemetry_steps (sql/telemetry_steps.sql) and the pass's trips, trips_staging (sql/trips.sql;
+-- sql/trip_places.sql changes none of the columns read here).
 --
 -- Block i of length L covers (start_ts + i*L, start_ts + (i+1)*L]; a step belongs to the block in
 -- which its row (the step's end) falls. Every step of the trip (start_ts < ts <= end_ts) falls in
@@ -13,7 +14,7 @@
 CREATE OR REPLACE TEMP TABLE segments_staging AS
 WITH day_trips AS (
     SELECT trip_id, vehicle_id, date, start_ts, end_ts
-    FROM trips
+    FROM trips_staging
     WHERE vehicle_id = $vehicle_id
       AND date IN (SELECT unnest($days::DATE[]))
 ),

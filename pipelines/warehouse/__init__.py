@@ -6,7 +6,8 @@ Public API (wired into Dagster by ``assets``):
 - :func:`build_trips`, :func:`build_trips_range` — trip detection per vehicle and local day(s).
 - :func:`build_segments`, :func:`build_segments_range` — 2/5/10-minute segments of those trips.
 - :func:`build_trips_stage`, :func:`build_segments_stage` — what the assets run: many vehicles' days,
-  validated and published (``stage.py``).
+  computed by worker processes into Parquet parts (``parts.py``), loaded by the one writer, validated
+  and published (``stage.py``).
 - :func:`segments_sum_to_trips` — the cross-table check (``sql/checks/segments_sum_to_trips.sql``).
 - :func:`trips_frame`, :func:`segments_frame` — the frames the GX suites validate.
 - :func:`load_sql` — read a file from ``sql/``.

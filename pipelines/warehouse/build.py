@@ -11,7 +11,7 @@ whichever days shared its pass.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from datetime import date
 from pathlib import Path
 
@@ -31,6 +31,9 @@ __all__ = [
     "build_trips_range",
     "day_batches",
     "load_telemetry_steps",
+    "refill_places",
+    "stage_pass",
+    "write_staged",
 ]
 
 
@@ -82,33 +85,46 @@ def load_telemetry_steps(
     return int(row[0]) if row else 0
 
 
-def _detect_trips(
-    con: duckdb.DuckDBPyConnection, vehicle_id: str, days: list[date], timezone: str, rules: TripRules
-) -> None:
-    p = rules.params()
-    run_sql(
-        con,
-        "trips",
-        {**p, "vehicle_id": vehicle_id, "timezone": timezone, "days": days},
-    )
-
-
-def _empty_staging(con: duckdb.DuckDBPyConnection, table: str, like: str) -> None:
+def _empty_staging(con: duckdb.DuckDBPyConnection, table: str) -> None:
     # Same columns as the target, no rows: the write step then only deletes (a day whose
     # telemetry vanished or was quarantined loses its rows).
-    con.execute(f"CREATE OR REPLACE TEMP TABLE {table} AS SELECT * FROM main.{like} LIMIT 0")
+    con.execute(f"CREATE OR REPLACE TEMP TABLE {table}_staging AS SELECT * FROM main.{table} LIMIT 0")
 
 
-def _write(con: duckdb.DuckDBPyConnection, name: str, staging: str, vehicle_id: str, days: list[date]) -> int:
-    row = con.execute(f"SELECT count(*) FROM {staging}").fetchone()
-    n = int(row[0]) if row else 0
-    with transaction(con):
-        run_sql(con, name, {"vehicle_id": vehicle_id, "days": days})
-    con.execute(f"DROP TABLE IF EXISTS temp.{staging}")
-    return n
+def stage_pass(
+    con: duckdb.DuckDBPyConnection,
+    lake_root: Path,
+    vehicle_id: str,
+    days: list[date],
+    timezone: str,
+    rules: TripRules = DEFAULT_RULES,
+    segment_minutes: Sequence[int] | None = SEGMENT_MINUTES,
+) -> None:
+    """Stage one pass: temp tables ``trips_staging`` and (unless ``segment_minutes`` is None)
+    ``segments_staging``, the rows of ``vehicle_id``'s ``days`` computed from one read of their telemetry.
+
+    The segments are cut from the trips just staged (``sql/segments.sql`` reads ``trips_staging``), not
+    from the ``trips`` table: ``sql/trip_places.sql``, which later fills in ``trips``, changes none of
+    the columns they read (trip id, day, start and end). ``con`` needs the schema and the macros
+    (:func:`pipelines.warehouse.store.ensure_schema`, :func:`pipelines.warehouse.runner.install_macros`).
+    No telemetry (none logged, or all quarantined) stages no rows. On one DuckDB thread
+    (:func:`single_threaded`), so a rebuild gives the same bits.
+    """
+    with single_threaded(con):
+        if load_telemetry_steps(con, lake_root, vehicle_id, days, rules):
+            run_sql(
+                con, "trips", {**rules.params(), "vehicle_id": vehicle_id, "timezone": timezone, "days": days}
+            )
+            if segment_minutes is not None:
+                _stage_segments(con, vehicle_id, days, segment_minutes)
+        else:
+            _empty_staging(con, "trips")
+            if segment_minutes is not None:
+                _empty_staging(con, "segments")
+        con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
 
 
-def _segments_staging(
+def _stage_segments(
     con: duckdb.DuckDBPyConnection, vehicle_id: str, days: list[date], segment_minutes: Sequence[int]
 ) -> None:
     run_sql(
@@ -118,33 +134,24 @@ def _segments_staging(
     )
 
 
-def _rebuild(
-    con: duckdb.DuckDBPyConnection,
-    lake_root: Path,
-    vehicle_id: str,
-    days: Iterable[date],
-    rules: TripRules,
-    table: str,
-    stage: Callable[[list[date]], None],
-    batch_days: int,
-) -> int:
-    """Stage ``table``'s rows of ``days`` from the telemetry, then replace those days in one transaction,
-    ``batch_days`` days at a time; rows written.
-
-    No telemetry (none logged, or all quarantined) stages no rows, so the write only deletes: a day whose
-    upload vanished loses its rows instead of keeping stale ones.
-    """
-    n = 0
-    for day_list in day_batches(days, batch_days):
-        # The steps and the sums over them on one thread: a rebuild gives the same bits (single_threaded).
-        with single_threaded(con):
-            if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
-                stage(day_list)
-            else:
-                _empty_staging(con, f"{table}_staging", table)
-        n += _write(con, f"{table}_write", f"{table}_staging", vehicle_id, day_list)
-        con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+def write_staged(con: duckdb.DuckDBPyConnection, table: str, vehicle_id: str, days: list[date]) -> int:
+    """Replace ``table``'s rows of ``vehicle_id``'s ``days`` with ``<table>_staging`` in one transaction
+    (``sql/<table>_write.sql``), then drop the staging table; rows written."""
+    staging = f"{table}_staging"
+    row = con.execute(f"SELECT count(*) FROM {staging}").fetchone()
+    n = int(row[0]) if row else 0
+    with transaction(con):
+        run_sql(con, f"{table}_write", {"vehicle_id": vehicle_id, "days": days})
+    con.execute(f"DROP TABLE IF EXISTS temp.{staging}")
     return n
+
+
+def refill_places(con: duckdb.DuckDBPyConnection, vehicle_id: str, rules: TripRules = DEFAULT_RULES) -> None:
+    """Fill in the trips' inputs that depend on the vehicle's other trips (``sql/trip_places.sql``:
+    park times, parking places, the DEM's heights), from all of its trips in ``trips``."""
+    with single_threaded(con), transaction(con):
+        stage_dem_ends(con, vehicle_id, dem_path())  # EV_ENERGY_DEM's heights at the trip ends
+        run_sql(con, "trip_places", {**rules.params(), "vehicle_id": vehicle_id})
 
 
 def build_trips_range(
@@ -156,25 +163,19 @@ def build_trips_range(
     rules: TripRules = DEFAULT_RULES,
     batch_days: int = BATCH_DAYS,
 ) -> int:
-    """Detect and write the trips of ``vehicle_id`` starting on any of ``days`` (local, ``timezone``).
+    """Detect and write the trips of ``vehicle_id`` starting on any of ``days`` (local, ``timezone``),
+    computed on ``con`` itself; returns the number of trip rows written.
 
-    Returns the number of trip rows written. The days are built ``batch_days`` at a time; the rows
-    are the same to the bit whatever the batch (``tests/warehouse/test_repeatable.py``).
+    The days are built ``batch_days`` at a time; the rows are the same to the bit whatever the batch
+    (``tests/warehouse/test_repeatable.py``) and as those of the stage's worker processes
+    (:mod:`pipelines.warehouse.parts`).
     """
-    n = _rebuild(
-        con,
-        lake_root,
-        vehicle_id,
-        days,
-        rules,
-        "trips",
-        lambda d: _detect_trips(con, vehicle_id, d, timezone, rules),
-        batch_days,
-    )
+    n = 0
+    for day_list in day_batches(days, batch_days):
+        stage_pass(con, lake_root, vehicle_id, day_list, timezone, rules, segment_minutes=None)
+        n += write_staged(con, "trips", vehicle_id, day_list)
     # Parking places and park times depend on the vehicle's other trips: refilled from all of them.
-    with single_threaded(con), transaction(con):
-        stage_dem_ends(con, vehicle_id, dem_path())  # EV_ENERGY_DEM's heights at the trip ends
-        run_sql(con, "trip_places", {**rules.params(), "vehicle_id": vehicle_id})
+    refill_places(con, vehicle_id, rules)
     return n
 
 
@@ -205,16 +206,18 @@ def build_segments_range(
     are the trips' exactly. No time zone: lake partitions and ``trips.date`` are already local days.
     The days are built ``batch_days`` at a time, as the trips are.
     """
-    return _rebuild(
-        con,
-        lake_root,
-        vehicle_id,
-        days,
-        rules,
-        "segments",
-        lambda d: _segments_staging(con, vehicle_id, d, segment_minutes),
-        batch_days,
-    )
+    n = 0
+    for day_list in day_batches(days, batch_days):
+        with single_threaded(con):
+            if load_telemetry_steps(con, lake_root, vehicle_id, day_list, rules):
+                run_sql(con, "trips_staging_of_days", {"vehicle_id": vehicle_id, "days": day_list})
+                _stage_segments(con, vehicle_id, day_list, segment_minutes)
+                con.execute("DROP TABLE IF EXISTS temp.trips_staging")
+            else:
+                _empty_staging(con, "segments")
+            con.execute("DROP TABLE IF EXISTS temp.telemetry_steps")
+        n += write_staged(con, "segments", vehicle_id, day_list)
+    return n
 
 
 def build_segments(

@@ -10,15 +10,16 @@ from pipelines import settings
 
 
 def _counts(queue) -> None:
-    queue.put((settings.ingest_workers(), settings.model_workers()))
+    queue.put((settings.ingest_workers(), settings.model_workers(), settings.warehouse_workers()))
 
 
-@pytest.mark.parametrize("daemon, expected", [(False, (3, 3)), (True, (1, 1))])
+@pytest.mark.parametrize("daemon, expected", [(False, (3, 3, 3)), (True, (1, 1, 1))])
 def test_a_daemonic_process_such_as_a_celery_worker_works_in_process(monkeypatch, daemon, expected):
     # A run inside a Celery prefork worker failed with "daemonic processes are not allowed to have
     # children" when the model stage started its pool; such a process must count one worker.
     monkeypatch.setenv("EV_ENERGY_INGEST_WORKERS", "3")
     monkeypatch.setenv("EV_ENERGY_MODEL_WORKERS", "3")
+    monkeypatch.setenv("EV_ENERGY_WAREHOUSE_WORKERS", "3")
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()
     proc = ctx.Process(target=_counts, args=(queue,), daemon=daemon)

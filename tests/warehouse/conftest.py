@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from pipelines.ingest.stage import ingest_vehicle_days
+from pipelines.landing import days_with_data
 from pipelines.warehouse import Warehouse
 
 from .scenario import Scenario
@@ -30,3 +32,21 @@ def lake(home: Path) -> Path:
 @pytest.fixture
 def wh(home: Path) -> Warehouse:
     return Warehouse(home)
+
+
+class Quiet:
+    """A log that drops every message (the simulated faults are reported; not these tests' subject)."""
+
+    def error(self, text: str) -> None:
+        """Drop the message."""
+
+    warning = info = error
+
+
+@pytest.fixture(scope="module")
+def week_lake(sim_week: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """The simulated week ingested into a lake: (lake root, days by vehicle)."""
+    home = tmp_path_factory.mktemp("week_lake")
+    found = days_with_data(sim_week[0], home)
+    ingest_vehicle_days(sim_week[0], home, dict(found), run_id="t", log=Quiet())
+    return home / "lake", dict(found)

@@ -193,5 +193,5 @@ def build_days(
     by_vehicle = {vehicle: sorted(days)}
     return (
         build_trips_stage(wh, lake, by_vehicle, {vehicle: tz}),
-        build_segments_stage(wh, lake, by_vehicle),
+        build_segments_stage(wh, lake, by_vehicle, {vehicle: tz}),
     )

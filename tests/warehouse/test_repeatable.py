@@ -4,30 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
-from pipelines.ingest.stage import ingest_vehicle_days
 from pipelines.integrity import compare_homes
-from pipelines.landing import days_with_data
 from pipelines.warehouse import Warehouse, build_segments_range, build_trips_range
+
+from .conftest import Quiet
 
 BUILDS = 3
 THREADS = 4  # more threads than the machine's two cores: each build splits the sums differently
-
-
-class _Quiet:
-    def error(self, text: str) -> None:
-        """Drop the message (the simulated faults are reported; not this test's subject)."""
-
-    warning = info = error
-
-
-@pytest.fixture(scope="module")
-def week_lake(sim_week: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    home = tmp_path_factory.mktemp("repeat_lake")
-    found = days_with_data(sim_week[0], home)
-    ingest_vehicle_days(sim_week[0], home, dict(found), run_id="t", log=_Quiet())
-    return home / "lake", dict(found)
 
 
 def _build(home: Path, lake: Path, days: dict) -> None:
@@ -62,7 +45,7 @@ def _models(home: Path) -> None:
         settings.expectations_dir() / "screening_decisions.toml",
         run_id="t",
         code_version="t",
-        log=_Quiet(),
+        log=Quiet(),
         masses={},
     )
 

@@ -40,8 +40,9 @@ def test_trips_match_truth(simulated: tuple[Path, Path, Path]) -> None:
     base, truth, lake = simulated
     wh = Warehouse(base / "home")
     days = lake_vehicle_days(lake)
-    build_trips_stage(wh, lake, days, vehicles.timezones(base / "landing", days))
-    assert build_segments_stage(wh, lake, days).offending == []
+    timezones = vehicles.timezones(base / "landing", days)
+    build_trips_stage(wh, lake, days, timezones)
+    assert build_segments_stage(wh, lake, days, timezones).offending == []
     with wh.connect() as con:
         con.execute(
             "CREATE TEMP TABLE truth AS SELECT * FROM read_parquet($p)", {"p": str(truth / "trips.parquet")}

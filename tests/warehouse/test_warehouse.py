@@ -171,7 +171,7 @@ def test_readers_through_build_and_publish(wh: Warehouse, lake: Path) -> None:
         by_vehicle = {VEHICLE: [D_PREV, D, D_NEXT]}
         build_trips_stage(wh, lake, by_vehicle, {VEHICLE: TZ})
         mid = _state(wh.published_path)
-        build_segments_stage(wh, lake, by_vehicle)
+        build_segments_stage(wh, lake, by_vehicle, {VEHICLE: TZ})
         new = _state(wh.published_path)
         time.sleep(0.3)
     finally:
