@@ -62,12 +62,18 @@ STEP = re.compile(r' (\S+) STEP_SUCCESS: Finished execution of step "[^"]+" in (
 PART = re.compile(r"([0-9.]+)(ms|s|m|h)")  # Dagster writes "812ms", "37.6s", "2m9s"
 
 
-def _env(checkout: Path, home: Path) -> dict[str, str]:
+def checkout_env(checkout: Path, home: Path) -> dict[str, str]:
+    """The environment of a run of ``checkout``'s code on ``home``."""
     return {**os.environ, "PYTHONPATH": str(checkout), "DAGSTER_HOME": str(home / ".dagster")}
 
 
-def _run_cmd(landing: Path, home: Path, *rest: str) -> list[str]:
-    return [sys.executable, "-c", RUN, "run", "--landing", str(landing), "--home", str(home), *rest]
+def checkout_run_command(landing: Path, home: Path, *rest: str) -> list[str]:
+    """``ev-energy run`` with the code on ``PYTHONPATH`` (:func:`checkout_env`), not the console script's.
+
+    ``-P``: ``python -c`` otherwise puts the working directory before ``PYTHONPATH``, so run from this
+    checkout it imported this checkout's code as the base.
+    """
+    return [sys.executable, "-P", "-c", RUN, "run", "--landing", str(landing), "--home", str(home), *rest]
 
 
 def link_landing(source: Path, dest: Path) -> None:
@@ -119,7 +125,7 @@ def history(checkout: Path, landing: Path, home: Path) -> None:
     if (home / "warehouse.duckdb").exists():
         return
     shutil.rmtree(home, ignore_errors=True)
-    wall, _, rc = run_measured(_run_cmd(landing, home), _env(checkout, home))
+    wall, _, rc = run_measured(checkout_run_command(landing, home), checkout_env(checkout, home))
     if rc:
         raise SystemExit(f"the history run of {checkout} failed (exit {rc})")
     print(f"history of {checkout} built in {wall:.1f} s", flush=True)
@@ -129,7 +135,7 @@ def measure(checkout: Path, landing: Path, history_home: Path, home: Path, day: 
     """The daily run of ``day`` on a fresh copy of ``history_home``, with the probe's fixed costs."""
     shutil.rmtree(home, ignore_errors=True)
     shutil.copytree(history_home, home, symlinks=True)
-    env = _env(checkout, home)
+    env = checkout_env(checkout, home)
     started = time.perf_counter()
     probe = subprocess.run(
         [sys.executable, "-c", PROBE, str(home)], env=env, cwd=checkout, capture_output=True, text=True
@@ -140,7 +146,9 @@ def measure(checkout: Path, landing: Path, history_home: Path, home: Path, day: 
     fixed = json.loads(probe.stdout.strip().splitlines()[-1])
     fixed = {"interpreter": probe_wall - sum(fixed.values()), **fixed}
     since = time.time()
-    cmd = _run_cmd(landing, home, "--start", (day - timedelta(days=1)).isoformat(), "--end", day.isoformat())
+    cmd = checkout_run_command(
+        landing, home, "--start", (day - timedelta(days=1)).isoformat(), "--end", day.isoformat()
+    )
     wall, peak, rc = run_measured(cmd, env)
     steps = step_times(home, since)
     rest = wall - sum(fixed.values()) - sum(steps.values())
