@@ -4,9 +4,11 @@ Each call reads the Parquet partitions it needs once (the requested days plus th
 :func:`pipelines.warehouse.lake.context_days`), computes the rows in temporary tables, then deletes
 the requested vehicle-days and inserts the new rows in one transaction, so a rerun never duplicates
 and a reader of the database never sees half a day. The ``*_range`` variants do many days, one SQL
-pass per batch of :data:`BATCH_DAYS` (what the assets run, through :mod:`pipelines.warehouse.stage`);
-the single-day functions are the same code with one day. A day's rows are the same to the bit
-whichever days shared its pass.
+pass per batch of :data:`BATCH_DAYS`, on the connection they are given; the single-day functions are
+the same code with one day. What the assets run (:mod:`pipelines.warehouse.stage`) stages the same
+passes with :func:`stage_pass` in worker processes and writes them with :func:`write_staged`
+(:mod:`pipelines.warehouse.parts`). A day's rows are the same to the bit whichever days shared its
+pass, and wherever the pass ran.
 """
 
 from __future__ import annotations
