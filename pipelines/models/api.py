@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.models import parallel
-from pipelines.models.fingerprint import MODELS_VERSION, fit_fingerprint
+from pipelines.models.fingerprint import MODELS_VERSION, content_fingerprint, keyed_fingerprint
 from pipelines.models.published import PublishedFit, coefficient_rows
 from pipelines.models.screening import (
     ScreeningRules,
@@ -135,25 +135,38 @@ def fit_all(
     screening = {"evidence": evidence, "decisions": dec, "rules": rules}
     # Every fit that is not reused, and every model's cross-validation, is an independent task: all
     # go to the pool at once (cross-validations first, they are the longest) and come back in order.
-    keyed, tasks = [], []
+    # Scopes with the same trips (a one-vehicle fleet, a one-year history) are one fit: screened and
+    # fitted once, published under each key (the fit never reads its key).
+    subsets = [_subset(trips_pd, year, vehicle, ys) for year, vehicle in scopes]
+    group_of = _same_trips(subsets)
+    keyed: list[tuple[tuple, tuple[int, int] | None]] = []
+    tasks: list[parallel.Task] = []
     reusable: set[str] = set()  # models whose all-years fleet fit is unchanged
     for model in models:
-        for year, vehicle in scopes:
-            t = _subset(trips_pd, year, vehicle, ys)
-            rows = units(model, t, seg_pd)
+        per_group: dict[int, dict[str, Any]] = {}
+        for (year, vehicle), g in zip(scopes, group_of, strict=True):
+            t = subsets[g]
+            if g not in per_group:
+                rows = units(model, t, seg_pd)
+                per_group[g] = {"rows": rows, "content": content_fingerprint(model, rows, t, dec, rj)}
+            group = per_group[g]
             ktuple = (model, year, vehicle)
             start, end = _window(t)
-            fp = fit_fingerprint(model, year, vehicle, rows, t, dec, rj)
+            fp = keyed_fingerprint(group["content"], year, vehicle)
             meta = {"fingerprint": fp, "data_start": start, "data_end": end, **prov}
             if prev_fits is not None and _same(prev_fits, ktuple, fp):
                 keyed.append((ktuple, None))
                 if year is None and vehicle is None:
                     reusable.add(model)
-            else:
-                keyed.append((ktuple, len(tasks)))
+                continue
+            if "task" not in group:
+                group["task"], group["keys"] = len(tasks), []
                 # only the key's trips' segments travel to the worker (predict reads no others)
                 seg_t = None if seg_pd is None else seg_pd[seg_pd["trip_id"].isin(t["trip_id"])]
-                tasks.append((_fit_key, (ktuple, rows, t, seg_t, evidence, dec, rules, meta, level)))
+                args = (group["keys"], group["rows"], t, seg_t, evidence, dec, rules, level)
+                tasks.append((_fit_keys, args))
+            keyed.append((ktuple, (group["task"], len(group["keys"]))))
+            group["keys"].append((ktuple, meta))  # the task's list: filled before the pool runs it
     everything = trips_pd[trips_pd["year"].isin(ys)]
     cv_prev = _reusable_cv(previous, reusable, everything, kfolds, level)
     cv_models = [m for m in models if fleet and m not in cv_prev]
@@ -165,12 +178,12 @@ def fit_all(
     fits, coefs, screens, preds = [], [], [], []
     published: dict[tuple, dict] = {}
     reused: list[tuple] = []
-    for ktuple, i in keyed:
-        if i is None:
+    for ktuple, at in keyed:
+        if at is None:
             f_row, c_rows, s_rows, p_rows = _reuse(previous, ktuple, prov)
             reused.append(ktuple)
         else:
-            f_row, c_rows, s_rows, p_rows = fitted[i]
+            f_row, c_rows, s_rows, p_rows = fitted[at[0]][at[1]]
         fits.append(f_row)
         coefs.append(c_rows)
         screens.append(s_rows)
@@ -203,23 +216,43 @@ def fit_all(
     )
 
 
-def _fit_key(
-    ktuple: tuple, rows: pd.DataFrame, t: pd.DataFrame, seg_t, evidence, dec, rules, meta: dict, level: float
-) -> tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """Screen and fit one key, and its in-sample predictions (a task of :func:`parallel.run`)."""
-    model, year, vehicle = ktuple
-    key = {"model": model, "year": year, "vehicle_id": vehicle}
+def _same_trips(subsets: list[pd.DataFrame]) -> list[int]:
+    """Per scope, the first scope whose trips are the same rows of the same frame (itself if none)."""
+    first: dict[bytes, int] = {}
+    return [first.setdefault(t.index.to_numpy().tobytes(), i) for i, t in enumerate(subsets)]
+
+
+def _fit_keys(
+    keys: list[tuple[tuple, dict]],
+    rows: pd.DataFrame,
+    t: pd.DataFrame,
+    seg_t,
+    evidence,
+    dec,
+    rules,
+    level: float,
+) -> list[tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]]:
+    """Screen and fit ``rows`` once, and publish the fit and its in-sample predictions under each of
+    ``keys`` ((model, year, vehicle), provenance) whose rows these are (a task of :func:`parallel.run`)."""
+    model = keys[0][0][0]
     fit, excluded, s_rows = screen_and_fit(model, rows, evidence, dec, rules)
-    f_row = {**PublishedFit.from_fit(fit, key).to_row(), "n_excluded": len(excluded), **meta}
-    c_rows = pd.DataFrame(coefficient_rows(fit, key)).assign(**meta)
-    s_rows = s_rows.assign(**key, **meta)
-    p_rows = pd.DataFrame()
-    if fit.status != "not_estimable" and len(t):
-        # From the written row, as `ev-energy predict` will: the table is what it reproduces.
-        p_rows = PublishedFit.from_row(f_row).predict(t, seg_t, level=level)
-        p_rows = p_rows.assign(**key, method="in_sample", fold=None, level=level, df=f_row["df"], **meta)
-        p_rows["excluded"] = p_rows["trip_id"].isin(excluded)
-    return f_row, c_rows, s_rows, p_rows
+    out = []
+    predicted = None  # a prediction reads the fit's numbers, never its key: the same for every key
+    for (_, year, vehicle), meta in keys:
+        key = {"model": model, "year": year, "vehicle_id": vehicle}
+        f_row = {**PublishedFit.from_fit(fit, key).to_row(), "n_excluded": len(excluded), **meta}
+        c_rows = pd.DataFrame(coefficient_rows(fit, key)).assign(**meta)
+        p_rows = pd.DataFrame()
+        if fit.status != "not_estimable" and len(t):
+            if predicted is None:
+                # From the written row, as `ev-energy predict` will: the table is what it reproduces.
+                predicted = PublishedFit.from_row(f_row).predict(t, seg_t, level=level)
+            p_rows = predicted.assign(
+                **key, method="in_sample", fold=None, level=level, df=f_row["df"], **meta
+            )
+            p_rows["excluded"] = p_rows["trip_id"].isin(excluded)
+        out.append((f_row, c_rows, s_rows.assign(**key, **meta), p_rows))
+    return out
 
 
 def _cv_tasks(models, everything, seg_pd, blind, kfolds, level, screening) -> list[tuple[str, tuple]]:

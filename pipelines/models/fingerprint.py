@@ -1,16 +1,22 @@
 """Content fingerprints of fit keys, so the asset refits only what new data touches.
 
 A fit key is (model, year, vehicle_id); year None = all years, vehicle None = fleet. Its fingerprint is a
-SHA-256 over everything that determines the fit's result: the model definition and ``MODELS_VERSION``,
-the screening rules, the rows that go in (regressors, energy and the quality evidence, sorted by key),
-and the analyst decisions that concern those trips. A new day of 2014 changes the 2014 and all-years
-fingerprints and leaves 2013's alone. The repository's code version is deliberately not part of it: any
-unrelated commit would otherwise refit everything; bump ``MODELS_VERSION`` when the fitting math changes.
+SHA-256 over everything that determines the fit's result: the model definition, ``MODELS_VERSION`` and
+the source of ``pipelines/models`` (:func:`models_code_digest`), the screening rules, the rows that go
+in (regressors, energy and the quality evidence, sorted by key), and the analyst decisions that
+concern those trips. A new day of 2014 changes the 2014 and all-years fingerprints and leaves 2013's
+alone. The repository's version is deliberately not part of it: an unrelated commit would otherwise
+refit everything; an edit of the model code itself does refit everything.
+
+:func:`content_fingerprint` is the part without the key: two keys with the same content (one
+vehicle's fit and the fleet's, when the fleet is that one vehicle) are one fit computed once.
 """
 
 from __future__ import annotations
 
 import hashlib
+from functools import cache
+from pathlib import Path
 
 import pandas as pd
 
@@ -32,25 +38,25 @@ def _canonical(frame: pd.DataFrame, columns: list[str], sort: list[str]) -> byte
     return body.to_csv(index=False, float_format="%.17g", na_rep="NULL").encode()
 
 
-def fit_fingerprint(
-    model: str,
-    year: int | None,
-    vehicle_id: str | None,
-    rows: pd.DataFrame,
-    trips: pd.DataFrame,
-    decisions: pd.DataFrame,
-    rules_json: str,
-) -> str:
-    """Fingerprint of one fit key.
+@cache
+def models_code_digest() -> str:
+    """SHA-256 of the model code's source files (``pipelines/models/*.py``), read once per process.
 
-    Args:
-        rows: the rows fitted (trips, or segments of the model's duration), before screening.
-        trips: those rows' trips (their evidence columns decide screening).
-        decisions: analyst decisions (only those about these trips count).
-        rules_json: :func:`pipelines.models.screening.rules_json`.
+    Beside ``MODELS_VERSION``, which a change of the math must bump: an edit forgotten there still
+    refits, rather than reusing a fit the new code would not have produced.
     """
     h = hashlib.sha256()
-    h.update(f"{MODELS_VERSION}|{model}|{year}|{vehicle_id}|{','.join(MODEL_TERMS[model])}|".encode())
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def content_fingerprint(
+    model: str, rows: pd.DataFrame, trips: pd.DataFrame, decisions: pd.DataFrame, rules_json: str
+) -> str:
+    """Fingerprint of what one fit reads, whatever its key (see :func:`fit_fingerprint`)."""
+    h = hashlib.sha256()
+    h.update(f"{MODELS_VERSION}|{models_code_digest()}|{model}|{','.join(MODEL_TERMS[model])}|".encode())
     h.update(rules_json.encode())
     value_cols = ["trip_id", "energy_kwh"]
     value_cols += [term_column(model, t) for t in MODEL_TERMS[model][1:]]
@@ -70,3 +76,29 @@ def fit_fingerprint(
     if len(d):  # no decision about these trips must hash the same as no decisions file
         h.update(_canonical(d.astype(str), list(d.columns), ["trip_id"]))
     return h.hexdigest()
+
+
+def keyed_fingerprint(content: str, year: int | None, vehicle_id: str | None) -> str:
+    """A key's fingerprint from its :func:`content_fingerprint`."""
+    return hashlib.sha256(f"{year}|{vehicle_id}|{content}".encode()).hexdigest()
+
+
+def fit_fingerprint(
+    model: str,
+    year: int | None,
+    vehicle_id: str | None,
+    rows: pd.DataFrame,
+    trips: pd.DataFrame,
+    decisions: pd.DataFrame,
+    rules_json: str,
+) -> str:
+    """Fingerprint of one fit key.
+
+    Args:
+        rows: the rows fitted (trips, or segments of the model's duration), before screening.
+        trips: those rows' trips (their evidence columns decide screening).
+        decisions: analyst decisions (only those about these trips count).
+        rules_json: :func:`pipelines.models.screening.rules_json`.
+    """
+    content = content_fingerprint(model, rows, trips, decisions, rules_json)
+    return keyed_fingerprint(content, year, vehicle_id)

@@ -33,15 +33,21 @@ def test_fits_in_two_processes_equal_one_process_to_the_bit(synth, fresh) -> Non
         pd.testing.assert_frame_equal(getattr(fresh, name), getattr(two, name), check_exact=True)
 
 
-def test_unchanged_all_years_fits_reuse_their_cross_validation(synth, fresh, monkeypatch) -> None:
-    ran: list[str] = []
-    cross_validated = api.cross_validated
+def _counted(monkeypatch, name: str) -> list[str]:
+    """The models ``api.<name>`` is called for from now on (in this process)."""
+    calls: list[str] = []
+    original = getattr(api, name)
 
     def counted(model, *args, **kwargs):
-        ran.append(model)
-        return cross_validated(model, *args, **kwargs)
+        calls.append(model)
+        return original(model, *args, **kwargs)
 
-    monkeypatch.setattr(api, "cross_validated", counted)
+    monkeypatch.setattr(api, name, counted)
+    return calls
+
+
+def test_unchanged_all_years_fits_reuse_their_cross_validation(synth, fresh, monkeypatch) -> None:
+    ran = _counted(monkeypatch, "cross_validated")
     again = fit_all(synth.trips, synth.segments, None, previous=fresh, **{**KW, "run_id": "r2"})
     assert ran == [] and len(again.reused) == len(fresh.fits)
     for name in ("predictions", "accuracy"):
@@ -57,3 +63,60 @@ def test_unchanged_all_years_fits_reuse_their_cross_validation(synth, fresh, mon
     assert sorted(ran) == sorted(KW["models"])
     cv = [p[p["method"] == "kfold"].reset_index(drop=True) for p in (second.predictions, fresh.predictions)]
     pd.testing.assert_frame_equal(cv[0], cv[1], check_exact=True)
+
+
+def _without_run(outputs) -> dict[str, pd.DataFrame]:
+    # What ``bench/compare_runs.py --rtol 0`` compares: every column but the run that wrote the row.
+    return {n: getattr(outputs, n).drop(columns="run_id", errors="ignore") for n in TABLES}
+
+
+def _assert_same_tables(a, b) -> None:
+    for name, frame in _without_run(a).items():
+        pd.testing.assert_frame_equal(frame, _without_run(b)[name], check_exact=True, obj=name)
+
+
+def test_a_day_more_with_reuse_equals_a_refit_from_scratch(synth, fresh) -> None:
+    """History, then one more day with the history's outputs as ``previous``: the tables equal a
+    from-scratch fit of the same trips to the bit; only the new day's year and all years are refitted."""
+    t = synth.trips
+    day = t["date"] == t.loc[t["year"] == 2014, "date"].max()
+    history = fit_all(t[~day], synth.segments, None, workers=1, **{**KW, "run_id": "h"})
+    daily = fit_all(t, synth.segments, None, previous=history, workers=1, **{**KW, "run_id": "d"})
+    _assert_same_tables(daily, fresh)
+    touched = {(y, v) for y in (2014, None) for v in (None, *t.loc[day, "vehicle_id"])}
+    keys = {(m, y, v) for m in KW["models"] for y in (2013, 2014, None) for v in ("leaf01", "leaf02", None)}
+    assert set(daily.reused) == {k for k in keys if k[1:] not in touched}
+
+
+def test_an_earlier_years_trip_or_a_decision_refits_exactly_the_fits_that_read_it(synth, fresh) -> None:
+    """A changed 2013 trip of leaf01 refits leaf01's and the fleet's 2013 and all-years fits (and the
+    cross-validation), nothing of 2014 or of leaf02's 2013; a decision about a trip the same. Both
+    equal a from-scratch fit."""
+    t = synth.trips.copy()
+    trip = t[(t["year"] == 2013) & (t["vehicle_id"] == "leaf01")].index[0]
+    t.loc[trip, "energy_kwh"] += 0.5
+    changed = fit_all(t, synth.segments, None, previous=fresh, workers=1, **{**KW, "run_id": "c"})
+    touched = {(2013, "leaf01"), (2013, None), (None, "leaf01"), (None, None)}
+    keys = {(m, y, v) for m in KW["models"] for y in (2013, 2014, None) for v in ("leaf01", "leaf02", None)}
+    assert keys - set(changed.reused) == {(m, y, v) for m in KW["models"] for y, v in touched}
+    _assert_same_tables(changed, fit_all(t, synth.segments, None, workers=1, **{**KW, "run_id": "c"}))
+
+    trip_id = synth.trips.loc[trip, "trip_id"]
+    dec = [{"trip_id": trip_id, "action": "exclude", "reason": "test", "analyst": "x", "date": "2026-01-01"}]
+    decided = fit_all(synth.trips, synth.segments, dec, previous=fresh, workers=1, **{**KW, "run_id": "e"})
+    assert set(decided.reused) == set(changed.reused)
+    _assert_same_tables(
+        decided, fit_all(synth.trips, synth.segments, dec, workers=1, **{**KW, "run_id": "e"})
+    )
+
+
+def test_scopes_with_the_same_trips_are_fitted_once(monkeypatch) -> None:
+    """One vehicle in one year: its fit, the fleet's, and both all-years fits read the same rows, so
+    one screening runs and its fit is published under all four keys, identical but for the key."""
+    one = make_synthetic(120, seed=5, vehicles=("leaf01",), years=(2013,))
+    calls = _counted(monkeypatch, "screen_and_fit")
+    out = fit_all(one.trips, one.segments, None, models=("hybrid",), kfolds=0, run_id="r", code_version="t")
+    assert calls == ["hybrid"] and len(out.fits) == 4
+    key = ["model", "year", "vehicle_id", "fingerprint"]
+    fits = out.fits.drop(columns=key)
+    assert (fits == fits.iloc[0]).where(fits.notna(), True).all().all()
