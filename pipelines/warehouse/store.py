@@ -16,7 +16,9 @@ while a connection is open, because the copy must not race a write.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from datetime import UTC, datetime
@@ -42,9 +44,36 @@ class WarehouseBusyError(RuntimeError):
 
 
 def ensure_schema(con: duckdb.DuckDBPyConnection) -> None:
-    """Create the warehouse tables and their comments (``sql/schema/*.sql``, idempotent)."""
-    for path in sorted((sql_dir() / "schema").glob("*.sql")):
-        run_sql(con, f"schema/{path.name}")
+    """Create the warehouse tables and their comments (``sql/schema/*.sql``, idempotent).
+
+    Skipped when the database already holds this schema (its digest in ``warehouse_info``, every
+    table present): rerunning the comments rewrites the catalogue each time, 0.5-1 s a connection
+    and growing with the write-ahead log, and a daily run opens the build database ten times.
+    """
+    names, digest, tables = _schema()
+    if (
+        run_sql(con, "table_exists", {"name": "warehouse_info"}).fetchone()[0]
+        and run_sql(con, "schema_current", {"digest": digest, "tables": tables}).fetchone()[0]
+    ):
+        return
+    for name in names:
+        run_sql(con, f"schema/{name}")
+    run_sql(con, "warehouse_info_set", {"key": "schema_digest", "value": digest})
+
+
+_CREATED = re.compile(r"CREATE TABLE IF NOT EXISTS\s+(\w+)", re.IGNORECASE)
+
+
+def _schema() -> tuple[list[str], str, list[str]]:
+    """The schema files' names, the SHA-256 of their names and text, and the tables they create."""
+    paths = sorted((sql_dir() / "schema").glob("*.sql"))
+    h = hashlib.sha256()
+    tables: list[str] = []
+    for path in paths:
+        text = load_sql(f"schema/{path.name}")
+        h.update(path.name.encode() + b"\0" + text.encode() + b"\0")
+        tables += _CREATED.findall(text)
+    return [p.name for p in paths], h.hexdigest(), sorted(set(tables))
 
 
 def read_table(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -18,8 +19,10 @@ from pipelines.warehouse import (
     WarehouseBusyError,
     build_segments_stage,
     build_trips_stage,
+    ensure_schema,
     load_sql,
 )
+from pipelines.warehouse.sql import sql_dir
 
 from .reader_proc import start, stop
 from .scenario import D_NEXT, D_PREV, TZ, VEHICLE, D, build_days
@@ -79,6 +82,34 @@ def test_schema_is_idempotent_and_every_column_commented(wh: Warehouse, lake: Pa
     missing = [(t, c) for t, c, comment in cols if not comment]
     assert missing == []
     assert {t for t, _, _ in cols} == {*TABLES, "telemetry"}
+
+
+def test_schema_runs_again_only_when_its_files_or_a_table_changed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pipelines.warehouse import store
+
+    con = duckdb.connect(str(tmp_path / "w.duckdb"))
+    ensure_schema(con)
+    ran: list[str] = []
+    run_sql = store.run_sql
+    monkeypatch.setattr(store, "run_sql", lambda c, name, *a: ran.append(name) or run_sql(c, name, *a))
+    ensure_schema(con)
+    assert not [n for n in ran if n.startswith("schema/")]
+    con.execute("DROP TABLE trip_notes")
+    ensure_schema(con)
+    assert "schema/trip_notes.sql" in ran
+    assert con.execute("SELECT count(*) FROM duckdb_tables() WHERE table_name = 'trip_notes'").fetchone()[0]
+    sql = tmp_path / "sql"
+    shutil.copytree(sql_dir(), sql)
+    with open(sql / "schema" / "trips.sql", "a") as fh:
+        fh.write("COMMENT ON COLUMN trips.trip_id IS 'changed';\n")
+    monkeypatch.setenv("EV_ENERGY_SQL_DIR", str(sql))
+    ran.clear()
+    ensure_schema(con)
+    assert "schema/trips.sql" in ran
+    comment = "SELECT comment FROM duckdb_columns() WHERE table_name = 'trips' AND column_name = 'trip_id'"
+    assert con.execute(comment).fetchone()[0] == "changed"
 
 
 def test_contract_columns(wh: Warehouse) -> None:
