@@ -12,7 +12,9 @@ Validity rules taken from the DBC:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -75,6 +77,51 @@ class DecodedMessage:
 
 @lru_cache(maxsize=8)
 def load_signal_table(dbc_path: Path = LEAF_DBC) -> dict[int, MessageSpec]:
+    """The table the vectorised decoder uses: from the DBC's stored parse when its bytes are the ones
+    it was made from (:func:`write_signal_table`), else parsed with cantools (:func:`parse_dbc`).
+
+    Why stored: importing cantools costs 1-3 s (it pulls in python-can, asammdf and sympy) against
+    10 ms for the parse, and every process that builds a vehicle-day paid it, once a day for one
+    day's data. A DBC edited since, or a vehicle's own, is parsed as before.
+    """
+    stored = stored_signal_table(Path(dbc_path))
+    return stored if stored is not None else parse_dbc(dbc_path)
+
+
+def stored_table_path(dbc_path: Path) -> Path:
+    """Where :func:`write_signal_table` keeps a DBC's parse: beside it, ``<name>.table.json``."""
+    return dbc_path.with_name(dbc_path.name + ".table.json")
+
+
+def write_signal_table(dbc_path: Path = LEAF_DBC) -> Path:
+    """Store the cantools parse of ``dbc_path`` with the SHA-256 of its bytes, for
+    :func:`load_signal_table` (rerun after editing the DBC; a test checks the shipped one)."""
+    from pipelines.storage import atomic_write_text
+
+    table = parse_dbc(dbc_path)
+    doc = {
+        "dbc_sha256": hashlib.sha256(Path(dbc_path).read_bytes()).hexdigest(),
+        "messages": [asdict(spec) for spec in table.values()],
+    }
+    return atomic_write_text(stored_table_path(Path(dbc_path)), json.dumps(doc, indent=1) + "\n")
+
+
+def stored_signal_table(dbc_path: Path) -> dict[int, MessageSpec] | None:
+    """The table :func:`write_signal_table` stored for these very DBC bytes, else None."""
+    path = stored_table_path(dbc_path)
+    if not path.is_file():
+        return None
+    doc = json.loads(path.read_text())
+    if doc.get("dbc_sha256") != hashlib.sha256(dbc_path.read_bytes()).hexdigest():
+        return None
+    table = {}
+    for m in doc["messages"]:
+        signals = tuple(SignalSpec(**{**s, "invalid_raw": tuple(s["invalid_raw"])}) for s in m["signals"])
+        table[m["frame_id"]] = MessageSpec(**{**m, "signals": signals})
+    return table
+
+
+def parse_dbc(dbc_path: Path = LEAF_DBC) -> dict[int, MessageSpec]:
     """Parse a DBC with cantools into the table the vectorised decoder uses."""
     # Imported here: cantools pulls in python-can and asammdf (about 2 s), which every process that
     # loads the Dagster definitions (the UI's code server, each step of a multiprocess run, the sensor's

@@ -6,7 +6,15 @@ import cantools
 import numpy as np
 
 from pipelines.can.crc import crc8_rows
-from pipelines.can.decode import LEAF_DBC, decode_message, load_signal_table
+from pipelines.can.decode import (
+    LEAF_DBC,
+    decode_message,
+    load_signal_table,
+    parse_dbc,
+    stored_signal_table,
+    stored_table_path,
+    write_signal_table,
+)
 
 
 def test_decoder_matches_cantools_on_random_frames() -> None:
@@ -54,3 +62,17 @@ def test_crc_and_stuck_counter_and_sentinel_dropped() -> None:
     # at 1 Hz logging the same counter twice is normal: nothing dropped
     out1 = decode_message(spec, np.arange(n, dtype=np.int64) * 1_000_000, data)
     assert out1.dropped.get("stuck_counter", 0) == 0 and out1.dropped["bad_crc"] == 1
+
+
+def test_stored_signal_table_is_cantools_parse_of_the_shipped_dbc(tmp_path) -> None:
+    """The shipped parse of leaf.dbc is what cantools reads from it (rerun write_signal_table after
+    an edit); a DBC whose bytes differ from the stored hash is parsed again, not read stale."""
+    assert stored_signal_table(LEAF_DBC) == parse_dbc(LEAF_DBC)
+    edited = tmp_path / "leaf.dbc"
+    edited.write_bytes(LEAF_DBC.read_bytes())
+    write_signal_table(edited)
+    assert stored_table_path(edited).exists() and stored_signal_table(edited) == parse_dbc(LEAF_DBC)
+    text = LEAF_DBC.read_text().replace("BatteryCurrent", "PackCurrent")
+    edited.write_text(text)
+    assert stored_signal_table(edited) is None
+    assert "PackCurrent" in {s.name for m in load_signal_table(edited).values() for s in m.signals}
