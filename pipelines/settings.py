@@ -20,7 +20,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_CELERY_BACKEND`` | a Redis broker's database 1, else ``rpc://`` | the Celery result backend (run monitoring reads task states there) |
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process; always 1 in a daemonic process) |
-| ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process; always 1 in a daemonic process, e.g. a Celery prefork worker) |
+| ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process, as below ``models.stage.POOL_MIN_TRIPS`` trips; always 1 in a daemonic process, e.g. a Celery prefork worker) |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``4`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy; a shard-day is one lake object and one partition (docs/deploy.md: 16 for 10 000 cars) |
 | ``EV_ENERGY_DUCKDB_MEMORY`` | ``512MB`` | memory limit of every read-write DuckDB connection of the pipeline (beyond it DuckDB spills to ``HOME/.build/duckdb_tmp``) |

@@ -38,6 +38,10 @@ COEFFICIENTS_TERM_SETS = "coefficients_term_sets"
 COEFFICIENTS_PHYSICS = "coefficients_physics"
 PREDICTIONS_EXPECTATIONS = "predictions_expectations"
 EXPECTATIONS_CHECKS = {"coefficients": COEFFICIENTS_EXPECTATIONS, "predictions": PREDICTIONS_EXPECTATIONS}
+# Fewer trips are fitted in this process: starting the pool (its fork server, then each worker
+# importing statsmodels) costs more than two cores save. The 72-day daily run (240 trips, 12 tasks):
+# fit_all 2.1 / 3.2 s in one process, 3.7 / 3.9 s with 2 workers, two fresh processes each.
+POOL_MIN_TRIPS = 500
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,7 @@ def run_models_stage(
             run_id=run_id,
             code_version=code_version,
             previous=previous,
-            workers=model_workers(),
+            workers=model_workers() if len(trips) >= POOL_MIN_TRIPS else 1,
         )
         con.execute("BEGIN TRANSACTION")
         try:
