@@ -232,7 +232,9 @@ class PublishedFit:
         publishes), and ``measured_kwh`` and ``rel_error`` = (measured − predicted)/measured when ``trips``
         has ``energy_kwh``. A micro trip is the sum of its segments, with the within-trip error model.
         """
-        design = trip_design(self.model, trips, segments)
+        # The design, the variance model and the range check all read the model's units: built once.
+        rows = units(self.model, trips, segments)
+        design = trip_design(self.model, trips, segments, rows=rows)
         out = predict_energy(
             design[list(self.terms)].to_numpy(float),
             self.params,
@@ -242,12 +244,12 @@ class PublishedFit:
             n_segments=design["n_segments"].to_numpy(float),
             rho=self.within_trip_rho,
             trip_var=self.trip_var,
-            var_resid=self.residual_variance(trips, segments, design.index),
+            var_resid=self._unit_variance(rows, design.index),
             level=level,
         )
         out.insert(0, "trip_id", design.index.to_numpy())
         out.insert(1, "n_segments", design["n_segments"].to_numpy())
-        out["extrapolated"] = self._extrapolated(trips, segments, design)
+        out["extrapolated"] = self._extrapolated(rows, design)
         if "energy_kwh" in trips.columns:
             measured = trips.set_index("trip_id")["energy_kwh"].reindex(out["trip_id"]).to_numpy(float)
             out["measured_kwh"] = measured
@@ -258,11 +260,15 @@ class PublishedFit:
     def residual_variance(self, trips: pd.DataFrame, segments, trip_ids: pd.Index) -> np.ndarray | None:
         """Per trip (in ``trip_ids`` order) the variance model's error variance, NaN where an input is
         missing; None for a fit without a variance model."""
+        return self._unit_variance(units(self.model, trips, segments), trip_ids)
+
+    def _unit_variance(self, rows: pd.DataFrame, trip_ids: pd.Index) -> np.ndarray | None:
+        """:meth:`residual_variance` from the model's units of those trips (:func:`units`)."""
         if not self.var_model:
             return None
         # The inputs the fit's variance model was fitted on, in its order (a paper model's: VARIANCE_INPUTS).
         names = tuple(self.var_model)
-        x = variance_inputs(units(self.model, trips, segments), names).reindex(trip_ids)
+        x = variance_inputs(rows, names).reindex(trip_ids)
         coef = np.array([self.var_model[name] for name in names], float)
         return x.to_numpy(float) @ coef
 
@@ -274,7 +280,7 @@ class PublishedFit:
         """
         return predict_energy(self.design(rows), self.params, self.cov, self.sigma2, self.df, level=level)
 
-    def _extrapolated(self, trips: pd.DataFrame, segments, design: pd.DataFrame) -> np.ndarray:
+    def _extrapolated(self, rows: pd.DataFrame, design: pd.DataFrame) -> np.ndarray:
         """Per trip: any fitted unit (trip or segment) has an input outside the fit's observed range.
 
         Every published range counts: the model terms and the raw inputs (``trip.*``, ``segment.*``),
@@ -285,7 +291,6 @@ class PublishedFit:
         """
         if not self.input_ranges:
             return np.zeros(len(design), bool)
-        rows = units(self.model, trips, segments)  # the trips themselves for trip-level models
         values = range_inputs(self.model, rows)
         outside = np.zeros(len(values), bool)
         for key, (lo, hi) in self.input_ranges.items():

@@ -303,19 +303,22 @@ def range_inputs(model: str, rows: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(cols, index=rows.index)
 
 
-def trip_design(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.DataFrame:
+def trip_design(
+    model: str, trips: pd.DataFrame, segments: pd.DataFrame | None, *, rows: pd.DataFrame | None = None
+) -> pd.DataFrame:
     """Per-trip design rows: the trip's own row, or for micro models the sum of its segments' rows.
 
     The sum of segment rows (the constant column then counts the segments) times the coefficients is the
     sum of the segment predictions, which is how the paper predicts a trip with the micro model. The
-    result is indexed by ``trip_id`` and carries ``n_segments`` (1 for trip-level models).
+    result is indexed by ``trip_id`` and carries ``n_segments`` (1 for trip-level models). ``rows``:
+    :func:`units` of these trips when the caller has them already.
     """
     if not is_micro(model):
         x = design_matrix(model, trips)
         x.index = trips["trip_id"].to_numpy()
         x["n_segments"] = 1
         return x
-    seg = units(model, trips, segments)
+    seg = units(model, trips, segments) if rows is None else rows
     x = design_matrix(model, seg)
     x["trip_id"] = seg["trip_id"].to_numpy()
     grouped = x.groupby("trip_id", sort=False)
