@@ -23,13 +23,15 @@ from __future__ import annotations
 
 import logging
 import shutil
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
 from typing import Any
+
+import pyarrow as pa
 
 from pipelines import settings
 from pipelines.ingest import (
@@ -45,7 +47,7 @@ from pipelines.ingest.lake import ShardDayWriter
 from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
 from pipelines.quality.gx import ExpectationFailure
-from pipelines.quality.telemetry import judge_partitions
+from pipelines.quality.telemetry import TelemetryVerdict, judge_partitions
 from pipelines.storage import clean_staging, clean_temporaries, file_lock, staging_dir
 from pipelines.workers import in_order, worker_pool
 
@@ -74,6 +76,36 @@ class TelemetryStageResult:
     # (vehicle, day) -> (rows written, the upload files it was built from): the vehicle_days rows
     built: dict[tuple[str, date], tuple[int, list[str]]] = field(default_factory=dict)
 
+    def add_batch(
+        self,
+        tables: Mapping[tuple[str, date], pa.Table],
+        reports: Mapping[tuple[str, date], dict[str, Any]],
+        verdict: TelemetryVerdict,
+        entries: Iterable[quarantine.QuarantineEntry],
+    ) -> None:
+        """Count one validated batch: its vehicle-days, the suite's verdict and its quarantine entries."""
+        self.partitions += len(tables)
+        self.with_data += sum(t.num_rows > 0 for t in tables.values())
+        self.rows += sum(t.num_rows for t in tables.values())
+        self.passed += verdict.passed
+        self.suite_errors += [f.describe() for f in verdict.outcome.failures]
+        self.flagged.update(
+            {
+                f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
+                for (v, d), t in tables.items()
+                if t.num_rows
+            }
+        )
+        self.failures.update(verdict.outcome.partition_failures)
+        self.built.update(
+            {key: (t.num_rows, list(reports[key].get("files_read") or [])) for key, t in tables.items()}
+        )
+        for e in entries:
+            key = f"{e.vehicle_id}|{e.date}"
+            self.quarantined[key] = (
+                f"{self.quarantined[key]}; {e.reason}" if key in self.quarantined else e.reason
+            )
+
     @property
     def contract_held(self) -> bool:
         """The blocking check's verdict: the suite could judge every batch.
@@ -101,6 +133,35 @@ class TelemetryStageResult:
 def _concerns_day(file: str, day: date, report: dict[str, Any]) -> bool:
     """Whether an error is this day's: a file read for it, a file its name dates to it, or the folder."""
     return file in (report.get("files_read") or []) or day.isoformat() in file or file.startswith("(")
+
+
+def _day_errors(built: IngestResult, day: date) -> list[str]:
+    """The build's errors that are this day's own (a stray file's error is every day's, and none's)."""
+    return [
+        str(i) for i in built.issues if i.severity == "error" and _concerns_day(i.file, day, built.report)
+    ]
+
+
+def _log_issues(
+    built: IngestResult, vehicle_id: str, day: date, logged: set[str], log: logging.Logger | Any
+) -> list[str]:
+    """Log the build's issues not logged yet in this run; returns the warnings' texts.
+
+    A file that belongs to no day in particular (an unreadable README beside the logs) is reported by
+    every day's build: it is said once per run (``logged``), not once per day.
+    """
+    warnings = []
+    for issue in built.issues:
+        if f"{vehicle_id}:{issue}" in logged:
+            continue
+        logged.add(f"{vehicle_id}:{issue}")
+        text = f"{vehicle_id} {day}: {issue}"
+        if issue.severity == "error":
+            log.error(text)
+        else:
+            warnings.append(text)
+            log.warning(text)
+    return warnings
 
 
 def _batches(days: list[date], size: int) -> Iterable[list[date]]:
@@ -161,7 +222,8 @@ def ingest_vehicle_days(
         result = TelemetryStageResult()
         logged: set[str] = set()
         staging = staging_dir(layout.lake_staging)
-        writer = ShardDayWriter(lake_root, staging, lock=shard_locks(layout))
+        locks = shard_locks(layout)
+        writer = ShardDayWriter(lake_root, staging, lock=locks)
         validated: list[tuple[str, date]] = []
         quarantined: list[quarantine.QuarantineEntry] = []
         try:
@@ -186,20 +248,8 @@ def ingest_vehicle_days(
                     for day, built in zip(batch, builds, strict=False):
                         tables[(vehicle_id, day)] = built.table
                         reports[(vehicle_id, day)] = built.report
-                        for issue in built.issues:
-                            if issue.severity == "error" and _concerns_day(issue.file, day, built.report):
-                                errors.setdefault((vehicle_id, day), []).append(str(issue))
-                            # A file that belongs to no day in particular (an unreadable README beside the logs)
-                            # is reported by every day's build: say it once per run, not once per day.
-                            if f"{vehicle_id}:{issue}" in logged:
-                                continue
-                            logged.add(f"{vehicle_id}:{issue}")
-                            text = f"{vehicle_id} {day}: {issue}"
-                            if issue.severity == "error":
-                                log.error(text)
-                            else:
-                                result.warnings.append(text)
-                                log.warning(text)
+                        errors[(vehicle_id, day)] = _day_errors(built, day)
+                        result.warnings += _log_issues(built, vehicle_id, day, logged, log)
                     verdict = judge_partitions(tables, reports, run_id=run_id)
                     for (v, d), table in tables.items():
                         writer.add(v, d, table, reports[(v, d)])
@@ -208,43 +258,16 @@ def ingest_vehicle_days(
                     entries_q = verdict.quarantined + [
                         quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
                         for (v, d), msgs in errors.items()
-                        if tables[(v, d)].num_rows == 0
+                        if msgs and tables[(v, d)].num_rows == 0
                     ]
                     validated += tables.keys()
                     quarantined += entries_q
-                    result.partitions += len(tables)
-                    result.with_data += sum(t.num_rows > 0 for t in tables.values())
-                    result.rows += sum(t.num_rows for t in tables.values())
-                    result.passed += verdict.passed
-                    result.suite_errors += [f.describe() for f in verdict.outcome.failures]
-                    result.flagged.update(
-                        {
-                            f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
-                            for (v, d), t in tables.items()
-                            if t.num_rows
-                        }
-                    )
-                    result.failures.update(verdict.outcome.partition_failures)
-                    result.built.update(
-                        {
-                            key: (t.num_rows, list(reports[key].get("files_read") or []))
-                            for key, t in tables.items()
-                        }
-                    )
-                    for e in entries_q:
-                        key = f"{e.vehicle_id}|{e.date}"
-                        result.quarantined[key] = (
-                            f"{result.quarantined[key]}; {e.reason}"
-                            if key in result.quarantined
-                            else e.reason
-                        )
+                    result.add_batch(tables, reports, verdict, entries_q)
             # The objects first, then the verdicts: a crash between them leaves the old verdicts over new
             # data, which the rerun corrects, never a day let through on data it was not judged on.
             writer.flush()
             if validated or quarantined:
-                quarantine.update(
-                    lake_root, validated=validated, entries=quarantined, lock=shard_locks(layout)
-                )
+                quarantine.update(lake_root, validated=validated, entries=quarantined, lock=locks)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
         return result
