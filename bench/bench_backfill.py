@@ -44,9 +44,8 @@ def _pss_kib(pid: int) -> int:
     return 0
 
 
-def _tree_rss_mib(pid: int) -> float:
-    """Memory (MiB) of ``pid`` and every process below it, from /proc: the sum of their PSS, so the
-    pages a forkserver shares with its workers are counted once, not once per process."""
+def tree_pss_kib(pid: int) -> dict[int, tuple[int, int]]:
+    """``pid`` and every process below it: {pid: (parent pid, PSS KiB)}, read from /proc."""
     children: dict[int, list[int]] = {}
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -56,19 +55,30 @@ def _tree_rss_mib(pid: int) -> float:
         except (OSError, ValueError, IndexError):
             continue
         children.setdefault(ppid, []).append(int(d.name))
-    total, todo = 0, [pid]
+    tree: dict[int, tuple[int, int]] = {}
+    todo = [(pid, 0)]
     while todo:
-        p = todo.pop()
-        total += _pss_kib(p)
-        todo += children.get(p, [])
-    return total / 1024
+        p, parent = todo.pop()
+        tree[p] = (parent, _pss_kib(p))
+        todo += [(c, p) for c in children.get(p, [])]
+    return tree
+
+
+def _tree_rss_mib(pid: int) -> float:
+    """Memory (MiB) of ``pid`` and every process below it, from /proc: the sum of their PSS, so the
+    pages a forkserver shares with its workers are counted once, not once per process."""
+    return sum(kib for _, kib in tree_pss_kib(pid).values()) / 1024
 
 
 def run_measured(
-    args: list[str], env: dict[str, str], every: float = 0.1, on_sample: Callable[[float], None] | None = None
+    args: list[str],
+    env: dict[str, str],
+    every: float = 0.1,
+    on_sample: Callable[[float, dict[int, tuple[int, int]]], None] | None = None,
 ) -> tuple[float, float, int]:
     """(wall s, peak RSS MiB of the process tree, exit code) of one command, sampled every ``every``
-    seconds; ``on_sample`` is given each sample (MiB) as it is taken."""
+    seconds; ``on_sample`` is given each sample as it is taken: the tree's MiB and its processes
+    (``tree_pss_kib``)."""
     started = time.perf_counter()
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     peak = 0.0
@@ -77,10 +87,11 @@ def run_measured(
     def sample() -> None:
         nonlocal peak
         while not stop.is_set():
-            mib = _tree_rss_mib(proc.pid)
+            tree = tree_pss_kib(proc.pid)
+            mib = sum(kib for _, kib in tree.values()) / 1024
             peak = max(peak, mib)
             if on_sample is not None:
-                on_sample(mib)
+                on_sample(mib, tree)
             stop.wait(every)
 
     t = threading.Thread(target=sample, daemon=True)

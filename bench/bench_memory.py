@@ -7,7 +7,8 @@ moment, read from the run's own log (``HOME/logs/run-*.log``: every ``STEP_START
 what comes before the first step (imports, definitions, the landing index) is ``(before the runs)``.
 Prints per step: when it was first seen and for how long (sampled), its seconds as the run's log
 times them (summed over the Dagster runs: a fleet's run has one per shard), peak and mean memory,
-and the whole run's peak. Target (issue 16): every stage <= 1 GiB.
+and the whole run's peak. Target (issue 16): every stage <= 1 GiB. ``--by-process`` also prints, for
+each step, the processes at its peak sample: the run's own, the fork server, its workers, others.
 
     .venv/bin/python bench/bench_memory.py --landing /tmp/sim/landing --home /tmp/mem_home
     .venv/bin/python bench/bench_memory.py --landing L --home H -- --start 2014-12-30 --end 2014-12-31
@@ -63,6 +64,31 @@ class StepFollower:
         return self.step
 
 
+def roles(tree: dict[int, tuple[int, int]], root: int) -> list[tuple[str, float]]:
+    """The processes of one sample as (role, PSS MiB), biggest first: ``run`` is the command itself, a
+    process running multiprocessing's fork server is ``forkserver`` and its children ``worker``."""
+
+    def cmdline(pid: int) -> str:
+        try:
+            return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            return "?"
+
+    servers = {pid for pid in tree if pid != root and "forkserver" in cmdline(pid)}
+    out = []
+    for pid, (parent, kib) in tree.items():
+        if pid == root:
+            role = "run"
+        elif parent in servers:
+            role = "worker"
+        elif pid in servers:
+            role = "forkserver"
+        else:
+            role = " ".join(Path(a).name for a in cmdline(pid).split()[:2]) or "?"
+        out.append((role, kib / 1024))
+    return sorted(out, key=lambda r: -r[1])
+
+
 def measure(cmd: list[str], env: dict[str, str], home: Path, every: float) -> dict:
     """One measured ``ev-energy run``: per step [first seen s, last seen s, peak MiB, sum MiB, samples],
     in the order the steps came, the wall time, the peak, the exit code, and per step its seconds as the
@@ -72,13 +98,18 @@ def measure(cmd: list[str], env: dict[str, str], home: Path, every: float) -> di
     order: list[str] = []
     started = time.perf_counter()
 
-    def sample(mib: float) -> None:
+    tops: dict[str, list[tuple[str, float]]] = {}
+
+    def sample(mib: float, tree: dict[int, tuple[int, int]]) -> None:
         step = follower.current() if (home / "logs").exists() else BEFORE
         now = time.perf_counter() - started
         if step not in stats:
             stats[step] = [now, now, 0.0, 0.0, 0]
             order.append(step)
         s = stats[step]
+        if mib > s[2]:
+            root = next(pid for pid, (parent, _) in tree.items() if parent == 0)
+            tops[step] = roles(tree, root)
         s[1], s[2], s[3], s[4] = now, max(s[2], mib), s[3] + mib, s[4] + 1
 
     since = time.time()
@@ -90,6 +121,7 @@ def measure(cmd: list[str], env: dict[str, str], home: Path, every: float) -> di
         "peak": peak,
         "rc": rc,
         "log": step_times(home, since),
+        "tops": tops,
     }
 
 
@@ -103,6 +135,7 @@ def main() -> None:
         type=Path,
         help="first run another checkout's code (PYTHONPATH=DIR, this virtualenv) into HOME-base, then this one",
     )
+    ap.add_argument("--by-process", action="store_true", help="print each step's peak per process")
     ap.add_argument("rest", nargs="*", help="more arguments for ev-energy run (after --)")
     args = ap.parse_args()
 
@@ -124,6 +157,11 @@ def main() -> None:
         print(
             f"whole run: {run['wall']:.1f} s, peak {run['peak']:.0f} MiB (process tree, PSS), exit {run['rc']}"
         )
+        if args.by_process:
+            print("at each step's peak, per process (PSS MiB):")
+            for step in run["order"]:
+                parts = ", ".join(f"{role} {mib:.0f}" for role, mib in run["tops"].get(step, []) if mib >= 1)
+                print(f"  {step}: {parts}")
     if len(runs) == 2:
         (_, base), (_, this) = runs
         print(f"== this / base ({args.base})")
