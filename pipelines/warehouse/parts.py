@@ -157,6 +157,9 @@ def compute_pass(
     beyond it DuckDB spills under ``temp_dir``, in a folder of this process's own.
     """
     spill = temp_dir / f"worker-{os.getpid()}"
+    # DuckDB creates only the last folder of its temp_directory, and only when it first spills: a
+    # worker that spills before the build database ever has would fail on the missing parent.
+    spill.mkdir(parents=True, exist_ok=True)
     # One thread: the pass's sums need it (single_threaded), and the pool already fills the cores.
     config = {"memory_limit": memory_limit, "temp_directory": str(spill), "threads": 1}
     con = duckdb.connect(":memory:", config=config)

@@ -136,3 +136,16 @@ def test_a_failed_compute_leaves_no_part_that_is_ever_loaded(
     for path in [r2, *r2.rglob("*")]:
         os.utime(path, (old, old))
     assert parts.remove_stale_parts(layout, keep) == [r2] and not r2.exists()
+
+
+def test_a_pass_beyond_its_memory_limit_spills_and_gives_the_same_tables(
+    week_lake: tuple[Path, dict], reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A worker's DuckDB spills to its own folder under ``HOME/.build/duckdb_tmp``, which nothing has
+    created yet on a fresh HOME; the spilled pass gives the same rows, and its folder is removed."""
+    lake, days = week_lake
+    home = tmp_path / "spilled"
+    monkeypatch.setenv("EV_ENERGY_DUCKDB_MEMORY", "64MB")  # a two-day pass spills at 64MB
+    _stages(home, lake, days, "small", workers=1)
+    _same(reference, home)
+    assert not any(HomeLayout(home).duckdb_temp_dir.glob("worker-*"))
