@@ -43,7 +43,7 @@ from pipelines.layout import HomeLayout
 from pipelines.models.stage import MODEL_OUTPUTS, print_coefficient_tables
 from pipelines.objectstore import ObjectPath
 from pipelines.runlog import RunSummary, compact_tables
-from pipelines.storage import process_alive
+from pipelines.storage import HeldSqliteFiles, process_alive
 
 console = Console(stderr=False, highlight=False, soft_wrap=True)
 
@@ -265,7 +265,11 @@ def _run_all(
     plan = shard_runs(spans)
 
     # Line-buffered: the log of a run that was killed shows how far it got.
-    with open(log_path, "w", encoding="utf-8", buffering=1) as log, _progress(verbose) as progress:
+    with (
+        open(log_path, "w", encoding="utf-8", buffering=1) as log,
+        _progress(verbose) as progress,
+        HeldSqliteFiles() as held,
+    ):
         log.write(f"ev-energy run {name}: landing {landing}, home {home}\n")
         log.writelines(f"refused: {r}\n" for r in days.refused)  # whole, however many the summary shows
         watcher = RunWatcher(summary, progress, log)
@@ -292,7 +296,7 @@ def _run_all(
             )
             tags, config = shard_backfill(run.shard, first, last, members)
             with IngestWatch(progress, watcher.bars[INGEST], reports, layout.lake_staging):
-                result = _execute(job, instance, watcher, verbose, tags, config)
+                result = _execute(job, instance, watcher, verbose, tags, config, held)
             summary.vehicle_days += (last - first).days + 1
             # Recorded when every stage ran, also when all the days were quarantined (the blocking
             # check stops the run, but the files were read and judged): the sensor need not redo them.
@@ -303,7 +307,7 @@ def _run_all(
                         vehicle_id,
                         ingested_files(landing, home, vehicle_id, before[vehicle_id], first, last),
                     )
-        models = _execute(defs.resolve_job_def(MODELS_JOB), instance, watcher, verbose, {}, {})
+        models = _execute(defs.resolve_job_def(MODELS_JOB), instance, watcher, verbose, {}, {}, held)
         summary.seconds = time.perf_counter() - started
         summary.add_quarantine(layout.lake.root)
         log.write("\n".join(["", *summary.lines(), ""]))
@@ -362,10 +366,13 @@ def _execute(
     verbose: bool,
     tags: dict,
     run_config: dict,
+    held: HeldSqliteFiles | None = None,
 ) -> dg.ExecuteInProcessResult:
     run_id = str(uuid.uuid4())  # known before the run starts, so its events can be followed
     watcher.summary.runs.append(run_id)
     instance.add_event_listener(run_id, watcher)
+    if held is not None:
+        hold_instance_databases(instance, run_id, held)
     result = job.execute_in_process(
         instance=instance,
         run_id=run_id,
@@ -377,6 +384,27 @@ def _execute(
         watcher.failed.add(run_id)
         watcher.summary.failures.append(f"{job.name} (run {run_id[:8]}): the run failed (see the log)")
     return result
+
+
+def hold_instance_databases(instance: dg.DagsterInstance, run_id: str, held: HeldSqliteFiles) -> None:
+    """Hold open the SQLite files of a local instance that run ``run_id`` writes (:class:`HeldSqliteFiles`):
+    the runs, the asset index and the schedules now, the run's own event log once its first event made it.
+
+    An instance on Postgres (or ephemeral) has none; its storage is left as it is.
+    """
+    if instance.is_ephemeral or not instance.root_directory:
+        return
+    root = Path(instance.root_directory)
+    for path in (
+        *(root / "history").glob("*.db"),
+        root / "history" / "runs" / "index.db",
+        *(root / "schedules").glob("*.db"),
+    ):
+        held.hold(path)
+    shard_path = getattr(instance.event_log_storage, "path_for_shard", None)  # SQLite: one file per run
+    if shard_path is not None:
+        path = Path(shard_path(run_id))
+        instance.add_event_listener(run_id, lambda _entry: held.hold(path))
 
 
 def _record_in_ui(instance: dg.DagsterInstance, summary: RunSummary, models_run_id: str) -> None:

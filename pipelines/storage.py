@@ -12,6 +12,7 @@ import fcntl
 import os
 import re
 import shutil
+import sqlite3
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -165,6 +166,53 @@ def clean_staging(root: Path) -> list[Path]:
                 shutil.rmtree(entry.path, ignore_errors=True)
                 removed.append(Path(entry.path))
     return removed
+
+
+class HeldSqliteFiles:
+    """One idle connection to each of some SQLite files, held open so that other connections close cheaply.
+
+    When the last connection to a database in WAL mode closes, SQLite checkpoints the log into the
+    database and deletes it; the next connection creates it again. Dagster's SQLite storages open and
+    close a connection for every event they store, so each of a one-day run's 300-odd events paid that
+    checkpoint and the log's re-creation (fsyncs: 3-6 ms each on this machine's disk, about 3 s a run).
+    A connection that has read once keeps the log open; SQLite then checkpoints on its own schedule
+    (every 1 000 pages). It holds no transaction, so it blocks no reader or writer of any process.
+    """
+
+    def __init__(self) -> None:
+        self._connections: dict[Path, sqlite3.Connection] = {}
+
+    def hold(self, path: Path) -> None:
+        """Hold ``path`` open, if it is an SQLite file not held yet (anything else is left alone)."""
+        if path in self._connections or not path.is_file():
+            return
+        try:
+            connection = sqlite3.connect(path, check_same_thread=False)
+        except sqlite3.Error:
+            return
+        try:
+            connection.execute("SELECT 1 FROM sqlite_master LIMIT 1").fetchall()
+        except sqlite3.Error:  # not a database: nothing to hold
+            connection.close()
+            return
+        self._connections[path] = connection
+
+    @property
+    def held(self) -> list[Path]:
+        return list(self._connections)
+
+    def close(self) -> None:
+        """Close every held connection (the last one to close checkpoints the log, as SQLite does)."""
+        for connection in self._connections.values():
+            with contextlib.suppress(sqlite3.Error):
+                connection.close()
+        self._connections.clear()
+
+    def __enter__(self) -> HeldSqliteFiles:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def _umask() -> int:

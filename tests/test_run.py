@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import uuid
 from collections import Counter
 from datetime import date
 from pathlib import Path
@@ -15,9 +16,11 @@ import pyarrow.parquet as pq
 import pytest
 from ingest.leafgen import corrupt_crc
 
+from assets.runner import hold_instance_databases, instance_for_run
 from pipelines.cli import main
 from pipelines.landing import RefusedDays
 from pipelines.runlog import RunSummary, refused_file, warning_kind
+from pipelines.storage import HeldSqliteFiles
 
 VEHICLE_ID = "leaf01"
 
@@ -199,3 +202,23 @@ def test_the_ingest_bar_counts_this_runs_staged_days_not_another_runs(tmp_path: 
         task = progress.add_task("ingest", total=10)
         watch = IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
         assert watch.count() == 2
+
+
+def test_a_run_holds_the_instance_files_open_and_releases_them(tmp_path: Path) -> None:
+    @dg.asset
+    def one() -> int:
+        return 1
+
+    job = dg.Definitions(assets=[one], jobs=[dg.define_asset_job("j")]).resolve_job_def("j")
+    with instance_for_run(tmp_path / "home") as instance:
+        history = Path(instance.root_directory) / "history"
+        with HeldSqliteFiles() as held:
+            job.execute_in_process(instance=instance)  # the first run creates the shared files
+            run_id = str(uuid.uuid4())
+            hold_instance_databases(instance, run_id, held)
+            assert job.execute_in_process(instance=instance, run_id=run_id).success
+            assert {"runs.db", "index.db", f"{run_id}.db"} <= {p.name for p in held.held}
+            # Dagster's connection per event closed without checkpointing the run's log away.
+            assert (history / "runs" / f"{run_id}.db-wal").exists()
+        assert not list(history.rglob("*.db-wal"))  # released: nothing left open
+        assert instance.get_run_by_id(run_id).status == dg.DagsterRunStatus.SUCCESS

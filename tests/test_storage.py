@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -14,7 +15,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from pipelines.storage import TEMP_NAME_RE, atomic_path, atomic_write_text, clean_temporaries, temp_path
+from pipelines.storage import (
+    TEMP_NAME_RE,
+    HeldSqliteFiles,
+    atomic_path,
+    atomic_write_text,
+    clean_temporaries,
+    temp_path,
+)
 
 
 def test_atomic_write_replaces_and_leaves_no_temporary(tmp_path: Path) -> None:
@@ -99,3 +107,34 @@ def _dead_pid() -> int:
     proc.wait()
     time.sleep(0.01)
     return proc.pid
+
+
+def test_a_held_sqlite_file_keeps_its_log_across_other_connections_closes(tmp_path: Path) -> None:
+    db = tmp_path / "a.db"
+    with sqlite3.connect(db) as setup:
+        setup.execute("PRAGMA journal_mode=WAL")
+        setup.execute("CREATE TABLE t (x INTEGER)")
+    setup.close()
+    wal = tmp_path / "a.db-wal"
+    assert not wal.exists()  # the last connection's close checkpointed and deleted the log
+
+    (tmp_path / "notes.db").write_text("not a database")
+    with HeldSqliteFiles() as held:
+        held.hold(db)
+        held.hold(db)  # held once
+        held.hold(tmp_path / "notes.db")  # not SQLite: left alone
+        held.hold(tmp_path / "missing.db")
+        assert held.held == [db]
+        for i in range(3):
+            writer = sqlite3.connect(db)
+            with writer:
+                writer.execute("INSERT INTO t VALUES (?)", (i,))
+            writer.close()
+            assert wal.exists()  # not checkpointed away by every close
+        reader = sqlite3.connect(db)
+        assert reader.execute("SELECT count(*) FROM t").fetchone() == (3,)
+        reader.close()
+    assert held.held == [] and not wal.exists()  # released: the last close checkpointed
+    reader = sqlite3.connect(db)
+    assert reader.execute("SELECT sum(x) FROM t").fetchone() == (3,)
+    reader.close()
