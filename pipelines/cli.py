@@ -7,6 +7,7 @@ mistyped option answer at once instead of after loading polars, statsmodels and 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -286,19 +287,21 @@ def _run(args: argparse.Namespace) -> int:
     # Before the definitions load, so the UI's resources (built from the environment) match this run's.
     os.environ["EV_ENERGY_LANDING"] = str(args.landing.resolve())
     os.environ["EV_ENERGY_HOME"] = str(args.home.resolve())
-    # The one import of the Dagster layer from the library, late: `simulate` and `predict` need no
-    # Dagster, and the definitions must see the environment set just above.
-    from assets.runner import run_pipeline
+    from pipelines import settings
+    from pipelines.quality.gx import validation_process
 
-    outcome = run_pipeline(
-        landing=args.landing,
-        home=args.home,
-        vehicles=args.vehicle,
-        start=args.start,
-        end=args.end,
-        verbose=args.verbose,
-        full_tables=args.full_tables,
-    )
+    # A short run (the schedule's day) would wait seconds for GX in its first validation; a separate
+    # process imports it while this one starts. A long run keeps the memory instead.
+    short = args.start and args.end and (args.end - args.start).days < settings.gx_process_days()
+    with validation_process() if short else contextlib.nullcontext():
+        # The one import of the Dagster layer from the library, late: `simulate` and `predict` need
+        # no Dagster, and the definitions must see the environment set just above.
+        from assets.runner import run_pipeline
+
+        outcome = run_pipeline(
+            args.landing, args.home, args.vehicle, args.start, args.end, verbose=args.verbose,
+            full_tables=args.full_tables,
+        )  # fmt: skip
     return 0 if outcome.success else 1
 
 

@@ -21,6 +21,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process; always 1 in a daemonic process) |
 | ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process, as below ``models.stage.POOL_MIN_TRIPS`` trips; always 1 in a daemonic process, e.g. a Celery prefork worker) |
+| ``EV_ENERGY_GX_PROCESS_DAYS`` | ``7`` | an ``ev-energy run --start A --end B`` over at most this many days runs its GX validations in one separate process, which imports GX while the run starts (``pipelines.quality.gx.validation_process``; about 300 MiB); 0: always in the run's process |
 | ``EV_ENERGY_WAREHOUSE_WORKERS`` | the cores | processes that compute the trips and segments passes in parallel (1: in-process; always 1 in a daemonic process); the build database keeps one writer |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``4`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy; a shard-day is one lake object and one partition (docs/deploy.md: 16 for 10 000 cars) |
@@ -188,6 +189,23 @@ def warehouse_workers() -> int:
     return _workers("EV_ENERGY_WAREHOUSE_WORKERS")
 
 
+def gx_process_days() -> int:
+    """``EV_ENERGY_GX_PROCESS_DAYS`` (default 7): the longest ``ev-energy run`` range, in days, that
+    validates in a separate process (``pipelines.quality.gx.validation_process``); 0: none does."""
+    return _whole_number("EV_ENERGY_GX_PROCESS_DAYS", os.environ.get("EV_ENERGY_GX_PROCESS_DAYS", "7"), 0)
+
+
+def _whole_number(variable: str, raw: str, minimum: int) -> int:
+    """``raw``, the value of ``variable``, as a whole number of at least ``minimum``."""
+    try:
+        value = int(raw)
+    except ValueError:
+        raise ValueError(f"{variable} must be a whole number, got {raw!r}") from None
+    if value < minimum:
+        raise ValueError(f"{variable} must be at least {minimum}, got {value}")
+    return value
+
+
 def _workers(variable: str) -> int:
     raw = os.environ.get(variable)
     if not raw:
@@ -195,12 +213,7 @@ def _workers(variable: str) -> int:
             1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
         )
     else:
-        try:
-            workers = int(raw)
-        except ValueError:
-            raise ValueError(f"{variable} must be a whole number, got {raw!r}") from None
-        if workers < 1:
-            raise ValueError(f"{variable} must be at least 1, got {workers}")
+        workers = _whole_number(variable, raw, 1)
     # A daemonic process may not start children ("daemonic processes are not allowed to have
     # children"): a run executed inside a Celery prefork worker is one, so it works in-process there.
     return 1 if multiprocessing.current_process().daemon else workers

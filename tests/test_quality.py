@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from pipelines import settings
 from pipelines.quality import gx
 from pipelines.quality.gx import validate_frame
 
@@ -58,3 +60,37 @@ def test_not_null_mostly_counts_every_row() -> None:
     outcome = validate_frame(frame, "telemetry_1hz", partition_column="partition")
     assert "speed_kmh" not in {f.column for f in outcome.partition_failures.get("B", [])}
     assert "speed_kmh" in {f.column for f in outcome.partition_failures.get("C", [])}
+
+
+def _two_days() -> pd.DataFrame:
+    good = pd.DataFrame({"partition": "A", "quality_ok": [True] * 1000})
+    bad = pd.DataFrame({"partition": "B", "quality_ok": [True] * 400 + [False] * 600})
+    frame = pd.concat([good, bad], ignore_index=True)
+    frame["vehicle_id"] = "leaf01"
+    frame["ts"] = pd.date_range("2013-01-01", periods=len(frame), freq="s", tz="UTC")
+    return frame
+
+
+def test_the_validation_process_gives_the_verdict_of_this_process_and_falls_back_if_it_dies() -> None:
+    frame = _two_days()
+    here = validate_frame(frame, "telemetry_1hz", partition_column="partition")
+    with gx.validation_process():
+        pool = gx._validator
+        assert pool is not None
+        there = validate_frame(frame, "telemetry_1hz", partition_column="partition")
+        [worker] = pool._processes.values()  # the one process that imported GX and ran the suite
+        assert worker.pid != os.getpid() and worker.is_alive()
+        assert there == here and "quality_ok" in {f.column for f in there.partition_failures["B"]}
+        worker.kill()
+        worker.join()
+        assert validate_frame(frame, "telemetry_1hz", partition_column="partition") == here
+        assert gx._validator is None  # the dead process is dropped, this process validates
+    assert gx._validator is None
+
+
+def test_gx_process_days_is_a_whole_number(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("EV_ENERGY_GX_PROCESS_DAYS", "3")
+    assert settings.gx_process_days() == 3
+    monkeypatch.setenv("EV_ENERGY_GX_PROCESS_DAYS", "a week")
+    with pytest.raises(ValueError, match="EV_ENERGY_GX_PROCESS_DAYS"):
+        settings.gx_process_days()

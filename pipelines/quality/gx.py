@@ -5,24 +5,39 @@ failures are mapped back to their partitions through GX's unexpected index list,
 expectation's ``mostly`` is judged per partition (a bad day must not hide inside a good month).
 Table-level expectations (a column missing, a row count) fail every partition of the pass.
 
-GX is imported lazily: its import costs seconds, and Dagster loads these definitions often.
+GX is imported lazily: its import costs seconds, and Dagster loads these definitions often. A short
+``ev-energy run`` (one day, the schedule's run) would still wait for it in its first validation, on
+one core while the other idles; inside :func:`validation_process` every validation goes to one
+separate process instead, which imports GX and builds its context and suites at once, while this
+process starts Dagster and builds the day. GX evaluates the suites there as here: the frame is
+pickled over, the outcome back.
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import multiprocessing
 import os
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pipelines.settings import expectations_dir
+from pipelines.workers import exit_with
 
 if TYPE_CHECKING:
     import pandas as pd
 
 _EXAMPLES = 5
+_log = logging.getLogger(__name__)
+# The process of validation_process, while one is open: every validate_frame goes there.
+_validator: ProcessPoolExecutor | None = None
 
 
 @dataclass(frozen=True)
@@ -133,6 +148,40 @@ def _registered_expectations() -> frozenset[str]:
     return frozenset(list_registered_expectation_implementations())
 
 
+@contextmanager
+def validation_process() -> Iterator[None]:
+    """Within the block, :func:`validate_frame` runs in one separate process, started now, that
+    imports GX and builds the context and every suite of ``expectations/`` before it is asked.
+
+    For a short run (``ev-energy run`` over a few days): the import overlaps the caller's start
+    instead of delaying its first validation. It costs a process of about 300 MiB for the block's
+    length, so a long run validates in its own process. The process ends with the block, or with
+    this process. Should it die, validation falls back to this process.
+    """
+    global _validator
+    pool = ProcessPoolExecutor(
+        max_workers=1,
+        # spawn: a fresh interpreter, whatever threads the caller runs later; it needs none of its state
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=exit_with,
+        initargs=(os.getpid(),),
+    )
+    pool.submit(_warm_up)  # starts the process now
+    previous, _validator = _validator, pool
+    try:
+        yield
+    finally:
+        _validator = previous
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _warm_up() -> None:
+    """GX imported, its context and every suite built (in the validation process)."""
+    _context_and_batch_definition()
+    for path in sorted(expectations_dir().glob("*.json")):
+        _suite(path.stem)
+
+
 def validate_frame(
     df: pd.DataFrame, suite_name: str, partition_column: str | None = None
 ) -> ValidationOutcome:
@@ -140,8 +189,22 @@ def validate_frame(
 
     With ``partition_column``, row-level failures are attributed to the partitions whose rows
     failed, ``mostly`` is applied per partition, and table-level failures fail every partition.
-    An expectation that raised counts as failed.
+    An expectation that raised counts as failed. Inside :func:`validation_process`, GX runs there.
     """
+    global _validator
+    pool = _validator
+    if pool is not None:
+        try:
+            return pool.submit(_validate_here, df, suite_name, partition_column).result()
+        except BrokenProcessPool:
+            _log.warning("the validation process died; validating %s in this process", suite_name)
+            _validator = None
+    return _validate_here(df, suite_name, partition_column)
+
+
+def _validate_here(
+    df: pd.DataFrame, suite_name: str, partition_column: str | None = None
+) -> ValidationOutcome:
     frame = df.reset_index(drop=True)
     _, batch_definition = _context_and_batch_definition()
     suite = _suite(suite_name)
