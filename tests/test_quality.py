@@ -81,11 +81,14 @@ def test_the_validation_process_gives_the_verdict_of_this_process_and_falls_back
         [worker] = pool._processes.values()  # the one process that imported GX and ran the suite
         assert worker.pid != os.getpid() and worker.is_alive()
         assert there == here and "quality_ok" in {f.column for f in there.partition_failures["B"]}
+        pending = gx.submit_validation(frame, "telemetry_1hz", partition_column="partition")
+        assert pending() == here  # started there, collected when asked for
         worker.kill()
         worker.join()
         assert validate_frame(frame, "telemetry_1hz", partition_column="partition") == here
         assert gx._validator is None  # the dead process is dropped, this process validates
     assert gx._validator is None
+    assert gx.submit_validation(frame, "telemetry_1hz", partition_column="partition")() == here
 
 
 def test_gx_process_days_is_a_whole_number(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -10,7 +10,7 @@ years, not 2013.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,7 +24,7 @@ from pipelines.models.api import ModelOutputs, fit_all
 from pipelines.models.checks import term_set_problems
 from pipelines.models.physics import physics_checks
 from pipelines.models.tables import render_year
-from pipelines.quality import validate_frame
+from pipelines.quality import ValidationOutcome, submit_validation
 from pipelines.settings import model_workers
 from pipelines.storage import atomic_path, atomic_write_text
 from pipelines.warehouse import Warehouse
@@ -117,6 +117,8 @@ def run_models_stage(
             previous=previous,
             workers=model_workers() if len(trips) >= POOL_MIN_TRIPS else 1,
         )
+        # The GX passes run in the validation process, when there is one, while this one writes.
+        pending = submit_model_validations(outputs)
         con.execute("BEGIN TRANSACTION")
         try:
             for name in OUTPUT_TABLES:
@@ -129,17 +131,32 @@ def run_models_stage(
     summary = StageSummary()
     summary.published = publish_files(outputs, published_dir)
     summary.metadata = _metadata(outputs)
-    summary.checks = model_checks(outputs, masses)
+    summary.checks = model_checks(outputs, masses, pending)
     summary.tables_markdown = (published_dir / "coefficients.md").read_text()
     return summary
 
 
-def model_checks(outputs: ModelOutputs, masses: Mapping[str, float]) -> list[CheckVerdict]:
-    """GX suites on coefficients and predictions, the term sets, and the physics of the coefficients."""
+def submit_model_validations(outputs: ModelOutputs) -> dict[str, Callable[[], ValidationOutcome | None]]:
+    """The GX suites of coefficients and predictions, started (``pipelines.quality.submit_validation``);
+    each gives None when its table has no rows."""
+    frames = {asset: getattr(outputs, asset) for asset in EXPECTATIONS_CHECKS}
+    return {asset: submit_validation(f, asset) if len(f) else lambda: None for asset, f in frames.items()}
+
+
+def model_checks(
+    outputs: ModelOutputs,
+    masses: Mapping[str, float],
+    pending: Mapping[str, Callable[[], ValidationOutcome | None]] | None = None,
+) -> list[CheckVerdict]:
+    """GX suites on coefficients and predictions, the term sets, and the physics of the coefficients.
+
+    ``pending``: the suites already started (:func:`submit_model_validations`), else they run now.
+    """
+    pending = submit_model_validations(outputs) if pending is None else pending
     verdicts = []
     for asset, check in EXPECTATIONS_CHECKS.items():
         frame = getattr(outputs, asset)
-        outcome = validate_frame(frame, asset) if len(frame) else None
+        outcome = pending[asset]()
         verdicts.append(
             CheckVerdict(
                 asset,

@@ -19,7 +19,7 @@ import json
 import logging
 import multiprocessing
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -180,6 +180,31 @@ def _warm_up() -> None:
     _context_and_batch_definition()
     for path in sorted(expectations_dir().glob("*.json")):
         _suite(path.stem)
+
+
+def submit_validation(
+    df: pd.DataFrame, suite_name: str, partition_column: str | None = None
+) -> Callable[[], ValidationOutcome]:
+    """:func:`validate_frame`, started now in the validation process (:func:`validation_process`),
+    so the caller goes on with other work meanwhile; call the result for the outcome. Without
+    the process, the validation runs here when the outcome is asked for.
+    """
+    pool = _validator
+    if pool is not None:
+        try:
+            future = pool.submit(_validate_here, df, suite_name, partition_column)
+        except BrokenProcessPool:
+            future = None
+        if future is not None:
+
+            def outcome() -> ValidationOutcome:
+                try:
+                    return future.result()
+                except BrokenProcessPool:
+                    return validate_frame(df, suite_name, partition_column)
+
+            return outcome
+    return lambda: validate_frame(df, suite_name, partition_column)
 
 
 def validate_frame(
