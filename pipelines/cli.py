@@ -7,13 +7,16 @@ mistyped option answer at once instead of after loading polars, statsmodels and 
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import json
 import os
 import sys
+import threading
 import warnings
 from datetime import date
 from pathlib import Path
+from typing import NoReturn
 
 EXAMPLES_SIMULATE = """\
 examples:
@@ -240,7 +243,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "run":
-            return _run(args)
+            code = _run(args)
+            if argv is None:  # the command itself, not a caller that goes on (a test, a script)
+                exit_without_teardown(code)
+            return code
         if args.command == "predict":
             return _predict(args)
         if args.command == "sql":
@@ -259,6 +265,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ev-energy {args.command}: {exc}", file=sys.stderr)
         return 2
     return 2
+
+
+def exit_without_teardown(code: int) -> NoReturn:
+    """End this process with ``code`` as the interpreter would, minus its teardown of every object.
+
+    After ``ev-energy run``, freeing what Dagster, pandas, DuckDB, statsmodels and GX built took the
+    interpreter 3 s at exit (importing them and loading the definitions alone: 3.2-3.4 s at load 9),
+    memory the system takes back at once. The steps before it are kept: threads joined (and the
+    process pools' shutdown hooks), then the exit handlers (logging, multiprocessing), the streams
+    flushed. Every file the run writes is closed before this (atomic writes, context managers).
+    """
+    shutdown = getattr(threading, "_shutdown", None)  # what the interpreter runs first at exit
+    if shutdown is not None:
+        shutdown()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 def _simulate(args: argparse.Namespace) -> int:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -184,3 +187,20 @@ def test_migrate_lake_moves_an_old_layout_into_shard_day_objects(
         ]
     assert main(["migrate-lake", str(tmp_path)]) == 0
     assert capsys.readouterr().out.startswith("moved 0 vehicle-day file(s)")
+
+
+def test_the_run_command_exits_after_threads_and_exit_handlers_without_the_teardown() -> None:
+    script = textwrap.dedent(
+        """
+        import atexit, sys, threading, time
+        from pipelines.cli import exit_without_teardown
+        atexit.register(lambda: print("exit handler", flush=True))
+        threading.Thread(target=lambda: (time.sleep(0.2), print("thread joined"))).start()
+        print("buffered", end="")
+        exit_without_teardown(3)
+        print("never")
+        """
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 3
+    assert done.stdout.split() == ["bufferedthread", "joined", "exit", "handler"]

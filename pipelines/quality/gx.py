@@ -156,13 +156,16 @@ def validation_process() -> Iterator[None]:
     For a short run (``ev-energy run`` over a few days): the import overlaps the caller's start
     instead of delaying its first validation. It costs a process of about 300 MiB for the block's
     length, so a long run validates in its own process. The process ends with the block, or with
-    this process. Should it die, validation falls back to this process.
+    this process. Should it die, validation falls back to this process. The process is forked:
+    enter the block before this process starts threads.
     """
     global _validator
     pool = ProcessPoolExecutor(
         max_workers=1,
-        # spawn: a fresh interpreter, whatever threads the caller runs later; it needs none of its state
-        mp_context=multiprocessing.get_context("spawn"),
+        # fork, at once (the process starts on the first submit, below): entered before the caller
+        # starts threads (ev-energy run: before Dagster is imported), the child copies little and,
+        # unlike spawn, does not run the caller's main module again
+        mp_context=multiprocessing.get_context("fork"),
         initializer=exit_with,
         initargs=(os.getpid(),),
     )
@@ -172,7 +175,12 @@ def validation_process() -> Iterator[None]:
         yield
     finally:
         _validator = previous
+        processes = list((pool._processes or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            # It holds nothing to save, and its interpreter's teardown of GX and pandas would keep
+            # this process waiting for seconds at exit (the pool joins it).
+            process.terminate()
 
 
 def _warm_up() -> None:
