@@ -7,12 +7,16 @@ mistyped option answer at once instead of after loading polars, statsmodels and 
 from __future__ import annotations
 
 import argparse
+import atexit
+import contextlib
 import json
 import os
 import sys
+import threading
 import warnings
 from datetime import date
 from pathlib import Path
+from typing import NoReturn
 
 EXAMPLES_SIMULATE = """\
 examples:
@@ -239,7 +243,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "run":
-            return _run(args)
+            code = _run(args)
+            if argv is None:  # the command itself, not a caller that goes on (a test, a script)
+                exit_without_teardown(code)
+            return code
         if args.command == "predict":
             return _predict(args)
         if args.command == "sql":
@@ -258,6 +265,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ev-energy {args.command}: {exc}", file=sys.stderr)
         return 2
     return 2
+
+
+def exit_without_teardown(code: int) -> NoReturn:
+    """End this process with ``code`` as the interpreter would, minus its teardown of every object.
+
+    After ``ev-energy run``, freeing what Dagster, pandas, DuckDB, statsmodels and GX built took the
+    interpreter 3 s at exit (importing them and loading the definitions alone: 3.2-3.4 s at load 9),
+    memory the system takes back at once. The steps before it are kept: threads joined (and the
+    process pools' shutdown hooks), then the exit handlers (logging, multiprocessing), the streams
+    flushed. Every file the run writes is closed before this (atomic writes, context managers).
+    """
+    shutdown = getattr(threading, "_shutdown", None)  # what the interpreter runs first at exit
+    if shutdown is not None:
+        shutdown()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -286,19 +312,21 @@ def _run(args: argparse.Namespace) -> int:
     # Before the definitions load, so the UI's resources (built from the environment) match this run's.
     os.environ["EV_ENERGY_LANDING"] = str(args.landing.resolve())
     os.environ["EV_ENERGY_HOME"] = str(args.home.resolve())
-    # The one import of the Dagster layer from the library, late: `simulate` and `predict` need no
-    # Dagster, and the definitions must see the environment set just above.
-    from assets.runner import run_pipeline
+    from pipelines import settings
+    from pipelines.quality.gx import validation_process
 
-    outcome = run_pipeline(
-        landing=args.landing,
-        home=args.home,
-        vehicles=args.vehicle,
-        start=args.start,
-        end=args.end,
-        verbose=args.verbose,
-        full_tables=args.full_tables,
-    )
+    # A short run (the schedule's day) would wait seconds for GX in its first validation; a separate
+    # process imports it while this one starts. A long run keeps the memory instead.
+    short = args.start and args.end and (args.end - args.start).days < settings.gx_process_days()
+    with validation_process() if short else contextlib.nullcontext():
+        # The one import of the Dagster layer from the library, late: `simulate` and `predict` need
+        # no Dagster, and the definitions must see the environment set just above.
+        from assets.runner import run_pipeline
+
+        outcome = run_pipeline(
+            args.landing, args.home, args.vehicle, args.start, args.end, verbose=args.verbose,
+            full_tables=args.full_tables,
+        )  # fmt: skip
     return 0 if outcome.success else 1
 
 
