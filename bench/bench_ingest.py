@@ -113,7 +113,10 @@ def load_kernel() -> float:
         return 0.0
 
     t = time.perf_counter()
-    candump_scan.scan(np.frombuffer(b"(1.1) a 1#\n", np.uint8), candump_scan.wanted_lut(None))
+    if hasattr(candump_scan, "load"):  # the signature the reads use
+        candump_scan.load()
+    else:
+        candump_scan.scan(np.frombuffer(b"(1.1) a 1#\n", np.uint8), candump_scan.wanted_lut(None))
     return time.perf_counter() - t
 
 

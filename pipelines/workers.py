@@ -17,9 +17,12 @@ pid, which the next run removes (``pipelines.storage``).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import multiprocessing
 import os
 import select
+import sys
 import threading
 import time
 from collections import deque
@@ -43,8 +46,14 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         # would inherit mid-lock; the server imports the ingest and model code once (statsmodels and
         # scipy are most of it) and forks each worker with it, instead of every worker importing it
         ctx = multiprocessing.get_context("forkserver")
+        # the scan kernel too: loaded in each worker, numba's and LLVM's 60 MiB were private to each
         ctx.set_forkserver_preload(
-            ["pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts"]
+            [
+                "pipelines.ingest.build",
+                "pipelines.ingest.formats.kernel_preload",
+                "pipelines.models.api",
+                "pipelines.warehouse.parts",
+            ]
         )
         pool = _POOLS[workers] = ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=exit_with, initargs=(os.getpid(),)
@@ -119,6 +128,38 @@ def worker_pool(workers: int, tasks: int, min_tasks: int = 2) -> Iterator[Proces
     release_pool(workers)
 
 
+def release_memory() -> None:
+    """Give the memory this process freed back to the system: glibc keeps freed heap and thread-arena
+    pages (a vehicle-day's arrays, the inflate and scan threads' buffers) for reuse, and pyarrow's
+    pool its freed blocks, so a worker held its largest task's memory through every later one."""
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)
+    pa = sys.modules.get("pyarrow")  # only if a task used it
+    if pa is not None:
+        pa.default_memory_pool().release_unused()
+
+
+def _load_libc() -> ctypes.CDLL | None:
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim  # noqa: B018 - glibc only (not musl, not macOS)
+    except (OSError, AttributeError):
+        return None
+    return libc
+
+
+_LIBC = _load_libc()
+
+
+def run_released(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` in a worker, then :func:`release_memory`: what a task freed does not
+    stay in the worker while it waits for, or runs, the next one."""
+    try:
+        return fn(*args, **kwargs)
+    finally:
+        release_memory()
+
+
 def call(task: Task) -> Any:
     """Run one task here."""
     fn, args, *kw = task
@@ -139,7 +180,7 @@ def in_order(pool: Executor | None, tasks: Iterable[Task], ahead: int) -> Iterat
     window: deque[Future] = deque()
     try:
         for fn, args, *kw in tasks:
-            window.append(pool.submit(fn, *args, **(kw[0] if kw else {})))
+            window.append(pool.submit(run_released, fn, *args, **(kw[0] if kw else {})))
             if len(window) >= max(1, ahead):
                 yield window.popleft().result()
         while window:

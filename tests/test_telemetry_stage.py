@@ -47,7 +47,8 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
 
     class CountingPool(ProcessPoolExecutor):
         def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def]
-            submitted.append(args[2])
+            assert fn is workers.run_released  # the build, then the worker's freed memory given back
+            submitted.append(args[3])  # (build_telemetry_day, vehicle_dir, config, day)
             return super().submit(fn, *args, **kwargs)
 
     pools: dict = {}

@@ -222,3 +222,28 @@ def test_line_views_give_the_text_chunks_text(tmp_path: Path, gz: bool) -> None:
         chunks = list(textio.iter_text_chunks(path, chunk_bytes=4096))
         assert views[-1] == (b"", True) and chunks[-1] == (b"", True)
         assert b"".join(bytes(v) for v, _ in views[:-1]) == b"".join(c for c, _ in chunks[:-1])
+
+
+def test_a_reader_stopped_early_leaves_no_thread_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The fast path inflates in one helper thread and scans in another: a consumer that stops after
+    the first chunk (a day that needs the whole-day path) must stop both, not leave them blocked."""
+    import threading
+
+    from pipelines.ingest.formats import candump
+
+    monkeypatch.setattr(textio, "VIEW_CHUNK_BYTES", 1 << 14)  # many pieces, each a few queue slots
+
+    lines = candump_lines(make_drive(T0, 600, seed=2), rate_hz=25)
+    path = tmp_path / "d.log.gz"
+    path.write_bytes(gzip.compress(("\n".join(lines) + "\n").encode()))
+    stats = ReadStats()
+    frames = candump.iter_candump(path, stats, WANTED)
+    first = next(frames)
+    assert len(first) > 0
+    frames.close()
+    assert not [t for t in threading.enumerate() if t.name == "textio-prefetch"]
+    whole = candump.ReadStats()
+    assert sum(len(f) for f in candump.iter_candump(path, whole, WANTED)) > len(first)
+    assert whole.lines == len(lines) and not [t for t in threading.enumerate() if t.name == "textio-prefetch"]

@@ -91,8 +91,17 @@ def _scan(  # pragma: no cover - compiled
             ok = 0 < nh <= 8 and buf[i] == 35  # "#"
         if ok:
             i += 1
-            p = i
-            while hexval[buf[i]] >= 0 and hexval[buf[i + 1]] >= 0 and nb < 9:
+            # the payload is decoded as it is validated, into the next output row (kept only if the
+            # line is canonical and its id wanted): each hex digit is read once
+            while nb < 9:
+                hi = hexval[buf[i]]
+                if hi < 0:
+                    break
+                lo = hexval[buf[i + 1]]  # buf[i] is no newline, so the chunk goes on
+                if lo < 0:
+                    break
+                if nb < 8:
+                    data[n_out, nb] = (hi << 4) | lo
                 nb += 1
                 i += 2
             ok = nb <= 8 and buf[i] == 10
@@ -121,10 +130,8 @@ def _scan(  # pragma: no cover - compiled
                     ts[n_out] = sec * 1_000_000 + frac
                     ids[n_out] = cid
                     dlc[n_out] = nb
-                    for b in range(8):
-                        data[n_out, b] = (
-                            (hexval[buf[p + 2 * b]] << 4) | hexval[buf[p + 2 * b + 1]] if b < nb else 0
-                        )
+                    for b in range(nb, 8):
+                        data[n_out, b] = 0
                     line[n_out] = k
                     n_out += 1
         while buf[i] != 10:  # to the line's end (it ends the chunk at the latest)
@@ -208,6 +215,12 @@ def scan(
         s.ext_counts[:] = 0
 
 
+def load() -> None:
+    """Load the compiled kernel now (compile it, the first time on a machine), for the one signature
+    the reads call it with: read-only text and a read-only table of wanted ids."""
+    scan(np.frombuffer(b"(1.1) a 1#\n", np.uint8), wanted_lut(None))
+
+
 def wanted_lut(wanted: np.ndarray | None) -> np.ndarray:
     """Boolean table over 11-bit ids (3 hex digits); the last entry stands for every larger id."""
     return _lut(None if wanted is None else np.asarray(wanted, np.uint32).tobytes())
@@ -218,6 +231,7 @@ def _lut(wanted: bytes | None) -> np.ndarray:
     lut = np.zeros(4097, dtype=bool)
     if wanted is None:
         lut[:] = True
+        lut.flags.writeable = False  # the kernel is compiled for read-only tables (one signature)
         return lut
     ids = np.frombuffer(wanted, np.uint32)
     lut[ids[ids < 4096]] = True
