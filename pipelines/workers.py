@@ -46,14 +46,10 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
         # would inherit mid-lock; the server imports the ingest and model code once (statsmodels and
         # scipy are most of it) and forks each worker with it, instead of every worker importing it
         ctx = multiprocessing.get_context("forkserver")
-        # the scan kernel too: loaded in each worker, numba's and LLVM's 60 MiB were private to each
+        # not the scan kernel: loaded here, its 60 MiB (numba, LLVM) would be shared by the ingest
+        # workers but held by this server through every later step (docs/ingest.md, Both cores)
         ctx.set_forkserver_preload(
-            [
-                "pipelines.ingest.build",
-                "pipelines.ingest.formats.kernel_preload",
-                "pipelines.models.api",
-                "pipelines.warehouse.parts",
-            ]
+            ["pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts"]
         )
         pool = _POOLS[workers] = ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=exit_with, initargs=(os.getpid(),)
