@@ -97,7 +97,8 @@ def main() -> None:
     ap.add_argument("--file", type=Path, required=True, help="a candump -L log, plain or gzip")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print(json.dumps(split(args.file, args.repeat), indent=1))
+    res = split(args.file, args.repeat)
+    print("{\n" + ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}" for k, v in res.items()) + "\n}")
 
 
 if __name__ == "__main__":

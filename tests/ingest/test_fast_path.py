@@ -227,8 +227,8 @@ def test_line_views_give_the_text_chunks_text(tmp_path: Path, gz: bool) -> None:
 def test_a_reader_stopped_early_leaves_no_thread_behind(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The fast path inflates in one helper thread and scans in another: a consumer that stops after
-    the first chunk (a day that needs the whole-day path) must stop both, not leave them blocked."""
+    """The fast path inflates in a helper thread: a consumer that stops after the first chunk (a day
+    that needs the whole-day path) must stop it, not leave it blocked on a full queue."""
     import threading
 
     from pipelines.ingest.formats import candump
@@ -243,7 +243,7 @@ def test_a_reader_stopped_early_leaves_no_thread_behind(
     first = next(frames)
     assert len(first) > 0
     frames.close()
-    assert not [t for t in threading.enumerate() if t.name == "textio-prefetch"]
+    assert not [t for t in threading.enumerate() if t.name == "textio-inflate"]
     whole = candump.ReadStats()
     assert sum(len(f) for f in candump.iter_candump(path, whole, WANTED)) > len(first)
-    assert whole.lines == len(lines) and not [t for t in threading.enumerate() if t.name == "textio-prefetch"]
+    assert whole.lines == len(lines) and not [t for t in threading.enumerate() if t.name == "textio-inflate"]

@@ -5,8 +5,7 @@ lines of any width, interface and id length), which reads every canonical data f
 the other lines (garbage, CAN FD, remote frames, blanks, CR line ends) by position to the per-line
 regex (``_parse_slow``). The regex is also the whole parse of the simple reference path, and is
 where corrupt and CAN FD lines are found and reported with their line numbers. Text comes from
-``textio.iter_line_views`` on the fast path (ISA-L inflate in one helper thread, the scan in another)
-and ``textio.iter_text_chunks`` on the simple one.
+``textio.iter_text_chunks`` (ISA-L inflate in a helper thread on the fast path).
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ import numpy as np
 
 from pipelines.ingest.errors import IngestIssue
 from pipelines.ingest.formats import candump_scan as scan
-from pipelines.ingest.formats.textio import iter_line_views, iter_text_chunks, prefetch
+from pipelines.ingest.formats.textio import iter_line_views, iter_text_chunks
 from pipelines.ingest.frames import BusRead, FileTally, Frames, bulk_span
 
 LINE_RE = re.compile(rb"^\s*\((\d+)\.(\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#(R?)([0-9A-Fa-f]*)\s*$")
@@ -215,23 +214,14 @@ def iter_candump(
 ) -> Iterator[Frames]:
     """Frames of a ``candump -L`` file chunk by chunk, in file order (bounded memory).
 
-    Updates ``stats`` as it goes (``stats.truncated`` once a cut gzip stream ends the file; complete
-    once the iterator is exhausted). The fast path runs on three threads: ISA-L inflates in one, the
-    compiled scan parses the previous piece in another (both without the GIL), and the caller
-    decodes the frames of the piece before that, so one file keeps both cores busy.
+    Updates ``stats`` as it goes (``stats.truncated`` once a cut gzip stream ends the file).
     ``fast=False`` is the simple reference path: zlib in the calling thread, regex per line.
     """
-    if fast:
-        yield from prefetch(_parsed(iter_line_views(path, threaded=True), stats, wanted, True))
-    else:
-        yield from _parsed(iter_text_chunks(path), stats, wanted, False)
-
-
-def _parsed(
-    pieces: Iterator[tuple[bytes | memoryview, bool]], stats: ReadStats, wanted: np.ndarray | None, fast: bool
-) -> Iterator[Frames]:
-    """The frames of each text piece, with the file's line numbers."""
+    # The scan in a third thread (inflate | scan | decode) was measured and left out: on two cores
+    # shared with other work its hand-overs of the GIL cost more than the overlap gave
+    # (docs/ingest.md, Where the time goes).
     line = 1
+    pieces = iter_line_views(path, threaded=True) if fast else iter_text_chunks(path)
     for chunk, truncated in pieces:
         if truncated:
             stats.truncated = True

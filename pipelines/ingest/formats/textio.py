@@ -27,7 +27,6 @@ import threading
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TypeVar
 
 try:  # ISA-L inflate: same stream format as zlib, ~3x the speed
     from isal import isal_zlib as inflate
@@ -41,7 +40,6 @@ CHUNK_BYTES = 1 << 20  # decompressed text per parse step: its word arrays stay 
 VIEW_CHUNK_BYTES = 4 << 20
 HEAD_BYTES = 65536
 _GZIP_WBITS = 47  # gzip or zlib header, detected by zlib itself
-T = TypeVar("T")
 
 
 def read_head(path: Path, n: int = HEAD_BYTES) -> bytes:
@@ -96,13 +94,8 @@ def _decompressed(path: Path, chunk_bytes: int) -> Iterator[tuple[bytes, bool]]:
             yield b"", True
 
 
-def prefetch(items: Iterator[T], depth: int = 2) -> Iterator[T]:
-    """Run ``items`` in a helper thread, ``depth`` items ahead, so that producing them (inflate, the
-    compiled scan: both release the GIL) overlaps what the consumer does with them.
-
-    An exception of the producer is raised in the consumer; a consumer that stops early stops the
-    producer and closes ``items`` in its thread.
-    """
+def _prefetch(items: Iterator[tuple[bytes, bool]], depth: int = 2) -> Iterator[tuple[bytes, bool]]:
+    """Run ``items`` in a helper thread, ``depth`` items ahead: decompression overlaps the parse."""
     q: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
     done = object()
@@ -117,17 +110,12 @@ def prefetch(items: Iterator[T], depth: int = 2) -> Iterator[T]:
                     except queue.Full:
                         continue
                 if stop.is_set():
-                    break
-            else:
-                q.put(done)
+                    return
+            q.put(done)
         except BaseException as exc:  # handed to the consumer, raised there
             q.put(exc)
-        finally:
-            close = getattr(items, "close", None)
-            if close is not None:  # a nested prefetch stops its own thread now, not at collection
-                close()
 
-    t = threading.Thread(target=work, name="textio-prefetch", daemon=True)
+    t = threading.Thread(target=work, name="textio-inflate", daemon=True)
     t.start()
     try:
         while True:
@@ -149,7 +137,7 @@ def prefetch(items: Iterator[T], depth: int = 2) -> Iterator[T]:
 def _texts(path: Path, chunk_bytes: int, threaded: bool) -> Iterator[bytes | None]:
     """The raw pieces of :func:`_decompressed`, then one None if the stream is truncated."""
     pieces = _decompressed(path, chunk_bytes)
-    for text, truncated in prefetch(pieces) if threaded else pieces:
+    for text, truncated in _prefetch(pieces) if threaded else pieces:
         if truncated:
             yield None
             return
