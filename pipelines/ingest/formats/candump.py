@@ -217,6 +217,9 @@ def iter_candump(
     Updates ``stats`` as it goes (``stats.truncated`` once a cut gzip stream ends the file).
     ``fast=False`` is the simple reference path: zlib in the calling thread, regex per line.
     """
+    # The scan in a third thread (inflate | scan | decode) was measured and left out: on two cores
+    # shared with other work its hand-overs of the GIL cost more than the overlap gave
+    # (docs/ingest.md, Where the time goes).
     line = 1
     pieces = iter_line_views(path, threaded=True) if fast else iter_text_chunks(path)
     for chunk, truncated in pieces:
