@@ -195,24 +195,31 @@ def submit_validation(
 ) -> Callable[[], ValidationOutcome]:
     """:func:`validate_frame`, started now in the validation process (:func:`validation_process`),
     so the caller goes on with other work meanwhile; call the result for the outcome. Without
-    the process, the validation runs here when the outcome is asked for.
+    the process, or once it has died, the validation runs here when the outcome is asked for.
     """
-    pool = _validator
-    if pool is not None:
+    future = None
+    if _validator is not None:
         try:
-            future = pool.submit(_validate_here, df, suite_name, partition_column)
+            future = _validator.submit(_validate_here, df, suite_name, partition_column)
         except BrokenProcessPool:
-            future = None
+            _validation_process_died(suite_name)
+
+    def outcome() -> ValidationOutcome:
         if future is not None:
+            try:
+                return future.result()
+            except BrokenProcessPool:
+                _validation_process_died(suite_name)
+        return _validate_here(df, suite_name, partition_column)
 
-            def outcome() -> ValidationOutcome:
-                try:
-                    return future.result()
-                except BrokenProcessPool:
-                    return validate_frame(df, suite_name, partition_column)
+    return outcome
 
-            return outcome
-    return lambda: validate_frame(df, suite_name, partition_column)
+
+def _validation_process_died(suite_name: str) -> None:
+    """Validate in this process from now on (until the block of :func:`validation_process` ends)."""
+    global _validator
+    _log.warning("the validation process died; validating %s in this process", suite_name)
+    _validator = None
 
 
 def validate_frame(
@@ -224,15 +231,7 @@ def validate_frame(
     failed, ``mostly`` is applied per partition, and table-level failures fail every partition.
     An expectation that raised counts as failed. Inside :func:`validation_process`, GX runs there.
     """
-    global _validator
-    pool = _validator
-    if pool is not None:
-        try:
-            return pool.submit(_validate_here, df, suite_name, partition_column).result()
-        except BrokenProcessPool:
-            _log.warning("the validation process died; validating %s in this process", suite_name)
-            _validator = None
-    return _validate_here(df, suite_name, partition_column)
+    return submit_validation(df, suite_name, partition_column)()
 
 
 def _validate_here(

@@ -231,10 +231,9 @@ def _lut(wanted: bytes | None) -> np.ndarray:
     lut = np.zeros(4097, dtype=bool)
     if wanted is None:
         lut[:] = True
-        lut.flags.writeable = False  # the kernel is compiled for read-only tables (one signature)
-        return lut
-    ids = np.frombuffer(wanted, np.uint32)
-    lut[ids[ids < 4096]] = True
-    lut[4096] = bool((ids >= 4096).any())  # extended ids: decided after the table by an exact isin
-    lut.flags.writeable = False
+    else:
+        ids = np.frombuffer(wanted, np.uint32)
+        lut[ids[ids < 4096]] = True
+        lut[4096] = bool((ids >= 4096).any())  # extended ids: decided after the table by an exact isin
+    lut.flags.writeable = False  # the kernel is compiled for read-only tables (one signature)
     return lut
