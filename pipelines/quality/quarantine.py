@@ -89,12 +89,7 @@ def update(
         with lock(shard):
             old = _read(path).to_pylist()
             kept = [row for row in old if (row["vehicle_id"], row["date"]) not in touched]
-            rows = sorted(kept + new, key=lambda r: (r["vehicle_id"], r["date"]))
-            if not rows:
-                path.unlink(missing_ok=True)  # a shard with nothing quarantined keeps no object
-                continue
-            with atomic_path(path) as tmp:
-                pq.write_table(pa.Table.from_pylist(rows, schema=SCHEMA), tmp)
+            _write(path, kept + new)
 
 
 def split_legacy(
@@ -119,12 +114,20 @@ def split_legacy(
         with lock(shard):
             newer = _read(target).to_pylist()
             held = {(r["vehicle_id"], r["date"]) for r in newer}
-            merged = newer + [r for r in rows if (r["vehicle_id"], r["date"]) not in held]
-            merged.sort(key=lambda r: (r["vehicle_id"], r["date"]))
-            with atomic_path(target) as tmp:
-                pq.write_table(pa.Table.from_pylist(merged, schema=SCHEMA), tmp)
+            _write(target, newer + [r for r in rows if (r["vehicle_id"], r["date"]) not in held])
     path.unlink()
     return len(old)
+
+
+def _write(path: Path | ObjectPath, rows: list[dict]) -> None:
+    """One shard's quarantine object, atomically, its rows sorted by vehicle and day; a shard with
+    nothing quarantined keeps no object. The caller holds the shard's lock."""
+    if not rows:
+        path.unlink(missing_ok=True)
+        return
+    rows = sorted(rows, key=lambda r: (r["vehicle_id"], r["date"]))
+    with atomic_path(path) as tmp:
+        pq.write_table(pa.Table.from_pylist(rows, schema=SCHEMA), tmp)
 
 
 def _shard(vehicle_id: str) -> str:
