@@ -41,7 +41,7 @@ db, out, workers, kind, tables = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3]
 models = {"models": tuple(sys.argv[6].split(","))} if sys.argv[6] else {}
 if kind == "thread":
     run = api.parallel.run
-    api.parallel.run = lambda tasks, workers: run(tasks, workers, kind="thread")
+    api.parallel.run = lambda tasks, workers, count=None: run(tasks, workers, count, kind="thread")
 with duckdb.connect(db, read_only=True) as con:
     trips, segments = read_table(con, "trips"), read_table(con, "segments")
 t_import = time.perf_counter() - t0

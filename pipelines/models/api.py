@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -140,15 +141,17 @@ def fit_all(
     subsets = [_subset(trips_pd, year, vehicle, ys) for year, vehicle in scopes]
     group_of = _same_trips(subsets)
     keyed: list[tuple[tuple, tuple[int, int] | None]] = []
-    tasks: list[parallel.Task] = []
+    fits_to_run: list[tuple[int, list]] = []  # (scope group, its keys): a task each, built when sent
     reusable: set[str] = set()  # models whose all-years fleet fit is unchanged
     for model in models:
         per_group: dict[int, dict[str, Any]] = {}
         for (year, vehicle), g in zip(scopes, group_of, strict=True):
             t = subsets[g]
             if g not in per_group:
-                rows = units(model, t, seg_pd)
-                per_group[g] = {"rows": rows, "content": content_fingerprint(model, rows, t, dec, rj)}
+                # The rows are hashed and dropped: held for every scope and model at once, they were
+                # most of the stage's memory (the worker derives them again from the task's trips).
+                content = content_fingerprint(model, units(model, t, seg_pd), t, dec, rj)
+                per_group[g] = {"content": content}
             group = per_group[g]
             ktuple = (model, year, vehicle)
             start, end = _window(t)
@@ -160,18 +163,16 @@ def fit_all(
                     reusable.add(model)
                 continue
             if "task" not in group:
-                group["task"], group["keys"] = len(tasks), []
-                # only the key's trips' segments travel to the worker (predict reads no others)
-                seg_t = None if seg_pd is None else seg_pd[seg_pd["trip_id"].isin(t["trip_id"])]
-                args = (group["keys"], group["rows"], t, seg_t, evidence, dec, rules, level)
-                tasks.append((_fit_keys, args))
+                group["task"], group["keys"] = len(fits_to_run), []
+                fits_to_run.append((g, group["keys"]))
             keyed.append((ktuple, (group["task"], len(group["keys"]))))
             group["keys"].append((ktuple, meta))  # the task's list: filled before the pool runs it
     everything = trips_pd[trips_pd["year"].isin(ys)]
     cv_prev = _reusable_cv(previous, reusable, everything, kfolds, level)
     cv_models = [m for m in models if fleet and m not in cv_prev]
     cv = _cv_tasks(cv_models, everything, seg_pd, blind, kfolds, level, screening)
-    done = parallel.run([*(task for _, task in cv), *tasks], workers)
+    tasks = _fit_tasks(fits_to_run, subsets, seg_pd, (evidence, dec, rules, level))
+    done = parallel.run(itertools.chain((task for _, task in cv), tasks), workers, len(cv) + len(fits_to_run))
     cv_done = dict(zip((m for m, _ in cv), done[: len(cv)], strict=True))
     fitted = done[len(cv) :]
 
@@ -222,9 +223,21 @@ def _same_trips(subsets: list[pd.DataFrame]) -> list[int]:
     return [first.setdefault(t.index.to_numpy().tobytes(), i) for i, t in enumerate(subsets)]
 
 
+def _fit_tasks(
+    fits_to_run: list[tuple[int, list]], subsets: list[pd.DataFrame], seg_pd, shared: tuple
+) -> Iterator[parallel.Task]:
+    """The :func:`_fit_keys` task of each (scope group, keys), built as the pool takes it: a scope's
+    segments are cut from the whole table only then, so the stage holds those of the tasks in flight,
+    not of every scope of every model."""
+    for g, keys in fits_to_run:
+        t = subsets[g]
+        # only the key's trips' segments travel to the worker (predict reads no others)
+        seg_t = None if seg_pd is None else seg_pd[seg_pd["trip_id"].isin(t["trip_id"])]
+        yield (_fit_keys, (keys, t, seg_t, *shared))
+
+
 def _fit_keys(
     keys: list[tuple[tuple, dict]],
-    rows: pd.DataFrame,
     t: pd.DataFrame,
     seg_t,
     evidence,
@@ -232,10 +245,11 @@ def _fit_keys(
     rules,
     level: float,
 ) -> list[tuple[dict, pd.DataFrame, pd.DataFrame, pd.DataFrame]]:
-    """Screen and fit ``rows`` once, and publish the fit and its in-sample predictions under each of
-    ``keys`` ((model, year, vehicle), provenance) whose rows these are (a task of :func:`parallel.run`)."""
+    """Screen and fit the model's rows of trips ``t`` (and their segments ``seg_t``) once, and publish
+    the fit and its in-sample predictions under each of ``keys`` ((model, year, vehicle), provenance)
+    whose rows these are (a task of :func:`parallel.run`)."""
     model = keys[0][0][0]
-    fit, excluded, s_rows = screen_and_fit(model, rows, evidence, dec, rules)
+    fit, excluded, s_rows = screen_and_fit(model, units(model, t, seg_t), evidence, dec, rules)
     out = []
     predicted = None  # a prediction reads the fit's numbers, never its key: the same for every key
     for (_, year, vehicle), meta in keys:

@@ -29,6 +29,7 @@ from pipelines.settings import model_workers
 from pipelines.storage import atomic_path, atomic_write_text
 from pipelines.warehouse import Warehouse
 from pipelines.warehouse.store import read_table
+from pipelines.workers import release_memory
 
 OUTPUT_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
 # The model assets and their checks: one spelling for the asset's spec and this stage's verdicts.
@@ -103,10 +104,12 @@ def run_models_stage(
     """
     warehouse = Warehouse(home)
     published_dir = HomeLayout(home).published_dir
-    with warehouse.connect() as con:
-        trips = read_table(con, "trips")
-        segments = read_table(con, "segments")
-        previous = load_previous(con)
+    with warehouse.held():
+        # Closed while fitting, so its buffer pool is not held through the fits; held() keeps the lock.
+        with warehouse.connect() as con:
+            trips = read_table(con, "trips")
+            segments = read_table(con, "segments")
+            previous = load_previous(con)
         log.info(f"fitting on {len(trips)} trips and {len(segments)} segments")
         outputs = fit_all(
             trips,
@@ -117,22 +120,27 @@ def run_models_stage(
             previous=previous,
             workers=model_workers() if len(trips) >= POOL_MIN_TRIPS else 1,
         )
+        del trips, segments, previous
         # The GX passes run in the validation process, when there is one, while this one writes.
         pending = submit_model_validations(outputs)
-        con.execute("BEGIN TRANSACTION")
-        try:
-            for name in OUTPUT_TABLES:
-                replace_table(con, name, getattr(outputs, name))
-            con.execute("COMMIT")
-        except Exception:
-            con.execute("ROLLBACK")
-            raise
+        with warehouse.connect() as con:
+            con.execute("BEGIN TRANSACTION")
+            try:
+                for name in OUTPUT_TABLES:
+                    replace_table(con, name, getattr(outputs, name))
+                con.execute("COMMIT")
+            except Exception:
+                con.execute("ROLLBACK")
+                raise
     warehouse.publish()
     summary = StageSummary()
     summary.published = publish_files(outputs, published_dir)
     summary.metadata = _metadata(outputs)
     summary.checks = model_checks(outputs, masses, pending)
     summary.tables_markdown = (published_dir / "coefficients.md").read_text()
+    # glibc would keep the outputs' heap for this process's later steps (the report, other runs)
+    del outputs, pending
+    release_memory()
     return summary
 
 

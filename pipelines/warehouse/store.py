@@ -151,6 +151,7 @@ class Warehouse:
         self.layout = HomeLayout(HomeLayout(home).root.resolve())
         self.home = self.layout.local_root
         self.lock_timeout_s = lock_timeout_s
+        self._held = False  # within :meth:`held`: connect() does not take the lock again
 
     @property
     def build_path(self) -> Path:
@@ -191,9 +192,10 @@ class Warehouse:
     def connect(self) -> Iterator[duckdb.DuckDBPyConnection]:
         """A read-write connection to the build database, with the schema ensured; closed on exit.
 
-        Holds the build lock for the duration, so publish() cannot copy mid-write.
+        Holds the build lock for the duration, so publish() cannot copy mid-write (inside
+        :meth:`held`, that block holds it).
         """
-        with self._lock(self.lock_timeout_s):
+        with contextlib.nullcontext() if self._held else self._lock(self.lock_timeout_s):
             con = self._open()
             try:
                 ensure_schema(con)
@@ -202,6 +204,19 @@ class Warehouse:
                 yield con
             finally:
                 con.close()
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """The build lock over a block that opens connections one after another: a stage that reads,
+        computes for a while and then writes closes its connection in between (DuckDB's buffers and
+        result memory go with it) and still no other writer or publish() comes between its read and
+        its write."""
+        with self._lock(self.lock_timeout_s):
+            self._held = True
+            try:
+                yield
+            finally:
+                self._held = False
 
     def refresh_telemetry_view(self, con: duckdb.DuckDBPyConnection, lake_root: Path | ObjectPath) -> None:
         """See :func:`refresh_telemetry_view`."""

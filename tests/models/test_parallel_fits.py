@@ -120,3 +120,31 @@ def test_scopes_with_the_same_trips_are_fitted_once(monkeypatch) -> None:
     key = ["model", "year", "vehicle_id", "fingerprint"]
     fits = out.fits.drop(columns=key)
     assert (fits == fits.iloc[0]).where(fits.notna(), True).all().all()
+
+
+def test_tasks_are_taken_as_they_are_sent_not_all_at_once() -> None:
+    """``parallel.run`` takes a generator's tasks only as it sends them: while the first task runs, no
+    more than the window ahead has been built (``fit_all`` cuts each scope's segments at that moment,
+    so the stage holds the inputs of the tasks in flight, not of every fit at once)."""
+    import threading
+
+    from pipelines.models import parallel
+
+    built: list[int] = []
+    first_may_finish = threading.Event()
+
+    def task(i: int) -> int:
+        if i == 0:
+            first_may_finish.wait(10)
+        return len(built)
+
+    def tasks():
+        for i in range(40):
+            built.append(i)
+            if len(built) == parallel.AHEAD_PER_WORKER * 2:
+                first_may_finish.set()  # the window is full: only now may the head's result come
+            yield (task, (i,))
+
+    results = parallel.run(tasks(), workers=2, count=40, kind="thread")
+    assert results[0] <= parallel.AHEAD_PER_WORKER * 2  # the head ran with only the window built
+    assert len(built) == 40 and len(results) == 40

@@ -177,6 +177,19 @@ def test_publish_refuses_while_build_db_is_open(wh: Warehouse) -> None:
     assert wh.publish().is_file()  # fine once closed
 
 
+def test_held_keeps_the_lock_between_connections(wh: Warehouse) -> None:
+    """A stage that reads, closes its connection and writes later (the model stage) holds the build
+    lock over both: publish() cannot come in between, and its own connections do not wait on it."""
+    with wh.held():
+        with wh.connect() as con:
+            con.execute("SELECT 1")
+        with pytest.raises(WarehouseBusyError):
+            wh.publish(wait_s=0.2)
+        with wh.connect() as con:
+            con.execute("SELECT 1")
+    assert wh.publish().is_file()
+
+
 def _state(path: Path) -> list:
     con = duckdb.connect(str(path), read_only=True)
     try:
