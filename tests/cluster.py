@@ -26,6 +26,7 @@ from services import S3, VENV_BIN, Postgres
 
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
 from assets.partitions import VEHICLE, shard_backfill
+from assets.trips import WAREHOUSE_POOL
 from pipelines import settings
 from pipelines.fleet import shard_runs
 
@@ -152,7 +153,12 @@ def running_cluster(env: dict[str, str], root: Path, workers: int = 2) -> Iterat
         )
         # The daemon must not see the sensors running; the worker boots meanwhile. The schema is made
         # first, here, so the two commands below do not both create the same tables.
-        cluster.instance().dispose()
+        instance = cluster.instance()
+        # The warehouse pool's slot is made before any run, as docs/deploy.md's set-up does: made
+        # lazily (default_limit) by two runs' first steps at once, it once left a step pending beside
+        # the free slot until the test timed out.
+        instance.event_log_storage.set_concurrency_slots(WAREHOUSE_POOL, 1)
+        instance.dispose()
         # Side by side: each command loads the code location (tens of seconds on a loaded machine).
         stops = [
             subprocess.Popen(
