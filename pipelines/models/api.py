@@ -27,6 +27,7 @@ from pipelines.models.terms import (
     MODEL_TERMS,
     MODELS,
     fit_key_mask,
+    model_segments,
     to_pandas,
     units,
     with_term_columns,
@@ -231,9 +232,9 @@ def _fit_tasks(
     not of every scope of every model."""
     for g, keys in fits_to_run:
         t = subsets[g]
-        # only the key's trips' segments travel to the worker (predict reads no others)
+        # only the key's trips' segments of the model's duration travel (a fit or predict reads no others)
         seg_t = None if seg_pd is None else seg_pd[seg_pd["trip_id"].isin(t["trip_id"])]
-        yield (_fit_keys, (keys, t, seg_t, *shared))
+        yield (_fit_keys, (keys, t, model_segments(keys[0][0][0], seg_t), *shared))
 
 
 def _fit_keys(
@@ -276,7 +277,10 @@ def _cv_tasks(models, everything, seg_pd, blind, kfolds, level, screening) -> li
     cv = "loto" if len(everything) < LOTO_MAX_TRIPS else "kfold"
     folds = np.arange(len(everything)) if cv == "loto" else week_folds(everything, kfolds)
     kwargs = {"level": level, **screening}
-    return [(m, (cross_validated, (m, everything, seg_pd, blind, folds), kwargs)) for m in models]
+    return [
+        (m, (cross_validated, (m, everything, model_segments(m, seg_pd), blind, folds), kwargs))
+        for m in models
+    ]
 
 
 def _reusable_cv(

@@ -251,6 +251,18 @@ def units(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.
     return seg.sort_values(["trip_id", "segment_index"], kind="stable").reset_index(drop=True)
 
 
+def model_segments(model: str, segments: pd.DataFrame | None) -> pd.DataFrame | None:
+    """The part of ``segments`` that :func:`units` (so a fit, a prediction) reads for ``model``: none
+    for a trip-level model, that duration's for a micro model. What a worker is sent: a third of the
+    segments, or nothing. When no segment has that duration all are kept, so :func:`units` takes the
+    same path (and gives the same empty frame) as with the whole table."""
+    minutes = segment_minutes(model)
+    if minutes is None or segments is None:
+        return None
+    own = segments[segments["segment_minutes"] == minutes]
+    return own if len(own) else segments
+
+
 def design_matrix(model: str, frame: pd.DataFrame) -> pd.DataFrame:
     """Design matrix of a model: one column per term (``constant`` = 1), float64, NaN where missing."""
     cols: dict[str, np.ndarray] = {"constant": np.ones(len(frame))}

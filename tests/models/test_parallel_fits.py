@@ -148,3 +148,22 @@ def test_tasks_are_taken_as_they_are_sent_not_all_at_once() -> None:
     results = parallel.run(tasks(), workers=2, count=40, kind="thread")
     assert results[0] <= parallel.AHEAD_PER_WORKER * 2  # the head ran with only the window built
     assert len(built) == 40 and len(results) == 40
+
+
+def test_a_models_segments_are_all_its_units_read(synth) -> None:
+    """What a fit's worker is sent (``model_segments``) gives the model's units exactly as the whole
+    table does, for every model, also when no segment has the model's duration."""
+    from pipelines.models.terms import MODELS, model_segments, units, with_term_columns, with_year
+
+    trips = with_term_columns(with_year(synth.trips))
+    segments = synth.segments
+    no_ten = segments[segments["segment_minutes"] != 10]
+    for model in MODELS:
+        for seg in (segments, no_ten):
+            sent = model_segments(model, seg)
+            assert sent is None or len(sent) <= len(seg)
+            pd.testing.assert_frame_equal(
+                units(model, trips, sent), units(model, trips, seg), check_exact=True
+            )
+    assert model_segments("macro", segments) is None
+    assert set(model_segments("micro_5min", segments)["segment_minutes"]) == {5}
