@@ -135,8 +135,9 @@ def fit_all(
     prev_fits = previous.fits.set_index(KEY) if previous is not None and len(previous.fits) else None
     blind = blind_test_trips(trips_pd[trips_pd["year"].isin(ys)], evidence, dec)
     screening = {"evidence": evidence, "decisions": dec, "rules": rules}
-    # Every fit that is not reused, and every model's cross-validation, is an independent task: all
-    # go to the pool at once (cross-validations first, they are the longest) and come back in order.
+    # Every fit that is not reused, and every model's cross-validation, is an independent task: they
+    # go to the pool a few ahead of the one awaited (cross-validations first, they are the longest),
+    # each built as it is sent, and come back in order.
     # Scopes with the same trips (a one-vehicle fleet, a one-year history) are one fit: screened and
     # fitted once, published under each key (the fit never reads its key).
     subsets = [_subset(trips_pd, year, vehicle, ys) for year, vehicle in scopes]
