@@ -23,6 +23,8 @@ from pipelines.warehouse import load_sql
 from pipelines.warehouse.store import read_table
 
 SAMPLE_ROWS = 200_000
+# The rows of a model table the report reads, where not all (pipelines.report.figures selects these).
+REPORT_ROWS = {"predictions": "vehicle_id IS NULL"}
 
 
 def build_model_report(
@@ -35,7 +37,10 @@ def build_model_report(
     layout = HomeLayout(home)
     with duckdb.connect(str(layout.warehouse), read_only=True) as con:
         register(con, layout.root)  # the telemetry view of an object-store lake reads s3://
-        outputs = ModelOutputs(**{name: read_table(con, name) for name in OUTPUT_TABLES})
+        # The figures show the fleet fits' predictions only: the vehicles' are most of the table.
+        outputs = ModelOutputs(
+            **{name: read_table(con, name, REPORT_ROWS.get(name)) for name in OUTPUT_TABLES}
+        )
         trips = read_table(con, "trips")
         segments = read_table(con, "segments")
         telemetry = telemetry_sample(con, sample_rows)

@@ -76,9 +76,9 @@ def _schema() -> tuple[list[str], str, list[str]]:
     return [p.name for p in paths], h.hexdigest(), sorted(set(tables))
 
 
-def read_table(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:
+def read_table(con: duckdb.DuckDBPyConnection, name: str, where: str | None = None) -> pd.DataFrame:
     """A whole table of the main schema as a DataFrame, in primary-key order; empty when the table does
-    not exist yet.
+    not exist yet. ``where``: only the rows of this SQL condition (text of the code, never of input).
 
     Key order, not storage order: rows land in the order the writers finished (vehicles in parallel,
     a shard-day run before another), and a fit's floating-point sums, its screening and its folds
@@ -90,7 +90,8 @@ def read_table(con: duckdb.DuckDBPyConnection, name: str) -> pd.DataFrame:
     key = run_sql(con, "table_key", {"name": name}).fetchone()[0]
     # The name and the key columns come from the catalogue, so quoting them as identifiers is safe.
     order = " ORDER BY " + ", ".join(f'"{c}"' for c in key) if key else ""
-    return con.execute(f'SELECT * FROM "{name}"{order}').df()
+    condition = f" WHERE {where}" if where else ""
+    return con.execute(f'SELECT * FROM "{name}"{condition}{order}').df()
 
 
 def _sql_string(value: str) -> str:
