@@ -38,21 +38,32 @@ _POOLS: dict[int, ProcessPoolExecutor] = {}  # by worker count
 Task = tuple[Callable[..., Any], tuple] | tuple[Callable[..., Any], tuple, dict]
 
 
+def forkserver_context() -> multiprocessing.context.BaseContext:
+    """The context every worker process of this process is started from: one fork server.
+
+    forkserver, not fork: the caller runs Dagster's and polars' threads, which a forked child would
+    inherit mid-lock; the server imports the ingest and model code once (statsmodels and scipy are
+    most of it) and forks each worker with it, instead of every worker importing it. The server is
+    started by the first process asked of it, with this preload whoever asks first.
+    """
+    ctx = multiprocessing.get_context("forkserver")
+    # not the scan kernel: loaded here, its 60 MiB (numba, LLVM) would be shared by the ingest
+    # workers but held by this server through every later step (docs/ingest.md, Both cores)
+    ctx.set_forkserver_preload(
+        ["pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts"]
+    )
+    return ctx
+
+
 def shared_pool(workers: int) -> ProcessPoolExecutor:
     """The process's pool of ``workers`` processes (started now if it is not running)."""
     pool = _POOLS.get(workers)
     if pool is None:
-        # forkserver, not fork: the caller runs Dagster's and polars' threads, which a forked child
-        # would inherit mid-lock; the server imports the ingest and model code once (statsmodels and
-        # scipy are most of it) and forks each worker with it, instead of every worker importing it
-        ctx = multiprocessing.get_context("forkserver")
-        # not the scan kernel: loaded here, its 60 MiB (numba, LLVM) would be shared by the ingest
-        # workers but held by this server through every later step (docs/ingest.md, Both cores)
-        ctx.set_forkserver_preload(
-            ["pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts"]
-        )
         pool = _POOLS[workers] = ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=exit_with, initargs=(os.getpid(),)
+            max_workers=workers,
+            mp_context=forkserver_context(),
+            initializer=exit_with,
+            initargs=(os.getpid(),),
         )
     return pool
 

@@ -42,25 +42,35 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
     import polars as pl
 
     from pipelines import workers
+    from pipelines.ingest import stage
+    from pipelines.quality import gx
 
     submitted: list[date] = []
+    judged_elsewhere: list[bool] = []
+
+    def submit(fn, *args, what=""):  # type: ignore[no-untyped-def]
+        judged_elsewhere.append(gx._validator is not None)
+        return gx.submit(fn, *args, what=what)
 
     class CountingPool(ProcessPoolExecutor):
         def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def]
             assert fn is workers.run_released  # the build, then the worker's freed memory given back
-            submitted.append(args[3])  # (build_telemetry_day, vehicle_dir, config, day)
+            submitted.append(args[3])  # (build_and_stage, vehicle_dir, config, day, ...)
             return super().submit(fn, *args, **kwargs)
 
     pools: dict = {}
     monkeypatch.setattr(workers, "ProcessPoolExecutor", CountingPool)
     monkeypatch.setattr(workers, "_POOLS", pools)
+    monkeypatch.setattr(stage, "submit", submit)
     landing, _ = sim_week
     days = [date(2013, 1, 6) + timedelta(days=i) for i in range(8)]  # the week and the day before
     log = logging.getLogger("test_pool")
     one = ingest_vehicle_days(landing, tmp_path / "one", {"leaf01": days}, "r1", log, batch_days=3, workers=1)
-    assert submitted == []
+    assert submitted == [] and judged_elsewhere == [False] * 3  # built and judged here, in 3 batches
     two = ingest_vehicle_days(landing, tmp_path / "two", {"leaf01": days}, "r2", log, batch_days=3, workers=2)
     assert submitted == days  # every day was built by a worker, in order
+    # then judged in the validation process of the stage, from the staged days
+    assert judged_elsewhere == [False] * 3 + [True] * 3 and gx._validator is None
     assert not pools  # and the stage released its workers (idle, they would hold their memory)
     for pool in pools.values():
         pool.shutdown()

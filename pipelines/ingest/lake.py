@@ -305,6 +305,34 @@ def write_partition(
     return write_shard_day(lake_root, day, shard, {vehicle_id: table}, {vehicle_id: report})
 
 
+def staged_folder(staging: Path, day: date, shard: str) -> Path:
+    """The staging folder of one shard-day (:class:`ShardDayWriter`)."""
+    return Path(staging) / day.isoformat() / shard
+
+
+def stage_vehicle_day(staging: Path, vehicle_id: str, day: date, table: pa.Table, report: dict) -> None:
+    """Write one built vehicle-day and its report to the staging folder ``staging`` of a
+    :class:`ShardDayWriter` (an empty table: the vehicle has no rows that day). A worker process
+    that built the day stages it, so its rows never travel to the writer's process."""
+    if table.num_rows and not table.schema.equals(TELEMETRY_SCHEMA, check_metadata=False):
+        raise ValueError(f"{vehicle_id} {day}: table does not have the telemetry_1hz schema")
+    folder = staged_folder(staging, day, shard_key(shard_of(vehicle_id)))
+    folder.mkdir(parents=True, exist_ok=True)
+    staged = folder / f"{vehicle_id}.parquet"
+    if table.num_rows:
+        # Local and read back once: lz4 is cheaper than the lake's zstd and the values are the same.
+        pq.write_table(table, staged, compression="lz4")
+    else:
+        staged.unlink(missing_ok=True)
+    (folder / f"{vehicle_id}.json").write_text(json.dumps(report, default=str))
+
+
+def staged_table(staging: Path, vehicle_id: str, day: date) -> pa.Table:
+    """A vehicle-day :func:`stage_vehicle_day` staged, as it was built (no rows: an empty table)."""
+    staged = staged_folder(staging, day, shard_key(shard_of(vehicle_id))) / f"{vehicle_id}.parquet"
+    return _read_parquet(staged) if staged.exists() else empty_table()
+
+
 class ShardDayWriter:
     """The lake writes of one telemetry stage: each vehicle-day is staged on local disk as it is
     built, and :meth:`flush` writes every shard-day object the stage touched once.
@@ -325,23 +353,16 @@ class ShardDayWriter:
         self.pending: dict[tuple[date, str], set[str]] = {}
 
     def _folder(self, day: date, shard: str) -> Path:
-        return self.staging / day.isoformat() / shard
+        return staged_folder(self.staging, day, shard)
 
     def add(self, vehicle_id: str, day: date, table: pa.Table, report: dict) -> None:
         """Stage one built vehicle-day (an empty table: the vehicle has no rows that day)."""
-        if table.num_rows and not table.schema.equals(TELEMETRY_SCHEMA, check_metadata=False):
-            raise ValueError(f"{vehicle_id} {day}: table does not have the telemetry_1hz schema")
-        shard = shard_key(shard_of(vehicle_id))
-        folder = self._folder(day, shard)
-        folder.mkdir(parents=True, exist_ok=True)
-        staged = folder / f"{vehicle_id}.parquet"
-        if table.num_rows:
-            # Local and read back once: lz4 is cheaper than the lake's zstd and the values are the same.
-            pq.write_table(table, staged, compression="lz4")
-        else:
-            staged.unlink(missing_ok=True)
-        (folder / f"{vehicle_id}.json").write_text(json.dumps(report, default=str))
-        self.pending.setdefault((day, shard), set()).add(vehicle_id)
+        stage_vehicle_day(self.staging, vehicle_id, day, table, report)
+        self.staged(vehicle_id, day)
+
+    def staged(self, vehicle_id: str, day: date) -> None:
+        """Count in a vehicle-day staged already (:func:`stage_vehicle_day`, by a worker process)."""
+        self.pending.setdefault((day, shard_key(shard_of(vehicle_id))), set()).add(vehicle_id)
 
     def flush(self) -> list[Path | ObjectPath]:
         """Write every staged shard-day into its object (replacing only the staged vehicles' rows and

@@ -7,9 +7,12 @@ The days are built in a pool of worker processes (``EV_ENERGY_INGEST_WORKERS``, 
 cores; ``pipelines.workers``, released when the stage is done): a day's build is CPU-bound (inflate,
 scan, decode) and independent of the others. Each
 worker builds one day at a time with the bounded-memory stream engine, and at most two days per
-worker are in flight, so memory stays bounded per worker. Only the built tables come back: the
-GX pass, the staging and the quarantine stay in this process, one batch after another.
-A run with few days builds them here (starting workers costs more than it saves).
+worker are in flight, so memory stays bounded per worker. The worker stages the day it built on
+local disk itself; only its report and issues come back, never its rows. Once every day is built and
+the workers are gone, each batch is judged by the GX suite in a process of its own
+(``pipelines.quality.gx.own_validation_process``), reading the staged days back: GX and a batch's
+frames never enter this process, which goes on through the trips step's workers. A run with few
+days builds them here and judges them here (starting processes costs more than it saves).
 
 The lake holds one object per shard-day (``pipelines.ingest.lake``): each built vehicle-day is staged
 on local disk, and once every day is built the stage writes each shard-day object it touched once,
@@ -25,31 +28,29 @@ import logging
 import shutil
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from datetime import date
 from pathlib import Path
 from typing import Any
 
-import pyarrow as pa
-
 from pipelines import settings
 from pipelines.ingest import (
     IngestError,
-    IngestResult,
+    IngestIssue,
     VehicleConfig,
     build_index,
     build_telemetry_day,
     read_vehicle_config,
 )
 from pipelines.ingest.discover import FileEntry
-from pipelines.ingest.lake import ShardDayWriter
+from pipelines.ingest.lake import ShardDayWriter, stage_vehicle_day, staged_table
 from pipelines.layout import HomeLayout
 from pipelines.quality import quarantine
-from pipelines.quality.gx import ExpectationFailure
+from pipelines.quality.gx import ExpectationFailure, own_validation_process, submit
 from pipelines.quality.telemetry import TelemetryVerdict, judge_partitions
 from pipelines.storage import clean_staging, clean_temporaries, file_lock, staging_dir
-from pipelines.workers import in_order, worker_pool
+from pipelines.workers import in_order, release_memory, worker_pool
 
 BATCH_DAYS = 31
 POOL_MIN_DAYS = 8  # fewer days are built in this process: starting the workers would cost more
@@ -78,28 +79,23 @@ class TelemetryStageResult:
 
     def add_batch(
         self,
-        tables: Mapping[tuple[str, date], pa.Table],
+        rows: Mapping[tuple[str, date], int],
         reports: Mapping[tuple[str, date], dict[str, Any]],
         verdict: TelemetryVerdict,
         entries: Iterable[quarantine.QuarantineEntry],
     ) -> None:
-        """Count one validated batch: its vehicle-days, the suite's verdict and its quarantine entries."""
-        self.partitions += len(tables)
-        self.with_data += sum(t.num_rows > 0 for t in tables.values())
-        self.rows += sum(t.num_rows for t in tables.values())
+        """Count one validated batch: its vehicle-days (rows of each), the suite's verdict and its
+        quarantine entries."""
+        self.partitions += len(rows)
+        self.with_data += sum(n > 0 for n in rows.values())
+        self.rows += sum(rows.values())
         self.passed += verdict.passed
         self.suite_errors += [f.describe() for f in verdict.outcome.failures]
         self.flagged.update(
-            {
-                f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"]
-                for (v, d), t in tables.items()
-                if t.num_rows
-            }
+            {f"{v}|{d}": reports[(v, d)]["quality"]["flagged_share"] for (v, d), n in rows.items() if n}
         )
         self.failures.update(verdict.outcome.partition_failures)
-        self.built.update(
-            {key: (t.num_rows, list(reports[key].get("files_read") or [])) for key, t in tables.items()}
-        )
+        self.built.update({key: (n, list(reports[key].get("files_read") or [])) for key, n in rows.items()})
         for e in entries:
             key = f"{e.vehicle_id}|{e.date}"
             self.quarantined[key] = (
@@ -130,12 +126,50 @@ class TelemetryStageResult:
         return "\n".join([*lines, "", *details[:max_details]])
 
 
+@dataclass(frozen=True)
+class StagedDay:
+    """A vehicle-day built and staged (:func:`build_and_stage`): what the stage needs of it besides its
+    rows, which stay on disk."""
+
+    rows: int
+    report: dict[str, Any]
+    issues: list[IngestIssue]
+
+
+def build_and_stage(
+    vehicle_dir: Path,
+    config: VehicleConfig,
+    day: date,
+    entries: list[FileEntry],
+    vehicle_id: str,
+    staging: Path,
+) -> StagedDay:
+    """Build one vehicle-day and stage it for the lake's writer (:func:`stage_vehicle_day`): what a worker
+    runs. Only its report and issues go back to the stage's process, not its rows (a 31-day batch of
+    them held there, pickled over and then unpickled, stayed in that process's heap)."""
+    built = build_telemetry_day(vehicle_dir, config, day, entries=entries)
+    stage_vehicle_day(staging, vehicle_id, day, built.table, built.report)
+    return StagedDay(built.table.num_rows, built.report, built.issues)
+
+
+def judge_staged(
+    staging: Path,
+    keys: list[tuple[str, date]],
+    reports: Mapping[tuple[str, date], dict[str, Any]],
+    run_id: str | None,
+) -> TelemetryVerdict:
+    """The suite's verdict on a batch of staged vehicle-days (:func:`judge_partitions` over their rows,
+    read back as they were built): what the validation process runs."""
+    tables = {(v, d): staged_table(staging, v, d) for v, d in keys}
+    return judge_partitions(tables, reports, run_id=run_id)
+
+
 def _concerns_day(file: str, day: date, report: dict[str, Any]) -> bool:
     """Whether an error is this day's: a file read for it, a file its name dates to it, or the folder."""
     return file in (report.get("files_read") or []) or day.isoformat() in file or file.startswith("(")
 
 
-def _day_errors(built: IngestResult, day: date) -> list[str]:
+def _day_errors(built: StagedDay, day: date) -> list[str]:
     """The build's errors that are this day's own (a stray file's error is every day's, and none's)."""
     return [
         str(i) for i in built.issues if i.severity == "error" and _concerns_day(i.file, day, built.report)
@@ -143,7 +177,7 @@ def _day_errors(built: IngestResult, day: date) -> list[str]:
 
 
 def _log_issues(
-    built: IngestResult, vehicle_id: str, day: date, logged: set[str], log: logging.Logger | Any
+    built: StagedDay, vehicle_id: str, day: date, logged: set[str], log: logging.Logger | Any
 ) -> list[str]:
     """Log the build's issues not logged yet in this run; returns the warnings' texts.
 
@@ -172,14 +206,25 @@ def _batches(days: list[date], size: int) -> Iterable[list[date]]:
 def _built_days(
     pool: ProcessPoolExecutor | None,
     workers: int,
+    vehicle_id: str,
     vehicle_dir: Path,
     config: VehicleConfig,
     days: list[date],
     entries: list[FileEntry],
-) -> Iterator[IngestResult]:
-    """The builds of ``days`` in their order; in ``pool`` a bounded window of them runs ahead."""
-    tasks = ((build_telemetry_day, (vehicle_dir, config, day), {"entries": entries}) for day in days)
+    staging: Path,
+) -> Iterator[StagedDay]:
+    """The builds of ``days`` in their order, staged; in ``pool`` a bounded window of them runs ahead."""
+    tasks = ((build_and_stage, (vehicle_dir, config, day, entries, vehicle_id, staging)) for day in days)
     return in_order(pool, tasks, IN_FLIGHT_PER_WORKER * workers)
+
+
+@dataclass
+class _Batch:
+    """One batch of a vehicle's built days, waiting for the suite's verdict."""
+
+    rows: dict[tuple[str, date], int] = field(default_factory=dict)
+    reports: dict[tuple[str, date], dict[str, Any]] = field(default_factory=dict)
+    errors: dict[tuple[str, date], list[str]] = field(default_factory=dict)
 
 
 def shard_locks(layout: HomeLayout) -> Callable[[str], AbstractContextManager[None]]:
@@ -209,65 +254,94 @@ def ingest_vehicle_days(
     ``settings.ingest_workers()``; 1 builds them in this process).
     """
     workers = settings.ingest_workers() if workers is None else workers
-    with worker_pool(workers, sum(len(d) for d in days_by_vehicle.values()), POOL_MIN_DAYS) as pool:
-        layout = HomeLayout(home)
-        lake_root = layout.lake.root
-        # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
-        # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).
-        for path in clean_temporaries(layout.written_trees, folders=[layout.local_root]):
-            log.info(f"removed {path}, a temporary file a killed run left")
-        for path in clean_staging(layout.lake_staging):
-            log.info(f"removed {path}, the staging folder of a killed run")
-        layout.lake.refuse_legacy()
-        result = TelemetryStageResult()
-        logged: set[str] = set()
-        staging = staging_dir(layout.lake_staging)
-        locks = shard_locks(layout)
-        writer = ShardDayWriter(lake_root, staging, lock=locks)
+    layout = HomeLayout(home)
+    lake_root = layout.lake.root
+    # A run killed mid-write (SIGKILL, OOM, power) leaves its temporary files; the first stage of
+    # every run, from the CLI or the sensor, sweeps them (the targets kept their previous version).
+    for path in clean_temporaries(layout.written_trees, folders=[layout.local_root]):
+        log.info(f"removed {path}, a temporary file a killed run left")
+    for path in clean_staging(layout.lake_staging):
+        log.info(f"removed {path}, the staging folder of a killed run")
+    layout.lake.refuse_legacy()
+    result = TelemetryStageResult()
+    staging = staging_dir(layout.lake_staging)
+    locks = shard_locks(layout)
+    writer = ShardDayWriter(lake_root, staging, lock=locks)
+    try:
+        batches, pooled = _build_all(
+            landing_dir, layout, days_by_vehicle, staging, writer, result, log, workers, batch_days
+        )
+        # Judged once the workers are gone, in a process of their own when there were workers: GX
+        # imported here would stay through the trips step's workers, the run's memory peak.
         validated: list[tuple[str, date]] = []
         quarantined: list[quarantine.QuarantineEntry] = []
-        try:
-            for vehicle_id, days in days_by_vehicle.items():
-                vehicle_dir = landing_dir / vehicle_id
-                # One vehicle that cannot be read never stops the others.
-                try:
-                    config = read_vehicle_config(vehicle_dir)
-                    entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
-                except (IngestError, OSError) as exc:
-                    reason = (
-                        str(exc.issue())
-                        if isinstance(exc, IngestError)
-                        else f"cannot index the folder ({exc})"
-                    )
-                    result.refused[vehicle_id] = reason
-                    log.error(f"{vehicle_id}: refused: {reason}")
-                    continue
-                builds = _built_days(pool, workers, vehicle_dir, config, days, entries)
-                for batch in _batches(days, batch_days):
-                    tables, reports, errors = {}, {}, {}
-                    for day, built in zip(batch, builds, strict=False):
-                        tables[(vehicle_id, day)] = built.table
-                        reports[(vehicle_id, day)] = built.report
-                        errors[(vehicle_id, day)] = _day_errors(built, day)
-                        result.warnings += _log_issues(built, vehicle_id, day, logged, log)
-                    verdict = judge_partitions(tables, reports, run_id=run_id)
-                    for (v, d), table in tables.items():
-                        writer.add(v, d, table, reports[(v, d)])
-                    # An ingest error quarantines a day only when it left the day without data: an unreadable
-                    # file beside good ones is named in the log, but must not hold back what the good files make.
-                    entries_q = verdict.quarantined + [
-                        quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
-                        for (v, d), msgs in errors.items()
-                        if msgs and tables[(v, d)].num_rows == 0
-                    ]
-                    validated += tables.keys()
-                    quarantined += entries_q
-                    result.add_batch(tables, reports, verdict, entries_q)
-            # The objects first, then the verdicts: a crash between them leaves the old verdicts over new
-            # data, which the rerun corrects, never a day let through on data it was not judged on.
-            writer.flush()
-            if validated or quarantined:
-                quarantine.update(lake_root, validated=validated, entries=quarantined, lock=locks)
-        finally:
-            shutil.rmtree(staging, ignore_errors=True)
-        return result
+        with own_validation_process() if pooled and batches else nullcontext():
+            verdicts = [
+                submit(judge_staged, staging, list(b.rows), b.reports, run_id, what="telemetry_1hz")
+                for b in batches
+            ]
+            for batch, pending in zip(batches, verdicts, strict=True):
+                verdict = pending()
+                # An ingest error quarantines a day only when it left the day without data: an unreadable
+                # file beside good ones is named in the log, but must not hold back what the good files make.
+                entries_q = verdict.quarantined + [
+                    quarantine.QuarantineEntry(v, d, "ingest error", "\n".join(msgs), run_id)
+                    for (v, d), msgs in batch.errors.items()
+                    if msgs and batch.rows[(v, d)] == 0
+                ]
+                validated += batch.rows.keys()
+                quarantined += entries_q
+                result.add_batch(batch.rows, batch.reports, verdict, entries_q)
+        # The objects first, then the verdicts: a crash between them leaves the old verdicts over new
+        # data, which the rerun corrects, never a day let through on data it was not judged on.
+        writer.flush()
+        if validated or quarantined:
+            quarantine.update(lake_root, validated=validated, entries=quarantined, lock=locks)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    # What the writes freed (pyarrow's pool, glibc's heap) would stay in this process through the
+    # trips step's workers: given back now.
+    release_memory()
+    return result
+
+
+def _build_all(
+    landing_dir: Path,
+    layout: HomeLayout,
+    days_by_vehicle: dict[str, list[date]],
+    staging: Path,
+    writer: ShardDayWriter,
+    result: TelemetryStageResult,
+    log: logging.Logger | Any,
+    workers: int,
+    batch_days: int,
+) -> tuple[list[_Batch], bool]:
+    """Build and stage every vehicle-day (in the worker pool when there are enough of them), logging
+    their issues; returns the batches to judge and whether the pool built them. A vehicle whose folder
+    cannot be read is refused (in ``result``) and never stops the others."""
+    batches: list[_Batch] = []
+    logged: set[str] = set()
+    with worker_pool(workers, sum(len(d) for d in days_by_vehicle.values()), POOL_MIN_DAYS) as pool:
+        for vehicle_id, days in days_by_vehicle.items():
+            vehicle_dir = landing_dir / vehicle_id
+            try:
+                config = read_vehicle_config(vehicle_dir)
+                entries = build_index(vehicle_dir, config, layout.file_index(vehicle_id))
+            except (IngestError, OSError) as exc:
+                reason = (
+                    str(exc.issue()) if isinstance(exc, IngestError) else f"cannot index the folder ({exc})"
+                )
+                result.refused[vehicle_id] = reason
+                log.error(f"{vehicle_id}: refused: {reason}")
+                continue
+            builds = _built_days(pool, workers, vehicle_id, vehicle_dir, config, days, entries, staging)
+            for days_of_batch in _batches(days, batch_days):
+                batch = _Batch()
+                for day, built in zip(days_of_batch, builds, strict=False):
+                    key = (vehicle_id, day)
+                    writer.staged(vehicle_id, day)
+                    batch.rows[key], batch.reports[key] = built.rows, built.report
+                    batch.errors[key] = _day_errors(built, day)
+                    result.warnings += _log_issues(built, vehicle_id, day, logged, log)
+                batches.append(batch)
+        return batches, pool is not None

@@ -26,15 +26,16 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from pipelines.settings import expectations_dir
-from pipelines.workers import exit_with
+from pipelines.workers import exit_with, forkserver_context
 
 if TYPE_CHECKING:
     import pandas as pd
 
 _EXAMPLES = 5
+T = TypeVar("T")
 _log = logging.getLogger(__name__)
 # The process of validation_process, while one is open: every validate_frame goes there.
 _validator: ProcessPoolExecutor | None = None
@@ -149,25 +150,31 @@ def _registered_expectations() -> frozenset[str]:
 
 
 @contextmanager
-def validation_process() -> Iterator[None]:
-    """Within the block, :func:`validate_frame` runs in one separate process, started now, that
-    imports GX and builds the context and every suite of ``expectations/`` before it is asked.
+def validation_process(start: str = "fork") -> Iterator[None]:
+    """Within the block, :func:`validate_frame` (and :func:`submit`) runs in one separate process,
+    started now, that imports GX and builds the context and every suite of ``expectations/`` before
+    it is asked.
 
     For a short run (``ev-energy run`` over a few days): the import overlaps the caller's start
     instead of delaying its first validation. It costs a process of about 300 MiB for the block's
-    length, so a long run validates in its own process. The process ends with the block, or with
-    this process. Should it die, validation falls back to this process. The process is forked:
-    enter the block before this process starts threads.
+    length, so a long run validates in its own process, or in one of its own for a stage
+    (:func:`own_validation_process`). The process ends with the block, or with this process. Should
+    it die, validation falls back to this process. ``start``: ``fork`` (enter the block before this
+    process starts threads) or ``forkserver`` (the workers' fork server, :mod:`pipelines.workers`:
+    at any time).
     """
     global _validator
-    pool = ProcessPoolExecutor(
-        max_workers=1,
+    if start == "fork":
         # fork, at once (the process starts on the first submit, below): entered before the caller
         # starts threads (ev-energy run: before Dagster is imported), the child copies little and,
         # unlike spawn, does not run the caller's main module again
-        mp_context=multiprocessing.get_context("fork"),
-        initializer=exit_with,
-        initargs=(os.getpid(),),
+        context = multiprocessing.get_context("fork")
+    elif start == "forkserver":
+        context = forkserver_context()
+    else:
+        raise ValueError(f"validation process start {start!r}: expected fork or forkserver")
+    pool = ProcessPoolExecutor(
+        max_workers=1, mp_context=context, initializer=exit_with, initargs=(os.getpid(),)
     )
     pool.submit(_warm_up)  # starts the process now
     previous, _validator = _validator, pool
@@ -175,12 +182,33 @@ def validation_process() -> Iterator[None]:
         yield
     finally:
         _validator = previous
-        processes = list((pool._processes or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            # It holds nothing to save, and its interpreter's teardown of GX and pandas would keep
-            # this process waiting for seconds at exit (the pool joins it).
-            process.terminate()
+        if start == "forkserver":
+            # A fork server's child ends in milliseconds once idle, and an unclean end would leave
+            # its pool's locks to the resource tracker, which reports them leaked at exit.
+            pool.shutdown(wait=True, cancel_futures=True)
+        else:
+            processes = list((pool._processes or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                # It holds nothing to save, and its interpreter's teardown of GX and pandas would
+                # keep this process waiting for seconds at exit (the pool joins it).
+                process.terminate()
+
+
+@contextmanager
+def own_validation_process() -> Iterator[None]:
+    """Within the block, validations run in a process of their own, started now from the workers'
+    fork server, unless a :func:`validation_process` is open already (it serves them).
+
+    For a stage whose worker processes have just finished: GX imported here (about 150 MiB, and
+    what a pass leaves of its heap) would stay in this process through the next stage's workers,
+    where the run's memory peaks; in a process of its own it is gone with the block.
+    """
+    if _validator is not None:
+        yield
+        return
+    with validation_process(start="forkserver"):
+        yield
 
 
 def _warm_up() -> None:
@@ -190,6 +218,31 @@ def _warm_up() -> None:
         _suite(path.stem)
 
 
+def submit(fn: Callable[..., T], *args: Any, what: str = "") -> Callable[[], T]:
+    """``fn(*args)`` (a validation; ``fn`` importable by name), started now in the validation process
+    (:func:`validation_process`), so the caller goes on with other work meanwhile; call the result
+    for its value. Without the process, or once it has died, it runs here when asked for. ``what``:
+    what it validates, for the log.
+    """
+    name = what or fn.__qualname__
+    future = None
+    if _validator is not None:
+        try:
+            future = _validator.submit(fn, *args)
+        except BrokenProcessPool:
+            _validation_process_died(name)
+
+    def outcome() -> T:
+        if future is not None:
+            try:
+                return future.result()
+            except BrokenProcessPool:
+                _validation_process_died(name)
+        return fn(*args)
+
+    return outcome
+
+
 def submit_validation(
     df: pd.DataFrame, suite_name: str, partition_column: str | None = None
 ) -> Callable[[], ValidationOutcome]:
@@ -197,28 +250,13 @@ def submit_validation(
     so the caller goes on with other work meanwhile; call the result for the outcome. Without
     the process, or once it has died, the validation runs here when the outcome is asked for.
     """
-    future = None
-    if _validator is not None:
-        try:
-            future = _validator.submit(_validate_here, df, suite_name, partition_column)
-        except BrokenProcessPool:
-            _validation_process_died(suite_name)
-
-    def outcome() -> ValidationOutcome:
-        if future is not None:
-            try:
-                return future.result()
-            except BrokenProcessPool:
-                _validation_process_died(suite_name)
-        return _validate_here(df, suite_name, partition_column)
-
-    return outcome
+    return submit(_validate_here, df, suite_name, partition_column, what=suite_name)
 
 
-def _validation_process_died(suite_name: str) -> None:
+def _validation_process_died(what: str) -> None:
     """Validate in this process from now on (until the block of :func:`validation_process` ends)."""
     global _validator
-    _log.warning("the validation process died; validating %s in this process", suite_name)
+    _log.warning("the validation process died; validating %s in this process", what)
     _validator = None
 
 

@@ -164,6 +164,8 @@ def compute_pass(
     config = {"memory_limit": memory_limit, "temp_directory": str(spill), "threads": 1}
     con = duckdb.connect(":memory:", config=config)
     try:
+        # A worker writes to the run's terminal, not Dagster's captured log: no progress bar there.
+        con.execute("SET enable_progress_bar = false")
         ensure_schema(con)  # the tables' types, for a pass without telemetry (no rows, typed parts)
         install_macros(con)
         register(con, lake_root)
