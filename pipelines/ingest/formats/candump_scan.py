@@ -16,9 +16,9 @@ Pure numpy in and out: no files, no statistics objects, no frames.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from functools import lru_cache
 
-import numba
 import numpy as np
 
 MAX_SEC_DIGITS = 12  # more is no epoch in µs that fits int64: the regex path decides
@@ -36,8 +36,20 @@ _HEXVAL[np.frombuffer(b"ABCDEF", np.uint8)] = np.arange(10, 16)
 _HEXVAL[np.frombuffer(b"abcdef", np.uint8)] = np.arange(10, 16)
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _scan(  # pragma: no cover - compiled
+@lru_cache(maxsize=1)
+def _kernel() -> Callable[..., tuple[int, int, int, int]]:
+    """:func:`_scan_source` compiled (loaded from numba's cache once compiled on this machine).
+
+    numba is imported here, when a process first scans: importing it with this module put it (about
+    50 MiB, LLVM) in every process that imports the ingest code, the run's own and the fork server
+    whose children compute the warehouse's passes, where nothing scans.
+    """
+    import numba
+
+    return numba.njit(cache=True, nogil=True, boundscheck=False)(_scan_source)
+
+
+def _scan_source(  # pragma: no cover - compiled
     buf, hexval, lut, ts, ids, dlc, data, line, counts, ext_keys, ext_counts, ext, slow
 ):
     n = len(buf)
@@ -195,7 +207,7 @@ def scan(
     """
     s = _scratch(len(buf))
     try:
-        lines, n_out, n_ext, n_slow = _scan(
+        lines, n_out, n_ext, n_slow = _kernel()(
             buf, _HEXVAL, lut, s.ts, s.ids, s.dlc, s.data, s.line, s.counts, s.ext_keys, s.ext_counts,
             s.ext, s.slow,
         )  # fmt: skip
