@@ -21,7 +21,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_LOG_LEVEL`` | ``WARNING`` | Dagster's console log level for ``ev-energy run --verbose`` |
 | ``EV_ENERGY_INGEST_WORKERS`` | the cores | processes that build vehicle-days in parallel in the telemetry stage (1: in-process; always 1 in a daemonic process) |
 | ``EV_ENERGY_MODEL_WORKERS`` | the cores | processes that run the model stage's independent fits (1: in-process, as below ``models.stage.POOL_MIN_TRIPS`` trips; always 1 in a daemonic process, e.g. a Celery prefork worker) |
-| ``EV_ENERGY_GX_PROCESS_DAYS`` | ``7`` | an ``ev-energy run --start A --end B`` over at most this many days runs its GX validations in one separate process, which imports GX while the run starts (``pipelines.quality.gx.validation_process``; about 300 MiB); 0: always in the run's process |
+| ``EV_ENERGY_GX_PROCESS_DAYS`` | ``7`` | an ``ev-energy run --start A --end B`` over at most this many days runs its GX validations in one separate process, which imports GX while the run starts (``pipelines.quality.gx.validation_process``; about 300 MiB); 0: none (a telemetry step whose days workers built judges them in a process of its own either way) |
 | ``EV_ENERGY_WAREHOUSE_WORKERS`` | the cores | processes that compute the trips and segments passes in parallel (1: in-process; always 1 in a daemonic process); the build database keeps one writer |
 | ``EV_ENERGY_DEM`` | none | a GeoTIFF of terrain heights (m, any CRS) sampled at trip ends for the net elevation (``pipelines/dem.py``) |
 | ``EV_ENERGY_SHARDS`` | ``4`` | vehicle shards of a fleet (`pipelines.shards`), fixed at deploy; a shard-day is one lake object and one partition (docs/deploy.md: 16 for 10 000 cars) |
@@ -191,7 +191,8 @@ def warehouse_workers() -> int:
 
 def gx_process_days() -> int:
     """``EV_ENERGY_GX_PROCESS_DAYS`` (default 7): the longest ``ev-energy run`` range, in days, that
-    validates in a separate process (``pipelines.quality.gx.validation_process``); 0: none does."""
+    validates in a separate process (``pipelines.quality.gx.validation_process``); 0: none does (a
+    telemetry step whose days workers built judges them in a process of its own either way)."""
     return _whole_number("EV_ENERGY_GX_PROCESS_DAYS", os.environ.get("EV_ENERGY_GX_PROCESS_DAYS", "7"), 0)
 
 

@@ -177,3 +177,28 @@ def test_hostile_landing_runs_to_the_end(
     days = {d for ds in lake_vehicle_days(HomeLayout(home).lake.root).values() for d in ds}
     assert days <= {START, END, date(2013, 3, 6)}
     assert _hash_tree(landing) == before
+
+
+def test_hostile_landing_judged_by_the_validation_process_as_here(
+    landing: tuple[Path, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Built by two workers, a stage judges its days in a validation process of its own from the days
+    # the workers staged; the verdicts, the quarantine and the lake are those of a stage built here.
+    from pipelines.ingest import stage
+    from pipelines.quality import quarantine
+
+    landing, _ = landing
+    found = dict(days_with_data(landing, tmp_path / "index"))
+    monkeypatch.setattr(stage, "POOL_MIN_DAYS", 2)  # its 7 days through the pool
+    here = ingest_vehicle_days(landing, tmp_path / "one", found, run_id="t", log=_Log(), workers=1)
+    pooled = ingest_vehicle_days(landing, tmp_path / "two", found, run_id="t", log=_Log(), workers=2)
+    assert here.quarantined and pooled.quarantined == here.quarantined
+    assert (pooled.passed, pooled.flagged, pooled.built) == (here.passed, here.flagged, here.built)
+    assert pooled.failures_markdown() == here.failures_markdown() and pooled.suite_errors == here.suite_errors
+    lakes = [HomeLayout(tmp_path / h).lake.root for h in ("one", "two")]
+    verdicts = [quarantine.load(lake).drop_columns(["recorded_at"]) for lake in lakes]  # when, not what
+    assert verdicts[0].num_rows and verdicts[1].equals(verdicts[0])
+    files = [sorted(p.relative_to(lake) for p in lake.glob("telemetry_1hz/**/*.parquet")) for lake in lakes]
+    assert files[0] and files[1] == files[0]
+    for f in files[0]:
+        assert pl.read_parquet(lakes[0] / f).equals(pl.read_parquet(lakes[1] / f)), f
