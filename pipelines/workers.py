@@ -33,6 +33,10 @@ from contextlib import contextmanager
 from typing import Any
 
 _POOLS: dict[int, ProcessPoolExecutor] = {}  # by worker count
+# What the fork server imports once for every worker. Not the scan kernel (nor numba, which it
+# imports when it first scans): loaded here, its 60 MiB (numba, LLVM) would be shared by the ingest
+# workers but held by this server through every later step (docs/ingest.md, Both cores).
+FORKSERVER_PRELOAD = ("pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts")
 
 # (function, args) or (function, args, kwargs); the function must be importable (pickled by name)
 Task = tuple[Callable[..., Any], tuple] | tuple[Callable[..., Any], tuple, dict]
@@ -47,11 +51,7 @@ def forkserver_context() -> multiprocessing.context.BaseContext:
     started by the first process asked of it, with this preload whoever asks first.
     """
     ctx = multiprocessing.get_context("forkserver")
-    # not the scan kernel: loaded here, its 60 MiB (numba, LLVM) would be shared by the ingest
-    # workers but held by this server through every later step (docs/ingest.md, Both cores)
-    ctx.set_forkserver_preload(
-        ["pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts"]
-    )
+    ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
     return ctx
 
 

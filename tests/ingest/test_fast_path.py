@@ -247,3 +247,23 @@ def test_a_reader_stopped_early_leaves_no_thread_behind(
     whole = candump.ReadStats()
     assert sum(len(f) for f in candump.iter_candump(path, whole, WANTED)) > len(first)
     assert whole.lines == len(lines) and not [t for t in threading.enumerate() if t.name == "textio-inflate"]
+
+
+def test_numba_is_imported_by_the_first_scan_not_by_the_ingest_code() -> None:
+    # The fork server's preload (the ingest build among it) reaches every worker it forks, and the run's
+    # own process imports the ingest code too: numba there (about 50 MiB with LLVM) would sit in
+    # processes that never scan. A fresh interpreter, so no earlier test has imported it.
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib, sys\n"
+        "from pipelines.workers import FORKSERVER_PRELOAD\n"
+        "for m in FORKSERVER_PRELOAD: importlib.import_module(m)\n"
+        "print('numba' in sys.modules)\n"
+        "from pipelines.ingest.formats import candump_scan\n"
+        "candump_scan.load()\n"
+        "print('numba' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "True"]
