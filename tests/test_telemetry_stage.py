@@ -66,11 +66,11 @@ def test_a_pool_of_workers_builds_the_same_lake_as_one_process(
     days = [date(2013, 1, 6) + timedelta(days=i) for i in range(8)]  # the week and the day before
     log = logging.getLogger("test_pool")
     one = ingest_vehicle_days(landing, tmp_path / "one", {"leaf01": days}, "r1", log, batch_days=3, workers=1)
-    assert submitted == [] and judged_elsewhere == [False] * 3  # built and judged here, in 3 batches
+    assert submitted == [] and judged_elsewhere == []  # built and judged here
     two = ingest_vehicle_days(landing, tmp_path / "two", {"leaf01": days}, "r2", log, batch_days=3, workers=2)
     assert submitted == days  # every day was built by a worker, in order
     # then judged in the validation process of the stage, from the staged days
-    assert judged_elsewhere == [False] * 3 + [True] * 3 and gx._validator is None
+    assert judged_elsewhere == [True] * 3 and gx._validator is None  # its 3 batches
     assert not pools  # and the stage released its workers (idle, they would hold their memory)
     for pool in pools.values():
         pool.shutdown()

@@ -164,6 +164,23 @@ def judge_staged(
     return judge_partitions(tables, reports, run_id=run_id)
 
 
+def _judge(
+    elsewhere: bool,
+    staging: Path,
+    keys: list[tuple[str, date]],
+    reports: Mapping[tuple[str, date], dict[str, Any]],
+    run_id: str | None,
+) -> Callable[[], TelemetryVerdict]:
+    """A batch's verdict (call the result): ``elsewhere``, :func:`judge_staged` in the validation
+    process; else here, now, where :func:`judge_partitions` sends its frame to a run-wide validation
+    process if one is open (which then need not import the ingest code to read the staged days:
+    a daily run's telemetry step waited a second for that)."""
+    if elsewhere:
+        return submit(judge_staged, staging, keys, reports, run_id, what="telemetry_1hz")
+    verdict = judge_staged(staging, keys, reports, run_id)
+    return lambda: verdict
+
+
 def _concerns_day(file: str, day: date, report: dict[str, Any]) -> bool:
     """Whether an error is this day's: a file read for it, a file its name dates to it, or the folder."""
     return file in (report.get("files_read") or []) or day.isoformat() in file or file.startswith("(")
@@ -276,10 +293,7 @@ def ingest_vehicle_days(
         validated: list[tuple[str, date]] = []
         quarantined: list[quarantine.QuarantineEntry] = []
         with own_validation_process() if pooled and batches else nullcontext():
-            verdicts = [
-                submit(judge_staged, staging, list(b.rows), b.reports, run_id, what="telemetry_1hz")
-                for b in batches
-            ]
+            verdicts = [_judge(pooled, staging, list(b.rows), b.reports, run_id) for b in batches]
             for batch, pending in zip(batches, verdicts, strict=True):
                 verdict = pending()
                 # An ingest error quarantines a day only when it left the day without data: an unreadable
