@@ -310,13 +310,18 @@ def staged_folder(staging: Path, day: date, shard: str) -> Path:
     return Path(staging) / day.isoformat() / shard
 
 
+def _vehicle_staged_folder(staging: Path, vehicle_id: str, day: date) -> Path:
+    """The staging folder of the shard-day a vehicle-day belongs to."""
+    return staged_folder(staging, day, shard_key(shard_of(vehicle_id)))
+
+
 def stage_vehicle_day(staging: Path, vehicle_id: str, day: date, table: pa.Table, report: dict) -> None:
     """Write one built vehicle-day and its report to the staging folder ``staging`` of a
     :class:`ShardDayWriter` (an empty table: the vehicle has no rows that day). A worker process
     that built the day stages it, so its rows never travel to the writer's process."""
     if table.num_rows and not table.schema.equals(TELEMETRY_SCHEMA, check_metadata=False):
         raise ValueError(f"{vehicle_id} {day}: table does not have the telemetry_1hz schema")
-    folder = staged_folder(staging, day, shard_key(shard_of(vehicle_id)))
+    folder = _vehicle_staged_folder(staging, vehicle_id, day)
     folder.mkdir(parents=True, exist_ok=True)
     staged = folder / f"{vehicle_id}.parquet"
     if table.num_rows:
@@ -329,7 +334,7 @@ def stage_vehicle_day(staging: Path, vehicle_id: str, day: date, table: pa.Table
 
 def staged_table(staging: Path, vehicle_id: str, day: date) -> pa.Table:
     """A vehicle-day :func:`stage_vehicle_day` staged, as it was built (no rows: an empty table)."""
-    staged = staged_folder(staging, day, shard_key(shard_of(vehicle_id))) / f"{vehicle_id}.parquet"
+    staged = _vehicle_staged_folder(staging, vehicle_id, day) / f"{vehicle_id}.parquet"
     return _read_parquet(staged) if staged.exists() else empty_table()
 
 
@@ -352,9 +357,6 @@ class ShardDayWriter:
         self.lake_root, self.staging, self.lock = lake_root, Path(staging), lock
         self.pending: dict[tuple[date, str], set[str]] = {}
 
-    def _folder(self, day: date, shard: str) -> Path:
-        return staged_folder(self.staging, day, shard)
-
     def add(self, vehicle_id: str, day: date, table: pa.Table, report: dict) -> None:
         """Stage one built vehicle-day (an empty table: the vehicle has no rows that day)."""
         stage_vehicle_day(self.staging, vehicle_id, day, table, report)
@@ -369,7 +371,7 @@ class ShardDayWriter:
         reports), in date order; returns the objects written."""
         written = []
         for (day, shard), vehicles in sorted(self.pending.items()):
-            folder = self._folder(day, shard)
+            folder = staged_folder(self.staging, day, shard)
             tables: dict[str, VehicleRows] = {}
             reports: dict[str, dict] = {}
             for vehicle_id in sorted(vehicles):
