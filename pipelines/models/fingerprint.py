@@ -18,6 +18,7 @@ import hashlib
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from pipelines.models.screening import EVIDENCE_COLUMNS
@@ -31,11 +32,32 @@ from pipelines.models.terms import MODEL_TERMS, TRIP_RAW_COLUMNS, is_micro, term
 MODELS_VERSION = "5"
 
 
+def _column_bytes(values: pd.Series) -> bytes:
+    """One column as canonical bytes: its kind, its nulls, then its values in a fixed binary form.
+
+    Numbers by value whatever their type (int32, Int64 and a whole float alike; other floats as
+    little-endian float64), anything else as its text. Binary, not text: as CSV the two-year
+    default's fingerprints took 2 s a scope, nearly all in formatting numbers.
+    """
+    dtype = values.dtype
+    missing = values.isna().to_numpy()
+    if pd.api.types.is_bool_dtype(dtype) or pd.api.types.is_integer_dtype(dtype):
+        kind, body = b"i", values.to_numpy("<i8", na_value=0).tobytes()
+    elif pd.api.types.is_float_dtype(dtype):
+        floats = np.where(missing, 0.0, values.to_numpy("<f8", na_value=0.0)).astype("<f8")
+        whole = np.all((floats == np.round(floats)) & (np.abs(floats) < 2.0**53))
+        # A count read as float (4.0) is the count (4): the same value in another type does not refit.
+        kind, body = (b"i", floats.astype("<i8").tobytes()) if whole else (b"f", floats.tobytes())
+    else:  # text, length-prefixed so that no value's content can shift a boundary
+        texts = [t.encode() for t in values.astype(str).where(~missing, "").tolist()]
+        kind, body = b"s", np.array([len(t) for t in texts], "<i8").tobytes() + b"".join(texts)
+    return b"%s|%d|" % (kind, len(values)) + np.packbits(missing).tobytes() + body
+
+
 def _canonical(frame: pd.DataFrame, columns: list[str], sort: list[str]) -> bytes:
     cols = [c for c in columns if c in frame.columns]
     body = frame[cols].sort_values(sort, kind="stable")
-    # CSV with repr-precision floats is stable across runs, platforms and pandas versions.
-    return body.to_csv(index=False, float_format="%.17g", na_rep="NULL").encode()
+    return b"".join(c.encode() + b"\0" + _column_bytes(body[c]) + b"\0" for c in cols)
 
 
 @cache

@@ -254,3 +254,28 @@ def test_fingerprint_sees_every_column_screening_weighs(synth):
     pd.testing.assert_frame_equal(
         trip_evidence(noise, ScreeningRules()), trip_evidence(trips, ScreeningRules())
     )
+
+
+def test_fingerprint_is_by_value_not_by_type(synth):
+    """The same values in another type fit the same; a null (not zero) or a last-bit change refits."""
+    from pipelines.models.fingerprint import fit_fingerprint
+    from pipelines.models.screening import ScreeningRules, rules_json
+
+    trips = with_year(synth.trips)
+    rj, none = rules_json(ScreeningRules()), pd.DataFrame()
+
+    def fp(t: pd.DataFrame) -> str:
+        return fit_fingerprint("macro", None, None, t, t, none, rj)
+
+    base, first = fp(trips), trips.index[0]
+    retyped = trips.assign(
+        n_samples=trips["n_samples"].astype("Int64"), lapse_count=trips["lapse_count"] * 1.0
+    )
+    assert fp(retyped) == base
+    nulled = trips.assign(energy_kwh=trips["energy_kwh"].astype(float))
+    nulled.loc[first, "energy_kwh"] = np.nan
+    zeroed = nulled.fillna({"energy_kwh": 0.0})
+    assert len({fp(nulled), fp(zeroed), base}) == 3
+    nudged = trips.copy()
+    nudged.loc[first, "distance_km"] = np.nextafter(nudged.loc[first, "distance_km"], np.inf)
+    assert fp(nudged) != base
