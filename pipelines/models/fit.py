@@ -14,6 +14,7 @@ training residuals only, which the prediction intervals use. It changes no coeff
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -53,7 +54,6 @@ class FitResult:
     pvalues_cluster: np.ndarray | None  # from the trip-clustered SE, t with n_trips − 1 df (micro)
     beta: np.ndarray
     contribution_pct: np.ndarray
-    vif: dict[str, float]
     input_ranges: dict[str, list[float]]
     sigma2: float
     df_resid: float
@@ -74,6 +74,15 @@ class FitResult:
     fitted: pd.Series = field(repr=False)
     std_resid: pd.Series = field(repr=False)
     cooks: pd.Series = field(repr=False)
+    # The fitted design, for the VIFs on first use: most fits are never published (screening's
+    # intermediate refits, every cross-validation fold), and their VIFs, an OLS per term, were a
+    # quarter of the two-year default's model fits.
+    design: pd.DataFrame | None = field(default=None, repr=False)
+
+    @cached_property
+    def vif(self) -> dict[str, float]:
+        """Variance inflation factor of every estimated non-constant term (empty when nothing was)."""
+        return {} if self.design is None else _vifs(self.design)
 
 
 def _trip_sums(resid: np.ndarray, trip_ids: np.ndarray) -> tuple[pd.Series, pd.Series, pd.Series]:
@@ -293,7 +302,6 @@ def empty_fit(model: str, rows: pd.DataFrame, status: str, why: str) -> FitResul
         pvalues_cluster=None,
         beta=nan,
         contribution_pct=nan,
-        vif={},
         input_ranges={},
         sigma2=float("nan"),
         df_resid=float("nan"),
@@ -427,7 +435,6 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         pvalues_cluster=p_cluster,
         beta=beta,
         contribution_pct=np.asarray(contribution),
-        vif=_vifs(x),
         input_ranges=input_ranges(model, rows.loc[ok], terms),
         sigma2=float(res.mse_resid),
         df_resid=float(res.df_resid),
@@ -445,4 +452,5 @@ def fit_ols(model: str, rows: pd.DataFrame) -> FitResult:
         fitted=pd.Series(np.asarray(res.fittedvalues), index=index),
         std_resid=pd.Series(np.asarray(infl.resid_studentized_internal), index=index),
         cooks=pd.Series(np.asarray(infl.cooks_distance[0]), index=index),
+        design=x,
     )
