@@ -103,8 +103,12 @@ class PublishedFit:
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_fit(cls, fit: FitResult, key: Mapping[str, Any]) -> PublishedFit:
-        """The published form of ``fit`` under ``key`` (``model``, and ``year``/``vehicle_id``, None = all)."""
+    def from_fit(cls, fit: FitResult, key: Mapping[str, Any], *, vifs: bool = True) -> PublishedFit:
+        """The published form of ``fit`` under ``key`` (``model``, and ``year``/``vehicle_id``, None = all).
+
+        ``vifs=False``: without the VIFs (an OLS per term), for a fit that only predicts (a
+        cross-validation fold's).
+        """
         estimable = fit.status != "not_estimable"
         terms = tuple(fit.terms) if estimable else ()
         n = len(terms)  # an unestimated fit publishes empty parameter sets, not NaN-filled ones
@@ -133,7 +137,7 @@ class PublishedFit:
             se=_terms_json(terms, fit.se) or {},
             se_hc3=_terms_json(terms, fit.se_hc3) or {},
             se_cluster=_terms_json(terms, fit.se_cluster),
-            vif=fit.vif,
+            vif=fit.vif if vifs else {},
             input_ranges=fit.input_ranges,
             dropped_terms=tuple(fit.dropped_terms),
         )

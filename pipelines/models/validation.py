@@ -105,7 +105,7 @@ def cross_validated(
         fit, _, _ = screen_and_fit(model, units(model, train, segments), evidence, decisions, rules)
         if fit.status == "not_estimable":
             continue
-        pred = predict_test(PublishedFit.from_fit(fit, {"model": model}), test_f, segments, level)
+        pred = predict_test(PublishedFit.from_fit(fit, {"model": model}, vifs=False), test_f, segments, level)
         pred["fold"] = int(f)
         out.append(pred)
     return pd.concat(out, ignore_index=True) if out else pd.DataFrame()
