@@ -167,3 +167,23 @@ def test_a_models_segments_are_all_its_units_read(synth) -> None:
             )
     assert model_segments("macro", segments) is None
     assert set(model_segments("micro_5min", segments)["segment_minutes"]) == {5}
+
+
+def _blas_threads() -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [int(i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_every_fit_runs_with_blas_on_one_thread(workers: int) -> None:
+    """Here and in the workers, whatever the process had set: the floats must not follow the cores."""
+    import numpy  # noqa: F401 - its OpenBLAS must be loaded for threadpoolctl to see it
+    from threadpoolctl import threadpool_limits
+
+    from pipelines.models import parallel
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        seen = parallel.run([(_blas_threads, ()) for _ in range(3)], workers)
+        assert _blas_threads() and set(_blas_threads()) == {2}  # restored after the tasks
+    assert all(threads and set(threads) == {1} for threads in seen), seen
