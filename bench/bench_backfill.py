@@ -10,6 +10,10 @@ peak RSS <= 1 GiB. Reuses simulated data when --landing already holds it.
     .venv/bin/python bench/bench_backfill.py                              # simulates the default first
     .venv/bin/python bench/bench_backfill.py --landing /tmp/sim/landing --workers 1 2
     .venv/bin/python bench/bench_backfill.py --landing /tmp/sim/landing --stage-days 120   # the stage alone
+    .venv/bin/python bench/bench_backfill.py --landing /tmp/sim/landing --workers 2 --base /tmp/main_copy
+
+``--base DIR`` adds the same columns for another checkout's code, run after this one's in the same
+invocation; each column also shows the backfill's seconds per step (from its run log) and the rest.
 
 ``--stage-days N`` times only the telemetry stage (``ingest_vehicle_days``: index, build, GX, write)
 over the first N vehicle-days, once per worker count, fresh HOME each, in this process: the part
@@ -144,6 +148,11 @@ def main() -> None:
     )
     parser.add_argument("--work", type=Path, help="folder for the HOMEs (default: a temporary one)")
     parser.add_argument("--stage-days", type=int, help="time the telemetry stage alone over this many days")
+    parser.add_argument(
+        "--base",
+        type=Path,
+        help="also run another checkout's code (e.g. a git archive of main), same landing",
+    )
     args = parser.parse_args()
 
     sys.path.insert(0, str(REPO))
@@ -162,30 +171,47 @@ def main() -> None:
     if args.stage_days:
         bench_stage(landing, work, args.stage_days, args.workers)
         return
+    # The code of each column: this checkout's, and --base's, on PYTHONPATH (bench_daily's commands),
+    # so a copy of this bench run with this virtualenv measures its own code, not the editable install's.
+    from bench.bench_daily import checkout_env, checkout_run_command, step_times
+
+    checkouts = [("this", REPO), *([("base", args.base.resolve())] if args.base else [])]
     rows: dict[str, list[str]] = {}
-    for w in args.workers:
-        home = work / f"home_w{w}"
-        env = {**os.environ, "EV_ENERGY_INGEST_WORKERS": str(w), "DAGSTER_HOME": str(home / ".dagster")}
-        base = [str(EV_ENERGY), "run", "--landing", str(landing), "--home", str(home)]
-        b_s, b_rss, b_rc = run_measured(base, env)
-        last = max(max(days) for days in days_with_data(landing, home, None).values())
-        daily = [*base, "--start", (last - timedelta(days=1)).isoformat(), "--end", last.isoformat()]
-        d_s, d_rss, d_rc = run_measured(daily, env)
-        d2_s, _, _ = run_measured(daily, env)
-        col = {
-            "backfill wall (s)": f"{b_s:.1f}",
-            "backfill peak RSS, process tree (MiB)": f"{b_rss:.0f}",
-            "daily run, 2 vehicle-days + models (s)": f"{d_s:.1f}",
-            "daily run again (s)": f"{d2_s:.1f}",
-            "daily run peak RSS (MiB)": f"{d_rss:.0f}",
-            "exit codes": f"{b_rc}/{d_rc}",
-        }
-        for k, v in col.items():
-            rows.setdefault(k, []).append(v)
-        print(f"workers={w}: " + ", ".join(f"{k} {v}" for k, v in col.items()), flush=True)
+    columns = []
+    for label, checkout in checkouts:
+        for w in args.workers:
+            home = work / f"home_{label}_w{w}"
+            env = {**checkout_env(checkout, home), "EV_ENERGY_INGEST_WORKERS": str(w)}
+            since = time.time()
+            b_s, b_rss, b_rc = run_measured(checkout_run_command(landing, home), env)
+            steps = step_times(home, since)
+            last = max(max(days) for days in days_with_data(landing, home, None).values())
+            daily = checkout_run_command(
+                landing, home, "--start", (last - timedelta(days=1)).isoformat(), "--end", last.isoformat()
+            )
+            d_s, d_rss, d_rc = run_measured(daily, env)
+            d2_s, _, _ = run_measured(daily, env)
+            col = {
+                "backfill wall (s)": f"{b_s:.1f}",
+                **{f"  step {name} (s)": f"{sec:.1f}" for name, sec in steps.items()},
+                "  outside the steps (s)": f"{b_s - sum(steps.values()):.1f}",
+                "backfill peak RSS, process tree (MiB)": f"{b_rss:.0f}",
+                "daily run, 2 vehicle-days + models (s)": f"{d_s:.1f}",
+                "daily run again (s)": f"{d2_s:.1f}",
+                "daily run peak RSS (MiB)": f"{d_rss:.0f}",
+                "exit codes": f"{b_rc}/{d_rc}",
+            }
+            columns.append(f"{label} w={w}")
+            for k, v in col.items():
+                rows.setdefault(k, [""] * (len(columns) - 1)).append(v)
+            for k in rows:  # a step another column had and this one did not
+                rows[k] += [""] * (len(columns) - len(rows[k]))
+            print(
+                f"{label} workers={w}: " + ", ".join(f"{k.strip()} {v}" for k, v in col.items()), flush=True
+            )
 
     print()
-    print(f"{'measure':<44}" + "".join(f"{f'workers={w}':>14}" for w in args.workers))
+    print(f"{'measure':<44}" + "".join(f"{c:>14}" for c in columns))
     for k, vals in rows.items():
         print(f"{k:<44}" + "".join(f"{v:>14}" for v in vals))
     first = float(rows["backfill wall (s)"][0])
