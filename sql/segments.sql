@@ -35,10 +35,17 @@ blocked AS (
     FROM step_rows AS r
     CROSS JOIN lengths AS l
 ),
-agg AS (
-    -- Every sum adds its block's steps in time order (ORDER BY ts): unordered, the first block of a
+ordered AS (
+    -- Every sum below must add its block's steps in time order: unordered, the first block of a
     -- pass's trip got other last bits when the pass held more days (the aggregate took the rows in
-    -- another order), and a range is built in batches of days (pipelines/warehouse/build.py).
+    -- another order), and a range is built in batches of days (pipelines/warehouse/build.py). The
+    -- rows leave this window sorted by block and time, and on one thread (single_threaded) each
+    -- plain sum adds them in that order, as sql/trips.sql's do: the bits of sum(x ORDER BY ts),
+    -- without its sort per aggregate (fourteen of them were most of the statement).
+    SELECT *, row_number() OVER (PARTITION BY trip_id, segment_minutes, segment_index ORDER BY ts) AS step_no
+    FROM blocked
+),
+agg AS (
     SELECT
         trip_id,
         any_value(vehicle_id) AS vehicle_id,
@@ -50,23 +57,23 @@ agg AS (
         -- Nominal end of the block past the trip's end: the block was cut short.
         any_value(trip_start_ts) + to_seconds((segment_index + 1) * segment_minutes * 60)
             > any_value(trip_end_ts) AS partial,
-        count(*) AS n_samples,
-        sum(dt_s ORDER BY ts) / 3600 AS duration_h,
-        coalesce(sum(d_km ORDER BY ts), 0) AS distance_km,
-        coalesce(sum(aero_step ORDER BY ts), 0) AS aero,
-        coalesce(sum(abs(dv2) ORDER BY ts), 0) AS kinetic,
-        coalesce(sum(greatest(dv2, 0) ORDER BY ts), 0) AS kinetic_pos,
-        coalesce(sum(greatest(-dv2, 0) ORDER BY ts), 0) AS kinetic_neg,
-        coalesce(sum(climb_step ORDER BY ts), 0) AS climb_m,
-        coalesce(sum(descent_step ORDER BY ts), 0) AS descent_m,
-        sum(ambient_c * dt_s ORDER BY ts) FILTER (WHERE ambient_c IS NOT NULL)
-            / sum(dt_s ORDER BY ts) FILTER (WHERE ambient_c IS NOT NULL) AS mean_ambient_c,
-        coalesce(sum(dt_s ORDER BY ts) FILTER (WHERE hvac_on), 0)
-            / sum(dt_s ORDER BY ts) FILTER (WHERE hvac_on IS NOT NULL) AS hvac_share,
-        coalesce(sum(e_kwh ORDER BY ts), 0) AS energy_kwh,
-        coalesce(sum(pos_kwh ORDER BY ts), 0) AS traction_kwh,
-        coalesce(sum(neg_kwh ORDER BY ts), 0) AS regen_kwh
-    FROM blocked
+        max(step_no) AS n_samples,
+        sum(dt_s) / 3600 AS duration_h,
+        coalesce(sum(d_km), 0) AS distance_km,
+        coalesce(sum(aero_step), 0) AS aero,
+        coalesce(sum(abs(dv2)), 0) AS kinetic,
+        coalesce(sum(greatest(dv2, 0)), 0) AS kinetic_pos,
+        coalesce(sum(greatest(-dv2, 0)), 0) AS kinetic_neg,
+        coalesce(sum(climb_step), 0) AS climb_m,
+        coalesce(sum(descent_step), 0) AS descent_m,
+        sum(ambient_c * dt_s) FILTER (WHERE ambient_c IS NOT NULL)
+            / sum(dt_s) FILTER (WHERE ambient_c IS NOT NULL) AS mean_ambient_c,
+        coalesce(sum(dt_s) FILTER (WHERE hvac_on), 0)
+            / sum(dt_s) FILTER (WHERE hvac_on IS NOT NULL) AS hvac_share,
+        coalesce(sum(e_kwh), 0) AS energy_kwh,
+        coalesce(sum(pos_kwh), 0) AS traction_kwh,
+        coalesce(sum(neg_kwh), 0) AS regen_kwh
+    FROM ordered
     GROUP BY trip_id, segment_minutes, segment_index
 )
 SELECT

@@ -245,7 +245,9 @@ def trace_regressors(
     ts = pd.DatetimeIndex(trace["ts"])
     # The trip rule keeps trips starting on the given local days; in UTC, every day the trace touches.
     days = [d.date() for d in pd.date_range(ts.min().floor("D"), ts.max().floor("D"), freq="D")]
-    con = install_macros(duckdb.connect(":memory:"))
+    # One thread, as the warehouse's passes (single_threaded): the trips' and segments' plain sums add
+    # their rows in time order only there, so a trace gets the bits its trip would in the warehouse.
+    con = install_macros(duckdb.connect(":memory:", config={"threads": 1}))
     try:
         # First by the rule for continuous logs, to refuse a trace that holds no trip or several.
         trips = _trips(con, table, p, days)
