@@ -22,8 +22,8 @@
 -- longer step up to $gap_s (a lapse, not a key-off) within one source_trip is bridged by the
 -- trapezoid of the samples on both sides: (P_before + P_after) / 2 * dt for energy, the same with
 -- |speed| for distance; the energy by the state of charge lost across the gap where the battery
--- reports it (CTE calibrated). A step longer than $gap_s or across a source_trip change keeps
--- ingest's value (nothing) and ends a trip.
+-- reports it (CTEs soc_marks, soc_calibrated). A step longer than $gap_s or across a source_trip
+-- change keeps ingest's value (nothing) and ends a trip.
 CREATE OR REPLACE TEMP TABLE telemetry_steps AS
 WITH raw AS (
     SELECT
@@ -55,8 +55,21 @@ lagged AS (
         lag(battery_power_kw) OVER w AS prev_power_kw,
         lag(soc_pct) OVER w AS prev_soc_pct,
         lag(source_trip) OVER w AS prev_source_trip,
-        lag(ts) OVER w IS NOT NULL AND source_trip IS DISTINCT FROM lag(source_trip) OVER w AS trip_change
-    FROM raw
+        lag(ts) OVER w IS NOT NULL AND source_trip IS DISTINCT FROM lag(source_trip) OVER w AS trip_change,
+        lag(car_on) OVER w AS prev_on
+    FROM (
+        SELECT
+            *,
+            -- The car is on (a trip's idle seconds before leaving and after arriving): moving, the
+            -- climate on, or battery power or current beyond the standby draw; never while charging.
+            NOT charging AND (
+                abs(speed_kmh) > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
+                OR coalesce(hvac_on, false)
+                OR abs(battery_power_kw) >= $on_power_kw
+                OR abs(battery_current_a) >= $on_current_a
+            ) IS TRUE AS car_on
+        FROM raw
+    )
     WINDOW w AS (ORDER BY ts)
 ),
 stepped AS (
@@ -89,6 +102,9 @@ stepped AS (
     FROM lagged
 ),
 soc_numbered AS (
+    -- Every running count over the steps, in one window sort (each distinct window is a sort of
+    -- every row and column).
+    --
     -- What the battery's own count says around a lapse. A reported SOC is quantised (0.1 % on a
     -- Leaf, about 24 Wh), but where it steps from one value to the next the true SOC is at the
     -- boundary between them, within the second: such a step is an exact mark. mark_idx numbers the
@@ -97,16 +113,35 @@ soc_numbered AS (
     -- another day (a range is built in batches, a daily run reads two days). Summed exactly, in
     -- DECIMAL(38, 18) (1e-18 kWh or % per step, far below a double's precision here), and rounded
     -- once, a second's values no longer depend on where its pass began, nor on the order of a sum.
-    SELECT *, count(mark_soc) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS mark_idx
+    --
+    -- e_cum, soc_cum: running exact sums of the logged steps' energy and SOC lost (each step at most
+    -- $soc_bridge_s long, not charging; e_count, soc_count how many steps they hold), read at both
+    -- ends of a bridged step's SOC window (CTE soc_marks).
+    SELECT
+        *,
+        sum(CASE WHEN logged THEN coalesce(CAST(e_kwh AS DECIMAL(38, 18)), 0) ELSE 0 END) OVER running AS e_run,
+        sum(CASE WHEN logged THEN 0 ELSE 1 END) OVER running AS unlogged_run,
+        count(mark_soc) OVER running AS mark_idx,
+        -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
+        -- event lies after the first and up to the second.
+        sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER running AS break_count,
+        -- Running count of on-runs: consecutive car-on rows with no trip-ending event between them share
+        -- one on_run (an off row belongs to none that matters: trips take only car-on rows' ends).
+        sum(CASE WHEN car_on AND (breaks_trip OR NOT coalesce(prev_on, false)) THEN 1 ELSE 0 END)
+            OVER running AS on_run,
+        sum(CASE WHEN logged AND dsoc IS NOT NULL THEN CAST(e_kwh AS DECIMAL(38, 18)) END) OVER running AS e_cum,
+        count(CASE WHEN logged AND dsoc IS NOT NULL THEN e_kwh END) OVER running AS e_count,
+        sum(CASE WHEN logged AND e_kwh IS NOT NULL THEN CAST(dsoc AS DECIMAL(38, 18)) END) OVER running AS soc_cum,
+        count(CASE WHEN logged AND e_kwh IS NOT NULL THEN dsoc END) OVER running AS soc_count
     FROM (
         SELECT
             *,
             CASE WHEN logged AND dsoc <> 0 THEN (soc_pct + prev_soc_pct) / 2 END AS mark_soc,
-            sum(CASE WHEN logged THEN coalesce(CAST(e_kwh AS DECIMAL(38, 18)), 0) ELSE 0 END)
-                OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS e_run,
-            sum(CASE WHEN logged THEN 0 ELSE 1 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS unlogged_run
+            -- Events that end a trip wherever they fall between two moving seconds.
+            (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip
         FROM (SELECT *, coalesce(dt_s <= $soc_bridge_s AND NOT charging, false) AS logged FROM stepped)
     )
+    WINDOW running AS (ORDER BY ts ROWS UNBOUNDED PRECEDING)
 ),
 soc_mark_rows AS (
     -- Each mark: SOC boundary, running logged energy there, running count of the steps not logged there.
@@ -116,30 +151,29 @@ soc_mark_rows AS (
     FROM soc_numbered
     WHERE mark_soc IS NOT NULL
 ),
-soc_windows AS (
-    -- The energy per SOC percent of the logged steps (each at most $soc_bridge_s long, not charging)
-    -- within $soc_window_s either side of a bridged step, the only steps that use it: by a join, not
-    -- a window over every row (a one-hour frame at 1 Hz is 3 600 rows for each of them).
-    SELECT
-        b.ts,
-        CAST(sum(CAST(n.e_kwh AS DECIMAL(38, 18))) FILTER (WHERE n.logged AND n.dsoc IS NOT NULL) AS DOUBLE)
-            AS e_window,
-        CAST(sum(CAST(n.dsoc AS DECIMAL(38, 18))) FILTER (WHERE n.logged AND n.e_kwh IS NOT NULL) AS DOUBLE)
-            AS soc_window
-    FROM soc_numbered AS b
-    JOIN soc_numbered AS n
-        ON n.ts BETWEEN b.ts - to_seconds($soc_window_s) AND b.ts + to_seconds($soc_window_s)
-    WHERE b.soc_bridged
-    GROUP BY b.ts
+soc_sums AS (
+    -- Only what the as-of joins read: they sort their right side with every column it carries.
+    SELECT ts, e_cum, e_count, soc_cum, soc_count FROM soc_numbered
 ),
 soc_marks AS (
-    -- Per row: the window's energy per percent (bridged steps), the last mark at or before the row
-    -- (number mark_idx) and the first one after it (mark_idx + 1), joined by number rather than found
-    -- by last_value/first_value IGNORE NULLS over unbounded frames, which scan every parked hour.
+    -- The bridged steps, the only ones calibrated. e_window, soc_window: the energy and the SOC
+    -- lost of the logged steps within $soc_window_s either side, the running sums at the window's
+    -- last row less those before its first (as-of joins; ts is unique per vehicle,
+    -- docs/contracts.md, as the running sums' ROWS frame needs). A DECIMAL difference is exact: the
+    -- same number as the sum of the window's steps (until this a range join of every bridged step
+    -- against every row, the statement's slowest operator), and NULL, as that sum, where the window
+    -- holds no such step. Then the last mark at or before the step (number mark_idx) and the first
+    -- one after it (mark_idx + 1), joined by number rather than found by last_value/first_value
+    -- IGNORE NULLS over unbounded frames, which scan every parked hour.
     SELECT
-        n.*,
-        w.e_window,
-        w.soc_window,
+        b.ts,
+        b.dt_s,
+        b.dsoc,
+        b.e_kwh,
+        CASE WHEN hi.e_count > coalesce(lo.e_count, 0) THEN CAST(hi.e_cum - coalesce(lo.e_cum, 0) AS DOUBLE) END
+            AS e_window,
+        CASE WHEN hi.soc_count > coalesce(lo.soc_count, 0) THEN CAST(hi.soc_cum - coalesce(lo.soc_cum, 0) AS DOUBLE) END
+            AS soc_window,
         pb.mark_soc AS mark_before_soc,
         pb.mark_e AS mark_before_e,
         pb.mark_unlogged AS mark_before_unlogged,
@@ -148,12 +182,13 @@ soc_marks AS (
         pa.mark_e AS mark_after_e,
         pa.mark_unlogged AS mark_after_unlogged,
         pa.mark_ts AS mark_after_ts
-    FROM soc_numbered AS n
-    LEFT JOIN soc_windows AS w ON w.ts = n.ts
-    LEFT JOIN soc_mark_rows AS pb ON pb.mark_idx = n.mark_idx
-    LEFT JOIN soc_mark_rows AS pa ON pa.mark_idx = n.mark_idx + 1
+    FROM (SELECT ts, dt_s, dsoc, e_kwh, mark_idx FROM soc_numbered WHERE soc_bridged) AS b
+    ASOF JOIN soc_sums AS hi ON b.ts + to_seconds($soc_window_s) >= hi.ts
+    ASOF LEFT JOIN soc_sums AS lo ON b.ts - to_seconds($soc_window_s) > lo.ts
+    LEFT JOIN soc_mark_rows AS pb ON pb.mark_idx = b.mark_idx
+    LEFT JOIN soc_mark_rows AS pa ON pa.mark_idx = b.mark_idx + 1
 ),
-calibrated AS (
+soc_calibrated AS (
     -- A lapse's energy (a step longer than $soc_bridge_s, up to $gap_s) from the battery's own count
     -- rather than the trapezoid of its two ends, which misses what the car did in between:
     --   1. between the marks on either side (a lapse is no mark), both within $soc_window_s and with
@@ -164,18 +199,18 @@ calibrated AS (
     --   3. else (no SOC, too little logged around to calibrate, a ratio no pack has) the trapezoid.
     -- A mark's second holds the SOC boundary somewhere inside it: half its step's energy is counted
     -- on each side. The energy per percent carries the pack's capacity and voltage at that moment;
-    -- it is trusted where the logged steps around lost at least $soc_calibration_pct.
+    -- it is trusted where the logged steps around lost at least $soc_calibration_pct. Over the
+    -- bridged steps alone (a few dozen in a pass), not every row: a pair's lapses are all bridged.
     SELECT
-        * REPLACE (
-            CASE
-                WHEN NOT soc_bridged OR NOT calibrated THEN e_kwh
-                WHEN marks_usable
-                    THEN (avg(kwh_per_pct) OVER pair * (mark_before_soc - mark_after_soc)
-                          - CAST(mark_after_e - mark_before_e AS DOUBLE)) * dt_s / sum(dt_s) OVER pair
-                WHEN dsoc IS NOT NULL THEN kwh_per_pct * dsoc
-                ELSE e_kwh
-            END AS e_kwh
-        )
+        ts,
+        CASE
+            WHEN NOT calibrated THEN e_kwh
+            WHEN marks_usable
+                THEN (avg(kwh_per_pct) OVER pair * (mark_before_soc - mark_after_soc)
+                      - CAST(mark_after_e - mark_before_e AS DOUBLE)) * dt_s / sum(dt_s) OVER pair
+            WHEN dsoc IS NOT NULL THEN kwh_per_pct * dsoc
+            ELSE e_kwh
+        END AS e_kwh
     FROM (
         SELECT
             *,
@@ -183,17 +218,26 @@ calibrated AS (
             coalesce(soc_window >= $soc_calibration_pct AND e_window / soc_window BETWEEN 0 AND $max_kwh_per_soc_pct, false)
                 AS calibrated,
             coalesce(
-                soc_bridged
-                AND epoch(ts - mark_before_ts) <= $soc_window_s
+                epoch(ts - mark_before_ts) <= $soc_window_s
                 AND epoch(mark_after_ts - ts) <= $soc_window_s
                 -- every unlogged step between the marks is a lapse of this pair
                 AND mark_after_unlogged - mark_before_unlogged
-                    = count(*) FILTER (WHERE soc_bridged) OVER (PARTITION BY mark_before_ts, mark_after_ts),
+                    = count(*) OVER (PARTITION BY mark_before_ts, mark_after_ts),
                 false
             ) AS marks_usable
         FROM soc_marks
     )
-    WINDOW pair AS (PARTITION BY mark_before_ts, mark_after_ts, marks_usable AND calibrated)
+    -- In time order: a pair's sums add its lapses in one order whatever else the pass held.
+    WINDOW pair AS (
+        PARTITION BY mark_before_ts, mark_after_ts, marks_usable AND calibrated
+        ORDER BY ts ROWS BETWEEN UNBOUNDED PRECEDING AND UNBOUNDED FOLLOWING
+    )
+),
+calibrated AS (
+    -- Every row, a bridged step with its calibrated energy.
+    SELECT n.* REPLACE (CASE WHEN n.soc_bridged THEN c.e_kwh ELSE n.e_kwh END AS e_kwh)
+    FROM soc_numbered AS n
+    LEFT JOIN soc_calibrated AS c ON c.ts = n.ts
 ),
 flagged AS (
     SELECT
@@ -201,16 +245,6 @@ flagged AS (
         -- Reversing (a negative, signed speed) is moving too.
         abs(speed_kmh) > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
             AND NOT charging AS moving,
-        -- The car is on (a trip's idle seconds before leaving and after arriving): moving, the
-        -- climate on, or battery power or current beyond the standby draw; never while charging.
-        NOT charging AND (
-            abs(speed_kmh) > CASE WHEN speed_source = 'gps' THEN $moving_gps_kmh ELSE $moving_kmh END
-            OR coalesce(hvac_on, false)
-            OR abs(battery_power_kw) >= $on_power_kw
-            OR abs(battery_current_a) >= $on_current_a
-        ) IS TRUE AS car_on,
-        -- Events that end a trip wherever they fall between two moving seconds.
-        (dt_s > $gap_s) OR charging OR trip_change AS breaks_trip,
         coalesce(is_lapse, false) OR (lapse_s IS NULL AND dt_s > $lapse_s) AS lapse_step,
         -- Positive and negative parts of the trapezoid of battery power over the step; where power
         -- changes sign inside the step the crossing splits the trapezoid into two triangles. Where
@@ -245,13 +279,6 @@ SELECT
     ts, prev_ts, dt_s, source_trip, speed_kmh, speed_source, d_km, e_kwh, pos_kwh, neg_kwh,
     aero_step, dv2, climb_step, descent_step, ambient_c, hvac_on, soc_pct, charging, moving,
     breaks_trip, lapse_step, gps_fix, position_jump, speed_spike, n_frames, quality_flags, car_on,
-    lat, lon, alt_m, alt_smooth_m, alt_baro_m, charge_limit_kw,
-    -- Running count of trip-ending events: two moving seconds belong to one trip only if no such
-    -- event lies after the first and up to the second.
-    sum(CASE WHEN breaks_trip THEN 1 ELSE 0 END) OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS break_count,
-    -- Running count of on-runs: consecutive car-on rows with no trip-ending event between them share
-    -- one on_run (an off row belongs to none that matters: trips take only car-on rows' ends).
-    sum(CASE WHEN car_on AND (breaks_trip OR NOT coalesce(prev_on, false)) THEN 1 ELSE 0 END)
-        OVER (ORDER BY ts ROWS UNBOUNDED PRECEDING) AS on_run
-FROM (SELECT *, lag(car_on) OVER (ORDER BY ts) AS prev_on FROM flagged)
+    lat, lon, alt_m, alt_smooth_m, alt_baro_m, charge_limit_kw, break_count, on_run
+FROM flagged
 ORDER BY ts;
