@@ -49,7 +49,7 @@ from pipelines.workers import in_order, worker_pool
 from .build import BATCH_DAYS, day_batches, stage_pass, write_staged
 from .rules import DEFAULT_RULES, SEGMENT_MINUTES, TripRules
 from .runner import install_macros, run_sql
-from .store import ensure_schema
+from .store import create_tables
 
 __all__ = [
     "TABLES",
@@ -166,7 +166,7 @@ def compute_pass(
     try:
         # A worker writes to the run's terminal, not Dagster's captured log: no progress bar there.
         con.execute("SET enable_progress_bar = false")
-        ensure_schema(con)  # the tables' types, for a pass without telemetry (no rows, typed parts)
+        create_tables(con, TABLES)  # the tables' types, for a pass without telemetry (no rows, typed parts)
         install_macros(con)
         register(con, lake_root)
         stage_pass(con, lake_root, p.vehicle_id, list(p.days), p.timezone, rules)

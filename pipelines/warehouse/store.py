@@ -20,7 +20,7 @@ import hashlib
 import os
 import re
 import shutil
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -36,7 +36,14 @@ from pipelines.storage import file_lock, temp_path
 from .runner import install_macros, run_sql
 from .sql import load_sql, split_statements, sql_dir
 
-__all__ = ["Warehouse", "WarehouseBusyError", "ensure_schema", "read_table", "refresh_telemetry_view"]
+__all__ = [
+    "Warehouse",
+    "WarehouseBusyError",
+    "create_tables",
+    "ensure_schema",
+    "read_table",
+    "refresh_telemetry_view",
+]
 
 
 class WarehouseBusyError(RuntimeError):
@@ -62,6 +69,20 @@ def ensure_schema(con: duckdb.DuckDBPyConnection) -> None:
 
 
 _CREATED = re.compile(r"CREATE TABLE IF NOT EXISTS\s+(\w+)", re.IGNORECASE)
+
+
+def create_tables(con: duckdb.DuckDBPyConnection, tables: Iterable[str]) -> None:
+    """Create these warehouse tables, columns and types only: the ``CREATE TABLE`` statements of their
+    ``sql/schema/<table>.sql``, without the comments or the schema digest.
+
+    For a pass's private in-memory database (:func:`pipelines.warehouse.parts.compute_pass`), which
+    only needs the tables' types (the empty parts of a pass without telemetry) and is thrown away
+    after the pass: the whole schema, comments and all, was 0.08 s of a pass of 0.5 s.
+    """
+    for table in tables:
+        for statement in split_statements(load_sql(f"schema/{table}.sql")):
+            if _CREATED.match(statement.strip()):
+                con.execute(statement)
 
 
 def _schema() -> tuple[list[str], str, list[str]]:
