@@ -107,8 +107,9 @@ def stage_pass(
 
     The segments are cut from the trips just staged (``sql/segments.sql`` reads ``trips_staging``), not
     from the ``trips`` table: ``sql/trip_places.sql``, which later fills in ``trips``, changes none of
-    the columns they read (trip id, day, start and end). ``con`` needs the schema and the macros
-    (:func:`pipelines.warehouse.store.ensure_schema`, :func:`pipelines.warehouse.runner.install_macros`).
+    the columns they read (trip id, day, start and end). ``con`` needs the trips and segments tables
+    and the macros (:func:`pipelines.warehouse.store.create_tables` or ``ensure_schema``,
+    :func:`pipelines.warehouse.runner.install_macros`).
     No telemetry (none logged, or all quarantined) stages no rows. On one DuckDB thread
     (:func:`single_threaded`), so a rebuild gives the same bits.
     """
