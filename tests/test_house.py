@@ -127,8 +127,10 @@ def test_ingest_imports_run_one_way() -> None:
     registry = ing + "formats.registry"
     bottom = {ing + "errors", ing + "frames", ing + "formats.textio"}
     for m in sorted(formats - {registry}):
-        # a format module stands on the bottom layer only (candump also on its compiled scan kernel)
-        assert edges[m] <= bottom | {ing + "formats.candump_scan"}, f"{m} imports {edges[m] - bottom}"
+        # a format module stands on the bottom layer only (candump and nmea also on their compiled scan
+        # kernels)
+        kernels = {ing + "formats.candump_scan", ing + "formats.nmea_scan"}
+        assert edges[m] <= bottom | kernels, f"{m} imports {edges[m] - bottom}"
     assert edges[registry] <= formats | bottom, edges[registry] - formats - bottom
     assert edges[ing + "frames"] <= {ing + "errors"} and edges[ing + "errors"] == set()
     for m in (ing + "discover", ing + "build", ing + "build_can", ing + "config"):

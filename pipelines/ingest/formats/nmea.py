@@ -1,7 +1,10 @@
 """NMEA 0183 side files ($GPRMC + $GPGGA, any talker) to one GPS row per UTC second.
 
-Vectorised: lines are gathered into a zero-padded byte matrix, the XOR checksum between ``$``
-and ``*`` is one reduction over it, and fields are split with polars string expressions.
+The lines, their XOR checksums (between ``$`` and ``*``) and the fields read are parsed by a compiled
+scan (``nmea_scan.py``), one pass over the bytes; the reference (``fast=False``, and any file with a
+field the scan leaves to polars) gathers the lines into a zero-padded byte matrix, takes the checksum
+as one reduction over it and splits the fields with polars string expressions. Fixes per second are
+then one polars query either way.
 """
 
 from __future__ import annotations
@@ -13,14 +16,11 @@ import numpy as np
 import polars as pl
 
 from pipelines.ingest.errors import IngestIssue
+from pipelines.ingest.formats import nmea_scan as scan
 from pipelines.ingest.formats.textio import iter_text_chunks
 
-MAX_LINE = 128
-_HEXV = np.full(256, 255, dtype=np.int16)
-for _i, _c in enumerate(b"0123456789ABCDEF"):
-    _HEXV[_c] = _i
-for _i, _c in enumerate(b"abcdef"):
-    _HEXV[_c] = 10 + _i
+MAX_LINE = scan.MAX_LINE
+_HEXV = scan.HEXV
 
 GPS_SCHEMA = {
     "ts_us": pl.Int64,
@@ -48,11 +48,11 @@ def checksum_ok(block: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     return ok & ((hi * 16 + lo) == x)
 
 
-def _ddmm(value: pl.Expr, hemi: pl.Expr) -> pl.Expr:
-    v = value.cast(pl.Float64, strict=False)
-    deg = (v / 100).floor()
-    out = deg + (v - deg * 100) / 60
-    return pl.when(hemi.is_in(["S", "W"])).then(-out).otherwise(out)
+def _ddmm(value: pl.Expr, neg: pl.Expr) -> pl.Expr:
+    """Degrees from ``dddmm.mmmm`` (a number), negative where ``neg`` (the hemisphere is S or W)."""
+    deg = (value / 100).floor()
+    out = deg + (value - deg * 100) / 60
+    return pl.when(neg).then(-out).otherwise(out)
 
 
 def _tod_s(expr: pl.Expr) -> pl.Expr:
@@ -64,21 +64,9 @@ def _tod_s(expr: pl.Expr) -> pl.Expr:
     )
 
 
-def read_nmea(path: Path, name: str) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
-    """One row per UTC second with a sentence: ``ts_us`` (second start), ``lat``, ``lon``, ``alt_m``,
-    ``gps_fix``, ``sog_kmh``. Returns (rows, counts, issues); never raises on content."""
-    issues: list[IngestIssue] = []
-    texts, truncated = [], False
-    try:
-        for chunk, trunc in iter_text_chunks(path):
-            truncated |= trunc
-            texts.append(chunk)
-    except OSError as exc:
-        return pl.DataFrame(schema=GPS_SCHEMA), {}, [IngestIssue(name, None, "error", f"cannot read ({exc})")]
-    if truncated:
-        issues.append(IngestIssue(name, None, "warning", "gzip stream is truncated: kept the lines before"))
-    buf = b"".join(texts)
-    arr = np.frombuffer(buf, dtype=np.uint8)
+def line_status(arr: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each line's status (``nmea_scan.BLANK``, ``GOOD``, ``BAD_CHECKSUM``, ``GARBAGE``) and its
+    (start, end) in ``arr``, in numpy: the reference of the compiled scan (``tests/ingest/test_nmea.py``)."""
     nl = np.flatnonzero(arr == 10)
     starts = np.r_[0, nl[:-1] + 1] if len(nl) else np.zeros(0, np.int64)
     ends = nl.copy()
@@ -91,38 +79,39 @@ def read_nmea(path: Path, name: str) -> tuple[pl.DataFrame, dict[str, int], list
     block = np.where(inside, arr[np.minimum(idx, max(len(arr) - 1, 0))], 0).astype(np.uint8)
     is_sentence = (block[:, 0] == 36) & ((ends - starts) <= MAX_LINE) if len(block) else np.zeros(0, bool)
     ok = is_sentence & checksum_ok(block, lengths) if len(block) else is_sentence
-    n_bad_sum = int((is_sentence & ~ok).sum())
-    n_garbage = int((nonblank & ~is_sentence).sum())
-    counts = {"nmea_lines": int(nonblank.sum()), "nmea_bad_checksum": n_bad_sum, "nmea_garbage": n_garbage}
-    for what, mask in (
-        ("fail the NMEA checksum", is_sentence & ~ok),
-        ("are not NMEA sentences", nonblank & ~is_sentence),
-    ):
-        bad = np.flatnonzero(mask)
-        if len(bad):
-            shown = ", ".join(str(int(i) + 1) for i in bad[:5])
-            issues.append(
-                IngestIssue(
-                    name,
-                    int(bad[0]) + 1,
-                    "warning",
-                    f"{len(bad)} line(s) {what} and were skipped (lines {shown})",
-                )
-            )
-    good = np.flatnonzero(ok)
+    status = np.full(len(starts), scan.BLANK, np.uint8)
+    status[ok] = scan.GOOD
+    status[is_sentence & ~ok] = scan.BAD_CHECKSUM
+    status[nonblank & ~is_sentence] = scan.GARBAGE
+    return status, starts, ends
+
+
+def _fields_polars(
+    buf: bytes, starts: np.ndarray, ends: np.ndarray, good: np.ndarray
+) -> tuple[pl.LazyFrame, ...]:
+    """The RMC and GGA fields of the good lines by polars string expressions (the reference)."""
     lines = [buf[starts[i] : ends[i]].decode("ascii", "replace") for i in good]
     df = pl.DataFrame({"line": good.astype(np.int64), "s": lines}, schema={"line": pl.Int64, "s": pl.String})
-    df = df.with_columns(pl.col("s").str.split("*").list.first().str.split(",").alias("f")).with_columns(
-        pl.col("f").list.first().str.slice(3).alias("kind")
+    df = (
+        df.lazy()
+        .with_columns(pl.col("s").str.split("*").list.first().str.split(",").alias("f"))
+        .with_columns(pl.col("f").list.first().str.slice(3).alias("kind"))
     )
     f = pl.col("f").list
+
+    def num(i: int) -> pl.Expr:
+        return f.get(i, null_on_oob=True).cast(pl.Float64, strict=False)
+
+    def neg(i: int) -> pl.Expr:
+        return f.get(i, null_on_oob=True).is_in(["S", "W"])
+
     rmc = df.filter(pl.col("kind") == "RMC").select(
         "line",
         _tod_s(f.get(1, null_on_oob=True)).alias("tod"),
         (f.get(2, null_on_oob=True) == "A").alias("valid"),
-        _ddmm(f.get(3, null_on_oob=True), f.get(4, null_on_oob=True)).alias("lat"),
-        _ddmm(f.get(5, null_on_oob=True), f.get(6, null_on_oob=True)).alias("lon"),
-        (f.get(7, null_on_oob=True).cast(pl.Float64, strict=False) * 1.852).alias("sog_kmh"),
+        _ddmm(num(3), neg(4)).alias("lat"),
+        _ddmm(num(5), neg(6)).alias("lon"),
+        (num(7) * 1.852).alias("sog_kmh"),
         pl.concat_str(
             pl.lit("20"),
             f.get(9, null_on_oob=True).str.slice(4, 2),
@@ -135,11 +124,75 @@ def read_nmea(path: Path, name: str) -> tuple[pl.DataFrame, dict[str, int], list
     gga = df.filter(pl.col("kind") == "GGA").select(
         "line",
         _tod_s(f.get(1, null_on_oob=True)).alias("tod"),
-        _ddmm(f.get(2, null_on_oob=True), f.get(3, null_on_oob=True)).alias("g_lat"),
-        _ddmm(f.get(4, null_on_oob=True), f.get(5, null_on_oob=True)).alias("g_lon"),
+        _ddmm(num(2), neg(3)).alias("g_lat"),
+        _ddmm(num(4), neg(5)).alias("g_lon"),
         f.get(6, null_on_oob=True).cast(pl.Int64, strict=False).alias("quality"),
-        f.get(9, null_on_oob=True).cast(pl.Float64, strict=False).alias("alt_m"),
+        num(9).alias("alt_m"),
     )
+    return rmc, gga
+
+
+def _fields_scanned(
+    line_of: np.ndarray, kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray
+) -> tuple[pl.LazyFrame, ...]:
+    """The same frames as :func:`_fields_polars` from the compiled scan's values."""
+
+    def col(j: int, rows: np.ndarray, dtype: pl.DataType, ints: bool) -> pl.Series:
+        if not ints:
+            return pl.Series(fval[rows, j], dtype=pl.Float64, nan_to_null=True)
+        s = pl.Series(ival[rows, j], dtype=pl.Int64)
+        missing = np.flatnonzero(inull[rows, j])
+        return (s.scatter(missing, None) if len(missing) else s).cast(dtype)
+
+    r, g = np.flatnonzero(kind == scan.RMC), np.flatnonzero(kind == scan.GGA)
+    rmc = pl.DataFrame(
+        {
+            "line": line_of[r],
+            "tod": col(scan.F_TOD, r, pl.Float64, False),
+            "valid": col(scan.I_VALID, r, pl.Boolean, True),
+            "lat_v": col(scan.F_LAT, r, pl.Float64, False),
+            "lat_neg": col(scan.I_LAT_NEG, r, pl.Boolean, True),
+            "lon_v": col(scan.F_LON, r, pl.Float64, False),
+            "lon_neg": col(scan.I_LON_NEG, r, pl.Boolean, True),
+            "sog_v": col(scan.F_SOG, r, pl.Float64, False),
+            "date": col(scan.I_DATE, r, pl.Int32, True),
+        }
+    ).lazy()
+    rmc = rmc.select(
+        "line",
+        "tod",
+        "valid",
+        _ddmm(pl.col("lat_v"), pl.col("lat_neg")).alias("lat"),
+        _ddmm(pl.col("lon_v"), pl.col("lon_neg")).alias("lon"),
+        (pl.col("sog_v") * 1.852).alias("sog_kmh"),
+        pl.col("date").cast(pl.Date),
+    )
+    gga = pl.DataFrame(
+        {
+            "line": line_of[g],
+            "tod": col(scan.F_TOD, g, pl.Float64, False),
+            "lat_v": col(scan.F_LAT, g, pl.Float64, False),
+            "lat_neg": col(scan.I_LAT_NEG, g, pl.Boolean, True),
+            "lon_v": col(scan.F_LON, g, pl.Float64, False),
+            "lon_neg": col(scan.I_LON_NEG, g, pl.Boolean, True),
+            "quality": col(scan.I_QUALITY, g, pl.Int64, True),
+            "alt_m": col(scan.F_ALT, g, pl.Float64, False),
+        }
+    ).lazy()
+    gga = gga.select(
+        "line",
+        "tod",
+        _ddmm(pl.col("lat_v"), pl.col("lat_neg")).alias("g_lat"),
+        _ddmm(pl.col("lon_v"), pl.col("lon_neg")).alias("g_lon"),
+        "quality",
+        "alt_m",
+    )
+    return rmc, gga
+
+
+def _fixes(rmc: pl.LazyFrame, gga: pl.LazyFrame) -> pl.DataFrame:
+    """One row per UTC second from the RMC and GGA fields (one polars query: each ``collect`` of an
+    eager step cost a fixed 0.3-0.7 ms, a dozen per file)."""
     epoch = pl.col("date").cast(pl.Datetime("us")).cast(pl.Int64)
     rmc = rmc.drop_nulls(["tod", "date"]).with_columns(
         (epoch + (pl.col("tod") * 1e6).cast(pl.Int64)).alias("t_us")
@@ -182,7 +235,67 @@ def read_nmea(path: Path, name: str) -> tuple[pl.DataFrame, dict[str, int], list
         "gps_fix",
         "sog_kmh",
     )
-    return out.sort("ts_us").cast(GPS_SCHEMA), counts, issues  # type: ignore[arg-type]
+    return out.sort("ts_us").cast(GPS_SCHEMA).collect()  # type: ignore[arg-type]
+
+
+def _read_text(path: Path) -> tuple[bytes, bool]:
+    """The file's whole lines (gunzipped) and whether its gzip stream was cut; raises ``OSError``."""
+    texts, truncated = [], False
+    for chunk, trunc in iter_text_chunks(path):
+        truncated |= trunc
+        texts.append(chunk)
+    return b"".join(texts), truncated
+
+
+def read_nmea(
+    path: Path, name: str, fast: bool = True
+) -> tuple[pl.DataFrame, dict[str, int], list[IngestIssue]]:
+    """One row per UTC second with a sentence: ``ts_us`` (second start), ``lat``, ``lon``, ``alt_m``,
+    ``gps_fix``, ``sog_kmh``. Returns (rows, counts, issues); never raises on content.
+
+    ``fast`` reads the lines and fields with the compiled scan (``nmea_scan.py``); ``fast=False``
+    with numpy and polars string expressions, the reference (also taken for a file with a field the
+    scan does not parse). Both give the same rows, counts and issues.
+    """
+    issues: list[IngestIssue] = []
+    try:
+        buf, truncated = _read_text(path)
+    except OSError as exc:
+        return pl.DataFrame(schema=GPS_SCHEMA), {}, [IngestIssue(name, None, "error", f"cannot read ({exc})")]
+    if truncated:
+        issues.append(IngestIssue(name, None, "warning", "gzip stream is truncated: kept the lines before"))
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    scanned = scan.scan(arr) if fast else None
+    if scanned is not None and scanned[-1] < 0:
+        status = scanned[0]
+    else:  # the reference, or a field only polars reads: the lines' status from numpy too
+        scanned = None
+        status, starts, ends = line_status(arr)
+    counts = {
+        "nmea_lines": int(np.count_nonzero(status != scan.BLANK)),
+        "nmea_bad_checksum": int(np.count_nonzero(status == scan.BAD_CHECKSUM)),
+        "nmea_garbage": int(np.count_nonzero(status == scan.GARBAGE)),
+    }
+    for what, code in (
+        ("fail the NMEA checksum", scan.BAD_CHECKSUM),
+        ("are not NMEA sentences", scan.GARBAGE),
+    ):
+        bad = np.flatnonzero(status == code)
+        if len(bad):
+            shown = ", ".join(str(int(i) + 1) for i in bad[:5])
+            issues.append(
+                IngestIssue(
+                    name,
+                    int(bad[0]) + 1,
+                    "warning",
+                    f"{len(bad)} line(s) {what} and were skipped (lines {shown})",
+                )
+            )
+    if scanned is not None:
+        rmc, gga = _fields_scanned(*scanned[1:6])
+    else:
+        rmc, gga = _fields_polars(buf, starts, ends, np.flatnonzero(status == scan.GOOD))
+    return _fixes(rmc, gga), counts, issues
 
 
 def read(
@@ -193,9 +306,38 @@ def read(
 
 
 def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int | None]:
-    """UTC span (µs) of the fixes of a side file (read whole: the files are small)."""
-    df, _, _ = read_nmea(path, path.relative_to(vehicle_dir).as_posix())
-    return (int(df["ts_us"].min()), int(df["ts_us"].max())) if df.height else (None, None)  # type: ignore[arg-type]
+    """UTC span (µs) of the fixes of a side file: the first and last second :func:`read_nmea` gives,
+    found from the compiled scan's fields alone (the index dates every upload, and the fixes' query
+    cost more than the scan)."""
+    try:
+        buf, _ = _read_text(path)
+    except OSError:
+        return None, None  # as read_nmea: no rows
+    _, _, kind, fval, ival, inull, odd = scan.scan(np.frombuffer(buf, dtype=np.uint8))
+    if odd >= 0:  # a field only polars reads: the rows themselves
+        df, _, _ = read_nmea(path, path.relative_to(vehicle_dir).as_posix())
+        return (int(df["ts_us"].min()), int(df["ts_us"].max())) if df.height else (None, None)  # type: ignore[arg-type]
+    secs = fix_seconds(kind, fval, ival, inull)
+    return (int(secs.min()), int(secs.max())) if len(secs) else (None, None)
+
+
+def fix_seconds(kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray) -> np.ndarray:
+    """The UTC second (µs) of every dated RMC and GGA of the compiled scan, as :func:`_fixes` dates them."""
+    tod = fval[:, scan.F_TOD]
+    has_tod = ~np.isnan(tod)
+    rmc = (kind == scan.RMC) & has_tod & ~inull[:, scan.I_DATE]
+    # each GGA's date: the latest dated RMC before it, a day later if the time of day wrapped since
+    latest = (
+        np.maximum.accumulate(np.where(rmc, np.arange(len(kind)), -1)) if len(kind) else np.zeros(0, np.int64)
+    )
+    gga = (kind == scan.GGA) & has_tod & (latest >= 0)
+    src = np.where(rmc, np.arange(len(kind)), latest)
+    keep = rmc | gga
+    day = ival[src[keep], scan.I_DATE]
+    t = tod[keep]
+    wrapped = gga[keep] & (t < tod[src[keep]] - 43200)
+    t_us = (day + wrapped) * 86_400_000_000 + (t * 1e6).astype(np.int64)
+    return t_us // 1_000_000 * 1_000_000
 
 
 def recognise(path: Path, head: bytes, first_line: str) -> bool:
