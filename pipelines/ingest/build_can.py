@@ -91,11 +91,11 @@ def build_can_day(
         out = _can_seconds_simple(logs, log)
     if out is None:
         return None
-    df, has_can_speed = out
-    df = df.with_columns(
+    seconds, has_can_speed = out
+    seconds = seconds.lazy().with_columns(
         (pl.col("hvac_on") > 0.5).alias("hvac_on"), pl.lit(None, dtype=pl.Int32).alias("source_trip")
     )
-    df = _join_gps(vehicle_dir, config, df, gps, log)
+    df = _join_gps(vehicle_dir, config, seconds, gps, log).collect()
     profile = day_profile(config, fmt, log.extra)
     return derive(df, cadence_s=1.0, has_can_speed=has_can_speed, profile=profile)
 
@@ -269,8 +269,9 @@ def _can_seconds_simple(logs: _BusLogs, log: DayLog) -> tuple[pl.DataFrame, bool
 
 
 # ------------------------------------------------------------------------------------ stream
-def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.DataFrame, bool] | None:
-    """The same columns as :func:`_can_seconds_simple`, streamed file by file, block by block."""
+def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.LazyFrame, bool] | None:
+    """The same columns as :func:`_can_seconds_simple`, streamed file by file, block by block (as one
+    lazy query of the stream's per-second frames)."""
     columns = {
         "BatteryVoltage": ("battery_voltage_v", "mean"),
         "BatteryCurrent": ("battery_current_a", "mean"),
@@ -311,14 +312,14 @@ def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.DataFrame, bool
         has_can_speed |= sig == "VehicleSpeed" and stream.kept_frames(fid) > 0
         if agg.how == "last":
             per_sec = stream.lasts(sig).rename({sig: col})
-            df = df.join_asof(
+            # sorted already (a left join keeps the left's order), but a lazy plan does not know it
+            df = df.sort("ts_us").join_asof(
                 per_sec, on="ts_us", strategy="backward", tolerance=int(agg.max_age_s * 1_000_000)
             )
         else:
             df = df.join(stream.means(sig).rename({sig: col}), on="ts_us", how="left")
     counts = stream.counts().rename({"n": "n_frames"})
-    df = df.join(counts, on="ts_us", how="left").sort("ts_us")
-    return df, has_can_speed
+    return df.join(counts, on="ts_us", how="left").sort("ts_us"), has_can_speed
 
 
 def _stream_files(logs: _BusLogs, log: DayLog, stream: CanDayStream) -> None:
@@ -417,8 +418,9 @@ def _stream_chunk(
 
 # --------------------------------------------------------------------------------------- GPS
 def _join_gps(
-    vehicle_dir: Path, config: VehicleConfig, df: pl.DataFrame, gps: list[FileEntry], log: DayLog
-) -> pl.DataFrame:
+    vehicle_dir: Path, config: VehicleConfig, df: pl.LazyFrame, gps: list[FileEntry], log: DayLog
+) -> pl.LazyFrame:
+    """The day's seconds with the GPS fixes of its side files joined by UTC second (lazy)."""
     nmea = registry.get("nmea")
     assert nmea.read is not None and nmea.schema is not None
     parts = []
@@ -429,6 +431,7 @@ def _join_gps(
         for k, n in counts.items():
             log.extra[k] = log.extra.get(k, 0) + n
         parts.append(g)
-    g = pl.concat(parts) if parts else pl.DataFrame(schema=nmea.schema)
+    g = pl.concat(parts).lazy() if parts else pl.LazyFrame(schema=nmea.schema)
     g = g.unique("ts_us", keep="first").drop("sog_kmh")
-    return df.join(g, on="ts_us", how="left").with_columns(pl.col("gps_fix").fill_null(False))
+    # one row per second in time order, as each eager join gave (a lazy plan may reorder the rows)
+    return df.join(g, on="ts_us", how="left").with_columns(pl.col("gps_fix").fill_null(False)).sort("ts_us")

@@ -318,8 +318,11 @@ class CanDayStream:
     def _parts(self, st: _MessageState) -> list[_Partials]:
         return [st.kept] if st.counter_rule_applies() else [st.kept, st.stuck]
 
-    def counts(self, fid: int | None = None) -> pl.DataFrame:
-        """Frames per second (``ts_us``, ``n``): of one message, or of every message when None."""
+    def counts(self, fid: int | None = None) -> pl.LazyFrame:
+        """Frames per second (``ts_us``, ``n``): of one message, or of every message when None.
+
+        The per-second frames are lazy: the day's columns are one polars query (a collect costs a
+        fixed 0.3-0.7 ms, and a 1 Hz day made about 60 of them here)."""
         secs, cnts = [], []
         for f, st in self.msgs.items():
             if fid is not None and f != fid:
@@ -328,11 +331,11 @@ class CanDayStream:
                 secs.extend(p.secs)
                 cnts.extend(p.counts)
         if not secs:
-            return pl.DataFrame(schema={"ts_us": pl.Int64, "n": pl.Int64})
+            return pl.LazyFrame(schema={"ts_us": pl.Int64, "n": pl.Int64})
         df = pl.DataFrame({"ts_us": np.concatenate(secs), "n": np.concatenate(cnts).astype(np.int64)})
-        return df.group_by("ts_us").agg(pl.col("n").sum()).sort("ts_us")
+        return df.lazy().group_by("ts_us").agg(pl.col("n").sum()).sort("ts_us")
 
-    def means(self, signal: str) -> pl.DataFrame:
+    def means(self, signal: str) -> pl.LazyFrame:
         """Per-second mean (``ts_us``, ``signal``; null where every value was null)."""
         st = self.msgs[self.sig_msg[signal]]
         secs, sums, nn = [], [], []
@@ -341,14 +344,14 @@ class CanDayStream:
             sums.extend(p.sums.get(signal, []))
             nn.extend(p.nonnull.get(signal, []))
         if not secs:
-            return pl.DataFrame(schema={"ts_us": pl.Int64, signal: pl.Float64})
+            return pl.LazyFrame(schema={"ts_us": pl.Int64, signal: pl.Float64})
         df = pl.DataFrame({"ts_us": np.concatenate(secs), "s": np.concatenate(sums), "k": np.concatenate(nn)})
-        df = df.group_by("ts_us").agg(pl.col("s").sum(), pl.col("k").sum())
+        df = df.lazy().group_by("ts_us").agg(pl.col("s").sum(), pl.col("k").sum())
         return df.select(
             "ts_us", pl.when(pl.col("k") > 0).then(pl.col("s") / pl.col("k")).otherwise(None).alias(signal)
         ).sort("ts_us")
 
-    def lasts(self, signal: str) -> pl.DataFrame:
+    def lasts(self, signal: str) -> pl.LazyFrame:
         """Per-second last non-null value (``ts_us`` = second start, ``signal``)."""
         st = self.msgs[self.sig_msg[signal]]
         secs, tss, vals = [], [], []
@@ -357,12 +360,13 @@ class CanDayStream:
             tss.extend(p.last_ts.get(signal, []))
             vals.extend(p.last_val.get(signal, []))
         if not secs:
-            return pl.DataFrame(schema={"ts_us": pl.Int64, signal: pl.Float64})
+            return pl.LazyFrame(schema={"ts_us": pl.Int64, signal: pl.Float64})
         df = pl.DataFrame(
             {"ts_us": np.concatenate(secs), "t": np.concatenate(tss), signal: np.concatenate(vals)}
         )
         return (
-            df.sort("ts_us", "t", maintain_order=True)
+            df.lazy()
+            .sort("ts_us", "t", maintain_order=True)
             .group_by("ts_us")
             .agg(pl.col(signal).last())
             .sort("ts_us")

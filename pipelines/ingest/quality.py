@@ -51,7 +51,7 @@ def day_profile(
 def _outside(df: pl.DataFrame, column: str, lo: float, hi: float) -> np.ndarray:
     if column not in df.columns:
         return np.zeros(df.height, bool)
-    x = df[column].cast(pl.Float64).fill_nan(None).to_numpy()
+    x = df[column].cast(pl.Float64).to_numpy()  # null and NaN alike are NaN: never outside
     with np.errstate(invalid="ignore"):
         return ~np.isnan(x) & ((x < lo) | (x > hi))
 
