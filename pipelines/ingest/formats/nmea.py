@@ -132,66 +132,8 @@ def _fields_polars(
     return rmc, gga
 
 
-def _fields_scanned(
-    line_of: np.ndarray, kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray
-) -> tuple[pl.LazyFrame, ...]:
-    """The same frames as :func:`_fields_polars` from the compiled scan's values."""
-
-    def col(j: int, rows: np.ndarray, dtype: pl.DataType, ints: bool) -> pl.Series:
-        if not ints:
-            return pl.Series(fval[rows, j], dtype=pl.Float64, nan_to_null=True)
-        s = pl.Series(ival[rows, j], dtype=pl.Int64)
-        missing = np.flatnonzero(inull[rows, j])
-        return (s.scatter(missing, None) if len(missing) else s).cast(dtype)
-
-    r, g = np.flatnonzero(kind == scan.RMC), np.flatnonzero(kind == scan.GGA)
-    rmc = pl.DataFrame(
-        {
-            "line": line_of[r],
-            "tod": col(scan.F_TOD, r, pl.Float64, False),
-            "valid": col(scan.I_VALID, r, pl.Boolean, True),
-            "lat_v": col(scan.F_LAT, r, pl.Float64, False),
-            "lat_neg": col(scan.I_LAT_NEG, r, pl.Boolean, True),
-            "lon_v": col(scan.F_LON, r, pl.Float64, False),
-            "lon_neg": col(scan.I_LON_NEG, r, pl.Boolean, True),
-            "sog_v": col(scan.F_SOG, r, pl.Float64, False),
-            "date": col(scan.I_DATE, r, pl.Int32, True),
-        }
-    ).lazy()
-    rmc = rmc.select(
-        "line",
-        "tod",
-        "valid",
-        _ddmm(pl.col("lat_v"), pl.col("lat_neg")).alias("lat"),
-        _ddmm(pl.col("lon_v"), pl.col("lon_neg")).alias("lon"),
-        (pl.col("sog_v") * 1.852).alias("sog_kmh"),
-        pl.col("date").cast(pl.Date),
-    )
-    gga = pl.DataFrame(
-        {
-            "line": line_of[g],
-            "tod": col(scan.F_TOD, g, pl.Float64, False),
-            "lat_v": col(scan.F_LAT, g, pl.Float64, False),
-            "lat_neg": col(scan.I_LAT_NEG, g, pl.Boolean, True),
-            "lon_v": col(scan.F_LON, g, pl.Float64, False),
-            "lon_neg": col(scan.I_LON_NEG, g, pl.Boolean, True),
-            "quality": col(scan.I_QUALITY, g, pl.Int64, True),
-            "alt_m": col(scan.F_ALT, g, pl.Float64, False),
-        }
-    ).lazy()
-    gga = gga.select(
-        "line",
-        "tod",
-        _ddmm(pl.col("lat_v"), pl.col("lat_neg")).alias("g_lat"),
-        _ddmm(pl.col("lon_v"), pl.col("lon_neg")).alias("g_lon"),
-        "quality",
-        "alt_m",
-    )
-    return rmc, gga
-
-
 def _fixes(rmc: pl.LazyFrame, gga: pl.LazyFrame) -> pl.DataFrame:
-    """One row per UTC second from the RMC and GGA fields (one polars query: each ``collect`` of an
+    """One row per UTC second from the RMC and GGA fields of the reference (one polars query: each ``collect`` of an
     eager step cost a fixed 0.3-0.7 ms, a dozen per file)."""
     epoch = pl.col("date").cast(pl.Datetime("us")).cast(pl.Int64)
     rmc = rmc.drop_nulls(["tod", "date"]).with_columns(
@@ -292,9 +234,8 @@ def read_nmea(
                 )
             )
     if scanned is not None:
-        rmc, gga = _fields_scanned(*scanned[1:6])
-    else:
-        rmc, gga = _fields_polars(buf, starts, ends, np.flatnonzero(status == scan.GOOD))
+        return _fixes_scanned(*scanned[2:6]), counts, issues
+    rmc, gga = _fields_polars(buf, starts, ends, np.flatnonzero(status == scan.GOOD))
     return _fixes(rmc, gga), counts, issues
 
 
@@ -321,23 +262,94 @@ def span(path: Path, vehicle_dir: Path, tz: ZoneInfo) -> tuple[int | None, int |
     return (int(secs.min()), int(secs.max())) if len(secs) else (None, None)
 
 
-def fix_seconds(kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray) -> np.ndarray:
-    """The UTC second (µs) of every dated RMC and GGA of the compiled scan, as :func:`_fixes` dates them."""
+def _dated(kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The compiled scan's RMC and GGA rows that :func:`_fixes` dates (masks), and each row's UTC second
+    (µs; meaningless elsewhere): an RMC by its own date, a GGA by the latest dated RMC before it, a day
+    later if the time of day wrapped since."""
+    n = len(kind)
+    rows = np.arange(n)
     tod = fval[:, scan.F_TOD]
     has_tod = ~np.isnan(tod)
     rmc = (kind == scan.RMC) & has_tod & ~inull[:, scan.I_DATE]
-    # each GGA's date: the latest dated RMC before it, a day later if the time of day wrapped since
-    latest = (
-        np.maximum.accumulate(np.where(rmc, np.arange(len(kind)), -1)) if len(kind) else np.zeros(0, np.int64)
-    )
+    latest = np.maximum.accumulate(np.where(rmc, rows, -1)) if n else np.zeros(0, np.int64)
     gga = (kind == scan.GGA) & has_tod & (latest >= 0)
-    src = np.where(rmc, np.arange(len(kind)), latest)
-    keep = rmc | gga
-    day = ival[src[keep], scan.I_DATE]
-    t = tod[keep]
-    wrapped = gga[keep] & (t < tod[src[keep]] - 43200)
-    t_us = (day + wrapped) * 86_400_000_000 + (t * 1e6).astype(np.int64)
-    return t_us // 1_000_000 * 1_000_000
+    src = np.where(rmc, rows, np.maximum(latest, 0))
+    wrapped = gga & (tod < tod[src] - 43200)
+    with np.errstate(invalid="ignore"):  # undated rows' NaN times: not kept
+        t_us = (ival[src, scan.I_DATE] + wrapped) * 86_400_000_000 + np.where(has_tod, tod * 1e6, 0).astype(
+            np.int64
+        )
+    return rmc, gga, t_us // 1_000_000 * 1_000_000
+
+
+def fix_seconds(kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray) -> np.ndarray:
+    """The UTC second (µs) of every dated RMC and GGA of the compiled scan, as :func:`_fixes` dates them."""
+    rmc, gga, secs = _dated(kind, fval, ival, inull)
+    return secs[rmc | gga]
+
+
+def _last_per_second(keep: np.ndarray, secs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(seconds, row of the last kept row in each), seconds ascending: a group-by's ``last``."""
+    rows = np.flatnonzero(keep)
+    order = np.argsort(secs[rows], kind="stable")
+    s = secs[rows][order]
+    last = np.r_[s[1:] != s[:-1], True] if len(s) else np.zeros(0, bool)
+    return s[last], rows[order][last]
+
+
+def _row_at(ts: np.ndarray, secs: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """For each second of ``ts``, the row of ``rows`` (one per second of ``secs``, ascending), or -1."""
+    if not len(secs):
+        return np.full(len(ts), -1)
+    at = np.minimum(np.searchsorted(secs, ts), len(secs) - 1)
+    return np.where(secs[at] == ts, rows[at], -1)
+
+
+def _ddmm_np(value: np.ndarray, neg: np.ndarray) -> np.ndarray:
+    """:func:`_ddmm` in numpy, the same operations on doubles, so the same values: polars divides a
+    column by a number as a product with its reciprocal (x / 60 and x * (1 / 60) differ in the last
+    bit for a few per cent of the values), so that is what is done here."""
+    deg = np.floor(value * (1 / 100))
+    out = deg + (value - deg * 100) * (1 / 60)
+    return np.where(neg, -out, out)
+
+
+def _fixes_scanned(kind: np.ndarray, fval: np.ndarray, ival: np.ndarray, inull: np.ndarray) -> pl.DataFrame:
+    """:func:`_fixes` of the compiled scan's fields in numpy, the same rows: its polars query (a dozen
+    steps of a fixed 0.3-1 ms each on a few thousand rows) cost more than the scan."""
+    rmc, gga, secs = _dated(kind, fval, ival, inull)
+    r_sec, r_rows = _last_per_second(rmc, secs)
+    g_sec, g_rows = _last_per_second(gga, secs)
+    ts = np.union1d(r_sec, g_sec)
+    if not len(ts):
+        return pl.DataFrame(schema=GPS_SCHEMA)
+    r, g = _row_at(ts, r_sec, r_rows), _row_at(ts, g_sec, g_rows)  # -1: none (its values masked below)
+
+    def floats(rows: np.ndarray, col: int) -> np.ndarray:
+        return np.where(rows >= 0, fval[rows, col], np.nan)
+
+    def degrees(rows: np.ndarray, col: int, neg: int) -> np.ndarray:
+        return _ddmm_np(floats(rows, col), ival[rows, neg] == 1)
+
+    valid_known = (r >= 0) & ~inull[r, scan.I_VALID]
+    quality_known = (g >= 0) & ~inull[g, scan.I_QUALITY]
+    valid = np.where(valid_known, ival[r, scan.I_VALID] == 1, True)  # fill_null(True)
+    good_quality = np.where(quality_known, ival[g, scan.I_QUALITY] > 0, True)  # fill_null(1) > 0
+    fix = valid & good_quality & (valid_known | quality_known)
+    lat, lon = degrees(r, scan.F_LAT, scan.I_LAT_NEG), degrees(r, scan.F_LON, scan.I_LON_NEG)
+    lat = np.where(np.isnan(lat), degrees(g, scan.F_LAT, scan.I_LAT_NEG), lat)  # coalesce
+    lon = np.where(np.isnan(lon), degrees(g, scan.F_LON, scan.I_LON_NEG), lon)
+    return pl.DataFrame(
+        {
+            "ts_us": ts,
+            "lat": pl.Series(np.where(fix, lat, np.nan), nan_to_null=True),
+            "lon": pl.Series(np.where(fix, lon, np.nan), nan_to_null=True),
+            "alt_m": pl.Series(np.where(fix, floats(g, scan.F_ALT), np.nan), nan_to_null=True),
+            "gps_fix": fix,
+            "sog_kmh": pl.Series(floats(r, scan.F_SOG) * 1.852, nan_to_null=True),
+        },
+        schema=GPS_SCHEMA,
+    )
 
 
 def recognise(path: Path, head: bytes, first_line: str) -> bool:
