@@ -286,6 +286,9 @@ def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.LazyFrame, bool
         if stream.seen_any():
             _no_battery(log)
         return None
+    fast = _seconds_numpy(stream, bat)
+    if fast is not None:
+        return fast
     df = (
         stream.counts(bat)
         .select("ts_us")
@@ -320,6 +323,68 @@ def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.LazyFrame, bool
             df = df.join(stream.means(sig).rename({sig: col}), on="ts_us", how="left")
     counts = stream.counts().rename({"n": "n_frames"})
     return df.join(counts, on="ts_us", how="left").sort("ts_us"), has_can_speed
+
+
+def _seconds_numpy(stream: CanDayStream, bat: int) -> tuple[pl.LazyFrame, bool] | None:
+    """:func:`_can_seconds_stream`'s columns in numpy, when every second of every column lies in one
+    block (a 1 Hz day), else None: its polars query, about twenty steps at a fixed 0.3-1 ms each, was
+    a third of a 1 Hz day's build. Joins by second are lookups in sorted unique seconds; the "last"
+    columns take the latest second at most their age before (polars' backward asof, tolerance
+    inclusive)."""
+    ts, _ = stream.counts_per_second(bat)
+    cols: dict[str, np.ndarray] = {"ts_us": ts}
+    wanted = [("BatteryVoltage", "battery_voltage_v"), ("BatteryCurrent", "battery_current_a")]
+    for sig, col in [*wanted, ("_power", "battery_power_kw")]:
+        got = stream.per_second(sig, "mean")
+        if got is None:
+            return None
+        cols[col] = _at_seconds(ts, *got, None)
+    cols["battery_current_a"] = -cols["battery_current_a"]  # raw current is + = into the pack
+    has_can_speed = False
+    for sig, (col, agg) in CAN_SLOW_SIGNALS.items():
+        fid = stream.sig_msg.get(sig)
+        if fid is None or not stream.seen(fid):
+            cols[col] = np.full(len(ts), np.nan)
+            continue
+        has_can_speed |= sig == "VehicleSpeed" and stream.kept_frames(fid) > 0
+        got = stream.per_second(sig, agg.how)
+        if got is None:
+            return None
+        cols[col] = _at_seconds(ts, *got, int(agg.max_age_s * 1_000_000) if agg.how == "last" else None)
+    n_sec, n = stream.counts_per_second()
+    frames = np.zeros(len(ts), np.int64)
+    found = _found(ts, n_sec)
+    frames[found >= 0] = n[found[found >= 0]]
+    df = pl.DataFrame(
+        {c: v if c == "ts_us" else pl.Series(c, v, nan_to_null=True) for c, v in cols.items()}
+        | {"n_frames": pl.Series(frames).scatter(np.flatnonzero(found < 0), None)},
+    )
+    return df.lazy(), has_can_speed
+
+
+def _found(ts: np.ndarray, secs: np.ndarray) -> np.ndarray:
+    """Index into ``secs`` (sorted, unique) of each second of ``ts``, -1 where it has none."""
+    if not len(secs):
+        return np.full(len(ts), -1)
+    at = np.minimum(np.searchsorted(secs, ts), len(secs) - 1)
+    return np.where(secs[at] == ts, at, -1)
+
+
+def _at_seconds(ts: np.ndarray, secs: np.ndarray, values: np.ndarray, max_age_us: int | None) -> np.ndarray:
+    """``values`` (one per second of ``secs``, sorted) at the seconds ``ts``, NaN where none: the same
+    second, or (``max_age_us``) the latest second at most that much before."""
+    out = np.full(len(ts), np.nan)
+    if not len(secs):
+        return out
+    if max_age_us is None:
+        at = _found(ts, secs)
+        ok = at >= 0
+    else:
+        at = np.searchsorted(secs, ts, side="right") - 1
+        ok = at >= 0
+        ok[ok] = ts[ok] - secs[at[ok]] <= max_age_us
+    out[ok] = values[at[ok]]
+    return out
 
 
 def _stream_files(logs: _BusLogs, log: DayLog, stream: CanDayStream) -> None:

@@ -318,6 +318,50 @@ class CanDayStream:
     def _parts(self, st: _MessageState) -> list[_Partials]:
         return [st.kept] if st.counter_rule_applies() else [st.kept, st.stuck]
 
+    def counts_per_second(self, fid: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`counts` in numpy: (seconds ascending, frames in each); integer sums, so exact."""
+        secs, cnts = [], []
+        for f, st in self.msgs.items():
+            if fid is None or f == fid:
+                for p in self._parts(st):
+                    secs.extend(p.secs)
+                    cnts.extend(p.counts)
+        if not secs:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        sec, cnt = np.concatenate(secs), np.concatenate(cnts).astype(np.int64)
+        order = np.argsort(sec, kind="stable")
+        sec, cnt = sec[order], cnt[order]
+        first = _segments(sec)
+        return sec[first], np.add.reduceat(cnt, first)
+
+    def per_second(self, signal: str, how: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`means` (``how="mean"``) or :meth:`lasts` in numpy: (seconds ascending, values; NaN
+        where null), or None when a second has partials of more than one block, whose merge (a float
+        sum, the last of several) is left to the polars frames. Each second in one block is what a
+        1 Hz day is, and there the value is the block's own: the same as polars' of one row."""
+        st = self.msgs[self.sig_msg[signal]]
+        parts = self._parts(st)
+        if how == "mean":
+            secs = [a for p in parts for a in p.secs]
+            sums = [a for p in parts for a in p.sums.get(signal, [])]
+            nn = [a for p in parts for a in p.nonnull.get(signal, [])]
+        else:
+            secs = [a for p in parts for a in p.last_sec.get(signal, [])]
+            sums = [a for p in parts for a in p.last_val.get(signal, [])]
+        if not secs:
+            return np.zeros(0, np.int64), np.zeros(0)
+        sec = np.concatenate(secs)
+        order = np.argsort(sec, kind="stable")
+        sec = sec[order]
+        if len(sec) > 1 and bool(np.any(sec[1:] == sec[:-1])):
+            return None
+        val = np.concatenate(sums)[order]
+        if how == "mean":
+            k = np.concatenate(nn)[order]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                val = np.where(k > 0, val / k, np.nan)
+        return sec, val
+
     def counts(self, fid: int | None = None) -> pl.LazyFrame:
         """Frames per second (``ts_us``, ``n``): of one message, or of every message when None.
 
