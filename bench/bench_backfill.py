@@ -14,6 +14,11 @@ peak RSS <= 1 GiB. Reuses simulated data when --landing already holds it.
 ``--stage-days N`` times only the telemetry stage (``ingest_vehicle_days``: index, build, GX, write)
 over the first N vehicle-days, once per worker count, fresh HOME each, in this process: the part
 the pool changes, without Dagster's per-partition bookkeeping and the other stages around it.
+With ``--base DIR`` each timing runs in a fresh process instead, this checkout's code and then the
+other checkout's (``PYTHONPATH=DIR``, ``python -P``, this virtualenv; a fresh HOME each), alternating
+``--repeat`` times, and the table gives both and their ratio:
+
+    .venv/bin/python bench/bench_backfill.py --landing L --stage-days 200 --workers 2 --base /tmp/main_copy --repeat 3
 """
 
 from __future__ import annotations
@@ -132,6 +137,61 @@ def bench_stage(landing: Path, work: Path, n_days: int, worker_counts: list[int]
         )
 
 
+# One timing of the stage in a fresh process, run with the checkout under test on PYTHONPATH.
+_STAGE_ONCE = """
+import json, logging, sys, time
+from datetime import date
+from pathlib import Path
+from pipelines.ingest.stage import ingest_vehicle_days
+landing, home, days, workers = sys.argv[1], sys.argv[2], json.loads(sys.argv[3]), int(sys.argv[4])
+days = {v: [date.fromisoformat(d) for d in ds] for v, ds in days.items()}
+quiet = logging.getLogger("bench_stage")
+quiet.setLevel(logging.CRITICAL)
+t = time.perf_counter()
+res = ingest_vehicle_days(Path(landing), Path(home), days, None, quiet, workers=workers)
+print(json.dumps({"s": time.perf_counter() - t, "partitions": res.partitions}))
+"""
+
+
+def _stage_once(checkout: Path, landing: Path, home: Path, days: dict, workers: int) -> dict:
+    """The telemetry stage of ``checkout``'s code over ``days`` in a fresh process (fresh ``home``)."""
+    import json
+    import shutil
+
+    shutil.rmtree(home, ignore_errors=True)
+    env = {**os.environ, "PYTHONPATH": str(checkout), "EV_ENERGY_INGEST_WORKERS": str(workers)}
+    arg = json.dumps({v: [d.isoformat() for d in ds] for v, ds in days.items()})
+    cmd = [sys.executable, "-P", "-c", _STAGE_ONCE, str(landing), str(home), arg, str(workers)]
+    out = subprocess.run(cmd, env=env, cwd=checkout, capture_output=True, text=True)
+    if out.returncode:
+        sys.exit(f"the stage of {checkout} failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_stage_against(
+    landing: Path, work: Path, n_days: int, worker_counts: list[int], base: Path, repeat: int
+) -> None:
+    """The telemetry stage of this checkout and of ``base`` side by side, alternating, fresh processes."""
+    import statistics
+
+    from pipelines.landing import days_with_data
+
+    found = days_with_data(landing, work / "probe", None)
+    days = {v: d[:n_days] for v, d in found.items()}
+    print(f"{'workers':>8}{'round':>7}{'vehicle-days':>14}{'this s':>9}{'base s':>9}{'base / this':>13}")
+    for w in worker_counts:
+        ours, theirs = [], []
+        for k in range(repeat):
+            pair = [("this", REPO), ("base", base)]
+            for label, checkout in pair if k % 2 == 0 else pair[::-1]:  # who goes first alternates
+                res = _stage_once(checkout, landing, work / f"stage_{label}_w{w}", days, w)
+                (ours if label == "this" else theirs).append(res["s"])
+            print(f"{w:>8}{k + 1:>7}{res['partitions']:>14}{ours[-1]:>9.1f}{theirs[-1]:>9.1f}"
+                  f"{theirs[-1] / ours[-1]:>12.2f}x", flush=True)  # fmt: skip
+        m_ours, m_base = statistics.median(ours), statistics.median(theirs)
+        print(f"{w:>8}{'median':>7}{'':>14}{m_ours:>9.1f}{m_base:>9.1f}{m_base / m_ours:>12.2f}x", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -144,6 +204,8 @@ def main() -> None:
     )
     parser.add_argument("--work", type=Path, help="folder for the HOMEs (default: a temporary one)")
     parser.add_argument("--stage-days", type=int, help="time the telemetry stage alone over this many days")
+    parser.add_argument("--base", type=Path, help="with --stage-days: also time this checkout, side by side")
+    parser.add_argument("--repeat", type=int, default=1, help="with --base: alternating rounds")
     args = parser.parse_args()
 
     sys.path.insert(0, str(REPO))
@@ -159,6 +221,9 @@ def main() -> None:
         simulate(landing, work / "truth", start=args.start, end=args.end, progress=False)
         print(f"simulated {args.start}..{args.end} in {time.perf_counter() - started:.1f} s")
 
+    if args.stage_days and args.base:
+        bench_stage_against(landing, work, args.stage_days, args.workers, args.base.resolve(), args.repeat)
+        return
     if args.stage_days:
         bench_stage(landing, work, args.stage_days, args.workers)
         return
