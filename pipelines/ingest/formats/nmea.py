@@ -133,8 +133,8 @@ def _fields_polars(
 
 
 def _fixes(rmc: pl.LazyFrame, gga: pl.LazyFrame) -> pl.DataFrame:
-    """One row per UTC second from the RMC and GGA fields of the reference (one polars query: each ``collect`` of an
-    eager step cost a fixed 0.3-0.7 ms, a dozen per file)."""
+    """One row per UTC second from the reference's RMC and GGA fields, as one polars query (the
+    compiled scan's rows come from :func:`_fixes_scanned`, the same rows in numpy)."""
     epoch = pl.col("date").cast(pl.Datetime("us")).cast(pl.Int64)
     rmc = rmc.drop_nulls(["tod", "date"]).with_columns(
         (epoch + (pl.col("tod") * 1e6).cast(pl.Int64)).alias("t_us")
