@@ -79,7 +79,7 @@ def telemetry_1hz(
             "rows": result.rows,
             "quarantined": len(result.quarantined),
             "vehicles_refused": dg.MetadataValue.json(result.refused),
-            "flagged_share_by_day": dg.MetadataValue.json(result.flagged),
+            "flagged_share": dg.MetadataValue.json(result.flagged_summary()),
             "ingest_warnings": len(result.warnings),
             "first_warnings": dg.MetadataValue.md(
                 "\n".join(f"- {w}" for w in result.warnings[:20]) or "none"

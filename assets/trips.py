@@ -8,12 +8,21 @@ from pipelines import vehicles
 from pipelines.fleet import days_of_run
 from pipelines.quality import ValidationOutcome
 from pipelines.warehouse import WarehouseStageResult, build_segments_stage, build_trips_stage
+from pipelines.warehouse.sql import load_sql
 
 # One writer at a time on the warehouse: DuckDB allows a single writing process per file.
 WAREHOUSE_POOL = "warehouse"
 TRIPS_CHECK = "trips_expectations"
 SEGMENTS_CHECK = "segments_expectations"
 SEGMENTS_SUM_CHECK = "segments_sum_to_trips"
+
+
+def _rule(table: str) -> dict[str, dg.MetadataValue]:
+    """The SQL that builds ``table``, for the asset's page: the rule is the code. On the definition,
+    not on each materialization: Dagster copies a multi-partition materialization's metadata onto
+    every partition's event (13 KB of SQL, 727 times, in the two-year backfill's trips step)."""
+    return {"rule": dg.MetadataValue.md(f"```sql\n{load_sql(table).strip()}\n```")}
+
 
 # What every per-day warehouse asset shares: shard-day partitions, many of them per run, one writer.
 PER_DAY_WAREHOUSE_ASSET = {
@@ -27,6 +36,7 @@ PER_DAY_WAREHOUSE_ASSET = {
 
 @dg.asset(
     **PER_DAY_WAREHOUSE_ASSET,
+    metadata=_rule("trips"),
     deps=[dg.AssetDep("telemetry_1hz", partition_mapping=trips_telemetry_mapping)],
     check_specs=[
         dg.AssetCheckSpec(
@@ -47,7 +57,7 @@ def trips(
     so a drive past midnight stays whole. Quarantined telemetry partitions are left out. Each
     vehicle-day is replaced in one transaction; trip ids are stable across reruns. Only the
     vehicles of the run's filter (none named: every vehicle of its shards) are touched.
-    The rule that cuts trips is `sql/trips.sql`, shown in full in this materialization's metadata.
+    The rule that cuts trips is `sql/trips.sql`, shown in full in the asset's definition metadata.
     Worker processes compute the trips and the segments of each 16-day pass; this step loads the
     trips and leaves the segments for the `segments` step of the same run (docs/warehouse.md).
     """
@@ -62,6 +72,7 @@ def trips(
 
 @dg.asset(
     **PER_DAY_WAREHOUSE_ASSET,
+    metadata=_rule("segments"),
     deps=[trips],
     check_specs=[
         dg.AssetCheckSpec(
@@ -83,7 +94,7 @@ def segments(
     """Consecutive 2, 5 and 10-minute blocks of every trip from its start (table `segments`), with
     the micro regressors (CMF⁺ and CMF⁻ apart); the last, shorter block is kept and flagged
     `partial`, so a trip's segments add up to the trip. The rule is `sql/segments.sql`, shown in full
-    in this materialization's metadata. Loads what the `trips` step of the same run computed; a pass
+    in the asset's definition metadata. Loads what the `trips` step of the same run computed; a pass
     without its part (segments materialized alone) is computed again.
     """
     result = build_segments_stage(
@@ -119,13 +130,12 @@ def _run_days(
 
 
 def _metadata(result: WarehouseStageResult, written: dict[str, int]) -> dict:
-    """The stage's figures, the table's row count, and the SQL rule that built it."""
+    """The stage's figures and the table's row count."""
     return {
         **written,
         "vehicle_days": result.vehicle_days,
         **result.summary,
         "dagster/row_count": result.row_count,
-        "rule": dg.MetadataValue.md(f"```sql\n{result.rule_sql.strip()}\n```"),
     }
 
 

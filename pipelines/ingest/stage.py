@@ -113,6 +113,25 @@ class TelemetryStageResult:
         """
         return not self.suite_errors
 
+    def flagged_summary(self, most: int = 10) -> dict[str, Any]:
+        """The share of flagged seconds over the run's vehicle-days with data, in a bounded summary:
+        how many had any, the largest and mean share, and the ``most`` most flagged days.
+
+        Bounded because Dagster copies a multi-partition materialization's metadata onto every
+        partition's event: a share per day there made the event grow with the run (19 KB of the
+        two-year backfill's 25.7 KB telemetry event, 727 times). Every day's share stays in its
+        ingest report (``quality.flagged_share``).
+        """
+        shares = sorted(self.flagged.items(), key=lambda kv: (-kv[1], kv[0]))
+        values = [share for _, share in shares]
+        return {
+            "vehicle_days": len(values),
+            "with_flagged_seconds": sum(v > 0 for v in values),
+            "max_share": max(values, default=0.0),
+            "mean_share": sum(values) / len(values) if values else 0.0,
+            "most_flagged": {key: share for key, share in shares[:most] if share > 0},
+        }
+
     def failures_markdown(self, max_details: int = 50) -> str:
         """The quarantined partitions with their reasons, then the failed expectations of each."""
         if not self.quarantined:

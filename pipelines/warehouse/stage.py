@@ -28,7 +28,6 @@ from .checks import segments_frame, segments_sum_to_trips, trips_frame
 from .parts import Pass, RunParts, computed_passes, load_part, plan_passes, remove_stale_parts, run_parts
 from .rules import DEFAULT_RULES, TripRules
 from .runner import run_sql
-from .sql import load_sql
 from .store import Warehouse
 
 __all__ = ["SEGMENTS_RULE", "TRIPS_RULE", "WarehouseStageResult", "build_segments_stage", "build_trips_stage"]
@@ -48,11 +47,6 @@ class WarehouseStageResult:
     summary: dict[str, Any] = field(default_factory=dict)
     validation: ValidationOutcome | None = None  # None when the run wrote no rows
     offending: list[dict[str, Any]] = field(default_factory=list)  # segments that do not add up
-
-    @property
-    def rule_sql(self) -> str:
-        """The SQL that builds this table, for the UI: the rule is the code."""
-        return load_sql(self.table)
 
 
 def _validate(frames: list[pd.DataFrame], suite: str) -> ValidationOutcome | None:

@@ -125,6 +125,16 @@ def test_vehicle_days_record_ok_quarantined_empty_and_refused(
         result = _run(instance, landing, home, good, bad, ["leaf01", "leaf10"])
         assert result.success
         [check] = [e for e in result.get_asset_check_evaluations() if e.check_name == QUARANTINE_CHECK]
+        events = result.get_asset_materialization_events()
+    # Dagster copies a run's metadata onto each partition's event: the telemetry's is a summary whose
+    # size does not grow with the run's days, and no event carries the SQL rule (the definition does).
+    telemetry = [e.materialization.metadata for e in events if e.asset_key == dg.AssetKey("telemetry_1hz")]
+    assert len(telemetry) >= 2
+    for metadata in telemetry:
+        flagged = metadata["flagged_share"].value
+        assert flagged["vehicle_days"] == 1 and 0 <= flagged["max_share"] <= 1  # leaf01's good day alone
+        assert len(flagged["most_flagged"]) <= 10
+    assert not any("rule" in e.materialization.metadata for e in events)
     rows = {
         (v, d): (status, reason, n, files, fp is not None)
         for v, d, status, reason, n, files, fp in _rows(
@@ -200,3 +210,13 @@ def test_the_warehouse_stages_take_the_runs_vehicle_days_from_its_telemetry_stag
     assert {r[0] for r in _rows(home, "SELECT DISTINCT vehicle_id FROM trips")} == set(selected)
     assert days_of_run(landing, home, {SHARD: days}, [], "another-run") == {}
     assert days_of_run(gone, home, {SHARD: days}, [], "another-run") == selected
+
+
+def test_the_trips_and_segments_rules_are_on_their_definitions() -> None:
+    """The SQL that builds each table is shown on its asset's page, whole."""
+    from assets.trips import segments, trips
+    from pipelines.warehouse.sql import load_sql
+
+    for asset, table in ((trips, "trips"), (segments, "segments")):
+        rule = asset.metadata_by_key[dg.AssetKey(table)]["rule"]
+        assert load_sql(table).strip() in rule.value
