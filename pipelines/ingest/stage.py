@@ -27,7 +27,7 @@ from __future__ import annotations
 import logging
 import shutil
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from datetime import date
@@ -311,7 +311,14 @@ def ingest_vehicle_days(
         # imported here would stay through the trips step's workers, the run's memory peak.
         validated: list[tuple[str, date]] = []
         quarantined: list[quarantine.QuarantineEntry] = []
-        with own_validation_process() if pooled and batches else nullcontext():
+        # The objects are written while the suite judges the same staged days: the writes wait on the
+        # disk, the judging on GX (the two-year default: 9.7 s of writes beside 13.6 s of judging,
+        # one after the other before). Both read the staging folder, so the writer leaves it in place.
+        with (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="lake-writer") as io,
+            own_validation_process() if pooled and batches else nullcontext(),
+        ):
+            written = io.submit(writer.flush, keep_staged=True)
             verdicts = [_judge(pooled, staging, list(b.rows), b.reports, run_id) for b in batches]
             for batch, pending in zip(batches, verdicts, strict=True):
                 verdict = pending()
@@ -325,9 +332,9 @@ def ingest_vehicle_days(
                 validated += batch.rows.keys()
                 quarantined += entries_q
                 result.add_batch(batch.rows, batch.reports, verdict, entries_q)
-        # The objects first, then the verdicts: a crash between them leaves the old verdicts over new
-        # data, which the rerun corrects, never a day let through on data it was not judged on.
-        writer.flush()
+            # The objects first, then the verdicts: a crash between them leaves the old verdicts over
+            # new data, which the rerun corrects, never a day let through on data it was not judged on.
+            written.result()
         if validated or quarantined:
             quarantine.update(lake_root, validated=validated, entries=quarantined, lock=locks)
     finally:
