@@ -270,8 +270,7 @@ def _can_seconds_simple(logs: _BusLogs, log: DayLog) -> tuple[pl.DataFrame, bool
 
 # ------------------------------------------------------------------------------------ stream
 def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.LazyFrame, bool] | None:
-    """The same columns as :func:`_can_seconds_simple`, streamed file by file, block by block (as one
-    lazy query of the stream's per-second frames)."""
+    """The same columns as :func:`_can_seconds_simple`, streamed file by file, block by block."""
     columns = {
         "BatteryVoltage": ("battery_voltage_v", "mean"),
         "BatteryCurrent": ("battery_current_a", "mean"),
@@ -289,22 +288,26 @@ def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.LazyFrame, bool
     fast = _seconds_numpy(stream, bat)
     if fast is not None:
         return fast
+    # Eager, one signal at a time: each per-second frame is built, joined and its inputs freed before
+    # the next. As one lazy query every signal's inputs were held until the collect: a 24-hour
+    # full-rate day peaked at 552 MiB against 456 (bench/bench_ingest.py --hours 24).
     df = (
         stream.counts(bat)
+        .collect()
         .select("ts_us")
         .join(
-            stream.means("BatteryVoltage").rename({"BatteryVoltage": "battery_voltage_v"}),
+            stream.means("BatteryVoltage").collect().rename({"BatteryVoltage": "battery_voltage_v"}),
             on="ts_us",
             how="left",
         )
         .join(
-            stream.means("BatteryCurrent").select(
-                "ts_us", (-pl.col("BatteryCurrent")).alias("battery_current_a")
-            ),
+            stream.means("BatteryCurrent")
+            .collect()
+            .select("ts_us", (-pl.col("BatteryCurrent")).alias("battery_current_a")),
             on="ts_us",
             how="left",
         )
-        .join(stream.means("_power").rename({"_power": "battery_power_kw"}), on="ts_us", how="left")
+        .join(stream.means("_power").collect().rename({"_power": "battery_power_kw"}), on="ts_us", how="left")
     )
     has_can_speed = False
     for sig, (col, agg) in CAN_SLOW_SIGNALS.items():
@@ -314,15 +317,14 @@ def _can_seconds_stream(logs: _BusLogs, log: DayLog) -> tuple[pl.LazyFrame, bool
             continue
         has_can_speed |= sig == "VehicleSpeed" and stream.kept_frames(fid) > 0
         if agg.how == "last":
-            per_sec = stream.lasts(sig).rename({sig: col})
-            # sorted already (a left join keeps the left's order), but a lazy plan does not know it
-            df = df.sort("ts_us").join_asof(
+            per_sec = stream.lasts(sig).collect().rename({sig: col})
+            df = df.join_asof(
                 per_sec, on="ts_us", strategy="backward", tolerance=int(agg.max_age_s * 1_000_000)
             )
         else:
-            df = df.join(stream.means(sig).rename({sig: col}), on="ts_us", how="left")
-    counts = stream.counts().rename({"n": "n_frames"})
-    return df.join(counts, on="ts_us", how="left").sort("ts_us"), has_can_speed
+            df = df.join(stream.means(sig).collect().rename({sig: col}), on="ts_us", how="left")
+    counts = stream.counts().collect().rename({"n": "n_frames"})
+    return df.join(counts, on="ts_us", how="left").sort("ts_us").lazy(), has_can_speed
 
 
 def _seconds_numpy(stream: CanDayStream, bat: int) -> tuple[pl.LazyFrame, bool] | None:
