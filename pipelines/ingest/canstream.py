@@ -365,8 +365,9 @@ class CanDayStream:
     def counts(self, fid: int | None = None) -> pl.LazyFrame:
         """Frames per second (``ts_us``, ``n``): of one message, or of every message when None.
 
-        The per-second frames are lazy: the day's columns are one polars query (a collect costs a
-        fixed 0.3-0.7 ms, and a 1 Hz day made about 60 of them here)."""
+        The per-second frames are lazy, for a caller to fold into its own query; the full-rate day's
+        build collects each one before the next (``build_can._can_seconds_stream``): held together
+        in one plan, every signal's inputs stayed in memory until the end."""
         secs, cnts = [], []
         for f, st in self.msgs.items():
             if fid is not None and f != fid:
