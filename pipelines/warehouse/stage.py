@@ -30,17 +30,13 @@ from .rules import DEFAULT_RULES, TripRules
 from .runner import run_sql
 from .store import Warehouse
 
-__all__ = ["SEGMENTS_RULE", "TRIPS_RULE", "WarehouseStageResult", "build_segments_stage", "build_trips_stage"]
-
-TRIPS_RULE = "trips"
-SEGMENTS_RULE = "segments"
+__all__ = ["WarehouseStageResult", "build_segments_stage", "build_trips_stage"]
 
 
 @dataclass
 class WarehouseStageResult:
     """What one run of a warehouse stage did: for the asset's metadata and its checks."""
 
-    table: str
     written: int = 0  # rows this run wrote
     vehicle_days: int = 0
     row_count: int = 0  # rows of the whole table after the run
@@ -91,7 +87,7 @@ def build_trips_stage(
     one writer, loads the trips parts as they come, refills each vehicle's parking places once its
     passes are loaded, and leaves the segments parts for :func:`build_segments_stage` of the same run.
     """
-    result = WarehouseStageResult(TRIPS_RULE)
+    result = WarehouseStageResult()
     frames = []
     parts, plan = run_parts(warehouse.layout, run_id), plan_passes(days_by_vehicle, timezones, batch_days)
     if run_id is not None:
@@ -137,7 +133,7 @@ def build_segments_stage(
     are removed once loaded. The trips of those days must already be written. ``batch_days``: days
     per pass, as the trips stage of the run had them.
     """
-    result = WarehouseStageResult(SEGMENTS_RULE)
+    result = WarehouseStageResult()
     frames = []
     parts, plan = run_parts(warehouse.layout, run_id), plan_passes(days_by_vehicle, timezones, batch_days)
     try:
