@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
-import shutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import date
@@ -366,12 +365,12 @@ class ShardDayWriter:
         """Count in a vehicle-day staged already (:func:`stage_vehicle_day`, by a worker process)."""
         self.pending.setdefault((day, shard_key(shard_of(vehicle_id))), set()).add(vehicle_id)
 
-    def flush(self, keep_staged: bool = False) -> list[Path | ObjectPath]:
+    def flush(self) -> list[Path | ObjectPath]:
         """Write every staged shard-day into its object (replacing only the staged vehicles' rows and
         reports), in date order; returns the objects written.
 
-        ``keep_staged``: leave each staged folder in place once written (its reader, the validation of
-        the same days, may still be reading it; the stage removes the staging folder at its end).
+        The staged days stay where they are: the stage's validation may still be reading them while
+        this writes, and the stage removes its staging folder at its end.
         """
         written = []
         for (day, shard), vehicles in sorted(self.pending.items()):
@@ -384,8 +383,6 @@ class ShardDayWriter:
                 reports[vehicle_id] = json.loads((folder / f"{vehicle_id}.json").read_text())
             with self.lock(shard):
                 written.append(write_shard_day(self.lake_root, day, shard, tables, reports))
-            if not keep_staged:
-                shutil.rmtree(folder, ignore_errors=True)
         self.pending.clear()
         return written
 

@@ -313,12 +313,12 @@ def ingest_vehicle_days(
         quarantined: list[quarantine.QuarantineEntry] = []
         # The objects are written while the suite judges the same staged days: the writes wait on the
         # disk, the judging on GX (the two-year default: 9.7 s of writes beside 13.6 s of judging,
-        # one after the other before). Both read the staging folder, so the writer leaves it in place.
+        # one after the other before). Both read the staging folder, which the writer leaves in place.
         with (
             ThreadPoolExecutor(max_workers=1, thread_name_prefix="lake-writer") as io,
             own_validation_process() if pooled and batches else nullcontext(),
         ):
-            written = io.submit(writer.flush, keep_staged=True)
+            written = io.submit(writer.flush)
             verdicts = [_judge(pooled, staging, list(b.rows), b.reports, run_id) for b in batches]
             for batch, pending in zip(batches, verdicts, strict=True):
                 verdict = pending()

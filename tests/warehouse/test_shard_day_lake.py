@@ -248,19 +248,16 @@ def test_an_old_lake_wide_quarantine_is_refused_then_split_into_its_shards(lake:
     assert left.isdisjoint(days)
 
 
-def test_a_writer_that_keeps_its_staging_writes_the_same_object(
+def test_a_writer_leaves_its_staging_readable_beside_the_object(
     home: Path, first_day: tuple[date, pa.Table]
 ) -> None:
-    """keep_staged: the staged vehicle-day stays readable beside the object written from it (the
-    stage's validation reads it while the writer writes); without it, it is removed once written."""
+    """The staged vehicle-day stays readable beside the object written from it: the stage's
+    validation reads it while the writer writes (the stage removes its staging folder at its end)."""
     day, rows = first_day
     layout = HomeLayout(home)
-    for keep in (True, False):
-        staging = home / f"staging-{keep}"
-        writer = ShardDayWriter(layout.lake.root, staging, shard_locks(layout))
-        writer.add(VEHICLE, day, _as(rows, VEHICLE, 30), {"keep": keep})
-        [path] = writer.flush(keep_staged=keep)
-        assert len(vehicle_rows(path, VEHICLE)) == 30
-        assert any(staging.rglob("*.parquet")) is keep
-        if keep:
-            assert staged_table(staging, VEHICLE, day).num_rows == 30
+    staging = home / "staging"
+    writer = ShardDayWriter(layout.lake.root, staging, shard_locks(layout))
+    writer.add(VEHICLE, day, _as(rows, VEHICLE, 30), {"k": 1})
+    [path] = writer.flush()
+    assert len(vehicle_rows(path, VEHICLE)) == 30
+    assert staged_table(staging, VEHICLE, day).num_rows == 30
