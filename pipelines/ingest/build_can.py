@@ -21,7 +21,15 @@ from pipelines.ingest.derive import derive
 from pipelines.ingest.discover import FileEntry
 from pipelines.ingest.errors import DayLog, IngestIssue
 from pipelines.ingest.formats import registry
-from pipelines.ingest.frames import BULK_GAP_US, FileTally, Frames, clock_jumps_back, id_counts, sort_dedupe
+from pipelines.ingest.frames import (
+    BULK_GAP_US,
+    FileTally,
+    Frames,
+    clock_jumps_back,
+    id_counts,
+    index_in,
+    sort_dedupe,
+)
 from pipelines.ingest.quality import day_profile
 from pipelines.ingest.resample import MEAN, Agg, last, resample
 
@@ -355,21 +363,13 @@ def _seconds_numpy(stream: CanDayStream, bat: int) -> tuple[pl.LazyFrame, bool] 
         cols[col] = _at_seconds(ts, *got, int(agg.max_age_s * 1_000_000) if agg.how == "last" else None)
     n_sec, n = stream.counts_per_second()
     frames = np.zeros(len(ts), np.int64)
-    found = _found(ts, n_sec)
+    found = index_in(ts, n_sec)
     frames[found >= 0] = n[found[found >= 0]]
     df = pl.DataFrame(
         {c: v if c == "ts_us" else pl.Series(c, v, nan_to_null=True) for c, v in cols.items()}
         | {"n_frames": pl.Series(frames).scatter(np.flatnonzero(found < 0), None)},
     )
     return df.lazy(), has_can_speed
-
-
-def _found(ts: np.ndarray, secs: np.ndarray) -> np.ndarray:
-    """Index into ``secs`` (sorted, unique) of each second of ``ts``, -1 where it has none."""
-    if not len(secs):
-        return np.full(len(ts), -1)
-    at = np.minimum(np.searchsorted(secs, ts), len(secs) - 1)
-    return np.where(secs[at] == ts, at, -1)
 
 
 def _at_seconds(ts: np.ndarray, secs: np.ndarray, values: np.ndarray, max_age_us: int | None) -> np.ndarray:
@@ -379,7 +379,7 @@ def _at_seconds(ts: np.ndarray, secs: np.ndarray, values: np.ndarray, max_age_us
     if not len(secs):
         return out
     if max_age_us is None:
-        at = _found(ts, secs)
+        at = index_in(ts, secs)
         ok = at >= 0
     else:
         at = np.searchsorted(secs, ts, side="right") - 1

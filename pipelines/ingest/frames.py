@@ -148,6 +148,15 @@ BULK_GAP_US = 86_400 * 1_000_000  # timestamps more than a day apart belong to d
 BULK_MIN_SHARE = 0.1
 
 
+def index_in(ts: np.ndarray, secs: np.ndarray) -> np.ndarray:
+    """Index into ``secs`` (sorted, unique) of each value of ``ts``, -1 where it has none: a left
+    join by second as a lookup (the numpy paths of the CAN day and the NMEA fixes)."""
+    if not len(secs):
+        return np.full(len(ts), -1)
+    at = np.minimum(np.searchsorted(secs, ts), len(secs) - 1)
+    return np.where(secs[at] == ts, at, -1)
+
+
 def bulk_span(ts_us: Iterable[int] | np.ndarray) -> tuple[int | None, int | None]:
     """The span of the bulk of a file's timestamps, robust to outliers (a clock jump of days or years, one
     early timestamp on a garbled line).

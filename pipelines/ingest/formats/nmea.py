@@ -18,6 +18,7 @@ import polars as pl
 from pipelines.ingest.errors import IngestIssue
 from pipelines.ingest.formats import nmea_scan as scan
 from pipelines.ingest.formats.textio import iter_text_chunks
+from pipelines.ingest.frames import index_in
 
 MAX_LINE = scan.MAX_LINE
 _HEXV = scan.HEXV
@@ -299,10 +300,8 @@ def _last_per_second(keep: np.ndarray, secs: np.ndarray) -> tuple[np.ndarray, np
 
 def _row_at(ts: np.ndarray, secs: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """For each second of ``ts``, the row of ``rows`` (one per second of ``secs``, ascending), or -1."""
-    if not len(secs):
-        return np.full(len(ts), -1)
-    at = np.minimum(np.searchsorted(secs, ts), len(secs) - 1)
-    return np.where(secs[at] == ts, rows[at], -1)
+    at = index_in(ts, secs)
+    return np.where(at >= 0, rows[at], -1) if len(rows) else at
 
 
 def _ddmm_np(value: np.ndarray, neg: np.ndarray) -> np.ndarray:
