@@ -163,7 +163,9 @@ def _stage_once(checkout: Path, landing: Path, home: Path, days: dict, workers: 
     import shutil
 
     shutil.rmtree(home, ignore_errors=True)
-    env = {**os.environ, "PYTHONPATH": str(checkout), "EV_ENERGY_INGEST_WORKERS": str(workers)}
+    from bench.bench_daily import checkout_env
+
+    env = {**checkout_env(checkout, home), "EV_ENERGY_INGEST_WORKERS": str(workers)}
     arg = json.dumps({v: [d.isoformat() for d in ds] for v, ds in days.items()})
     cmd = [sys.executable, "-P", "-c", _STAGE_ONCE, str(landing), str(home), arg, str(workers)]
     out = subprocess.run(cmd, env=env, cwd=checkout, capture_output=True, text=True)
