@@ -163,7 +163,10 @@ class IngestWatch:
         done = sum(n for path, n in self.reports.items() if self._newer(path))
         # This process's staging only (the steps run in-process: pipelines.storage.staging_dir names
         # its folder by pid), not another run's on the same HOME.
-        staged = sum(self._newer(p) for p in self.staging.glob(f"{os.getpid()}.*/*/*/*.json"))
+        try:
+            staged = sum(self._newer(p) for p in self.staging.glob(f"{os.getpid()}.*/*/*/*.json"))
+        except OSError:  # a staged folder went while we walked it: written, so counted next tick
+            return self.best
         # Monotone and capped: a shard-day is briefly both staged and written while its folder goes.
         self.best = max(self.best, min(done + staged, sum(self.reports.values())))
         return self.best

@@ -7,6 +7,7 @@ import os
 import shutil
 import uuid
 from collections import Counter
+from collections.abc import Iterator
 from datetime import date
 from pathlib import Path
 from zoneinfo import ZoneInfo
@@ -202,6 +203,31 @@ def test_the_ingest_bar_counts_this_runs_staged_days_not_another_runs(tmp_path: 
         task = progress.add_task("ingest", total=10)
         watch = IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
         assert watch.count() == 2
+
+
+def test_the_ingest_bar_survives_a_staged_folder_removed_while_it_counts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The telemetry stage removes a shard-day's staged folder once written, at any moment of the walk."""
+    from rich.progress import Progress
+
+    from assets.runner import IngestWatch
+
+    staging = tmp_path / "lake-staging"
+    report = staging / f"{os.getpid()}.abc" / "2013-01-01" / "s00" / "leaf01.json"
+    report.parent.mkdir(parents=True)
+    report.write_text("{}")
+    with Progress(disable=True) as progress:
+        task = progress.add_task("ingest", total=10)
+        watch = IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
+        assert watch.count() == 1
+
+        def gone(self: Path, pattern: str) -> Iterator[Path]:
+            raise FileNotFoundError(2, "No such file or directory", str(report.parent))
+            yield self
+
+        monkeypatch.setattr(Path, "glob", gone)
+        assert watch.count() == 1  # the best count so far, not an exception in the bar's thread
 
 
 def test_a_run_holds_the_instance_files_open_and_releases_them(tmp_path: Path) -> None:
