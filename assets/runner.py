@@ -28,6 +28,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
 from assets.definitions import build_definitions
+from assets.event_log import open_instance
 from assets.jobs import MODELS_JOB, VEHICLE_DAYS_JOB
 from assets.partitions import VEHICLE, shard_backfill
 from pipelines import settings
@@ -79,7 +80,7 @@ class RunOutcome:
 
 def instance_for_run(home: Path) -> dg.DagsterInstance:
     """The instance the UI opens: ``DAGSTER_HOME``, else ``HOME/.dagster`` (seeded from deploy/dagster.yaml)."""
-    return dg.DagsterInstance.from_config(str(settings.prepare_dagster_home(home)))
+    return open_instance(settings.prepare_dagster_home(home))
 
 
 class RunWatcher:

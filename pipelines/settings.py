@@ -28,6 +28,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_DUCKDB_MEMORY`` | ``512MB`` | memory limit of every read-write DuckDB connection of the pipeline and of each warehouse worker's in-memory one (beyond it DuckDB spills to ``HOME/.build/duckdb_tmp``) |
 | ``DAGSTER_HOME`` | ``<home>/.dagster`` | the Dagster instance ``ev-energy run`` and ``scripts/ui.sh`` share |
 | ``DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS`` | ``true`` | Dagster's own switch: one "materialization planned" event per asset for a run over a partition range, not one per partition (:data:`DAGSTER_DEFAULTS`) |
+| ``DAGSTER_EVENT_BATCH_SIZE`` | ``1000`` | Dagster's own switch: a step's materializations of many partitions reach the event storage in batches of this many, each written at once (:data:`DAGSTER_DEFAULTS`); ``0``: one by one |
 """
 
 from __future__ import annotations
@@ -54,7 +55,13 @@ DEFAULT_BROKER = "redis://127.0.0.1:6379/0"
 # partitions otherwise writes one planned event per asset and partition before its first step: 2 184
 # events and 96 s of a 10-minute two-year run. The price: a failed run's partitions show as missing,
 # not failed, in the UI; nothing here reads that status (the run's outcome is in ``vehicle_days``).
-DAGSTER_DEFAULTS = {"DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS": "true"}
+# A step's materializations of many partitions are also handed to the event storage as batches of up
+# to DAGSTER_EVENT_BATCH_SIZE, written at once (PostgreSQL's storage; for SQLite, assets/event_log.py):
+# 727 events a step in the two-year run, otherwise two transactions each.
+DAGSTER_DEFAULTS = {
+    "DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS": "true",
+    "DAGSTER_EVENT_BATCH_SIZE": "1000",
+}
 
 
 def _path(name: str, default: Path) -> Path:

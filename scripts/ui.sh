@@ -10,7 +10,9 @@ export EV_ENERGY_HOME="${EV_ENERGY_HOME:-$PWD/data/home}"
 # Created and seeded with deploy/dagster.yaml when new.
 DAGSTER_HOME="$(.venv/bin/python -c 'from pipelines import settings; print(settings.prepare_dagster_home())')"
 export DAGSTER_HOME
-# Runs the UI and its daemon create write one planned event per asset, not per partition
+# Runs the UI and its daemon create write one planned event per asset, not per partition, and a
+# step's partition materializations in batches
 # (pipelines/settings.py, DAGSTER_DEFAULTS, says why).
 export DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS="${DAGSTER_EMIT_PARTITION_SUBSET_IN_PLANNED_EVENTS:-true}"
+export DAGSTER_EVENT_BATCH_SIZE="${DAGSTER_EVENT_BATCH_SIZE:-1000}"
 exec .venv/bin/dagster dev -w workspace.yaml "$@"
