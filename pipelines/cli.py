@@ -236,6 +236,12 @@ def _add_sql_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if (sys.argv[1:] if argv is None else argv)[:1] == ["run"]:
+        from pipelines.workers import start_fork_server
+
+        # The workers' fork server imports its preload on the other core while this process imports
+        # Dagster and the definitions (the two-year run's first pool waited 2 s for it).
+        start_fork_server()
     args = build_parser().parse_args(argv)
     # Dagster flags its beta APIs on every import; they are pinned and tested here, so say it once, in docs.
     warnings.filterwarnings("ignore", message=".*is currently in (beta|preview)")

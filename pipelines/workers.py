@@ -20,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import select
 import sys
@@ -53,6 +54,14 @@ def forkserver_context() -> multiprocessing.context.BaseContext:
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
     return ctx
+
+
+def start_fork_server() -> None:
+    """Start the fork server now rather than with the first pool. Its preload (statsmodels and scipy
+    most of it: about 2 s on one core) then runs while the caller imports its own libraries on the
+    other core, instead of while the caller waits for its first worker."""
+    forkserver_context()
+    multiprocessing.forkserver.ensure_running()
 
 
 def shared_pool(workers: int) -> ProcessPoolExecutor:

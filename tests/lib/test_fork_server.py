@@ -1,0 +1,44 @@
+"""The workers' fork server: started early by ``ev-energy run``, with the preload every worker shares."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from pipelines.workers import FORKSERVER_PRELOAD
+
+ROOT = Path(__file__).resolve().parents[2]
+# A fresh process, so no earlier test's pool has started the server: its children's command lines.
+CHILDREN = """
+import os, sys
+from pipelines.cli import main
+{start}
+me = str(os.getpid())
+for pid in os.listdir("/proc"):
+    try:
+        stat = open(f"/proc/{{pid}}/stat").read().rsplit(")", 1)[1].split()
+        if stat[1] == me:
+            print(open(f"/proc/{{pid}}/cmdline").read().replace("\\0", " "))
+    except OSError:
+        pass
+"""
+
+
+def _children(start: str) -> list[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", CHILDREN.format(start=start)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return out.stdout.splitlines()
+
+
+def test_start_fork_server_starts_it_with_the_preload_before_any_pool() -> None:
+    assert not any("forkserver" in c for c in _children(""))  # nothing starts it on import
+    started = [c for c in _children("from pipelines.workers import start_fork_server; start_fork_server()")]
+    servers = [c for c in started if "multiprocessing.forkserver" in c]
+    assert len(servers) == 1
+    assert all(module in servers[0] for module in FORKSERVER_PRELOAD)
