@@ -236,12 +236,6 @@ def _add_sql_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    if (sys.argv[1:] if argv is None else argv)[:1] == ["run"]:
-        from pipelines.workers import start_fork_server
-
-        # The workers' fork server imports its preload on the other core while this process imports
-        # Dagster and the definitions (the two-year run's first pool waited 2 s for it).
-        start_fork_server()
     args = build_parser().parse_args(argv)
     # Dagster flags its beta APIs on every import; they are pinned and tested here, so say it once, in docs.
     warnings.filterwarnings("ignore", message=".*is currently in (beta|preview)")
@@ -324,6 +318,13 @@ def _run(args: argparse.Namespace) -> int:
     # A short run (the schedule's day) would wait seconds for GX in its first validation; a separate
     # process imports it while this one starts. A long run keeps the memory instead.
     short = args.start and args.end and (args.end - args.start).days < settings.gx_process_days()
+    if not short:
+        from pipelines.workers import start_fork_server
+
+        # A long run's workers: their fork server imports its preload on the other core while this
+        # process imports Dagster and the definitions (its first pool, dating the uploads, waited for
+        # it). A short run may need no worker at all, and the server would hold its memory.
+        start_fork_server()
     with validation_process() if short else contextlib.nullcontext():
         # The one import of the Dagster layer from the library, late: `simulate` and `predict` need
         # no Dagster, and the definitions must see the environment set just above.
