@@ -196,12 +196,19 @@ def fit_all(
     oos, tests = _out_of_sample(
         models, ys, published, trips_pd, blind, seg_pd, kfolds, level, prov, cv_done, cv_prev
     )
-    predictions = _concat(preds + oos)
+    # The pieces go as soon as they are one frame: held beside it (by these lists and the pool's
+    # results) they doubled the stage's peak, the fleet's in-sample predictions being most of it.
+    preds += oos
+    del done, fitted, cv_done, oos
+    predictions = _concat(preds, release=True)
     acc = pd.DataFrame()
     if len(predictions):
-        scored = predictions[~predictions["excluded"].fillna(False).astype(bool)]
-        fleet_all = scored["vehicle_id"].isna() & ((scored["method"] != "in_sample") | scored["year"].isna())
-        acc = accuracy_by_subset(scored[fleet_all], trips_pd, tests, ["model", "method"])
+        # One mask, one copy: the fleet's scored rows only (a copy of every scored row came first).
+        scored = ~predictions["excluded"].fillna(False).astype(bool)
+        fleet_all = predictions["vehicle_id"].isna() & (
+            (predictions["method"] != "in_sample") | predictions["year"].isna()
+        )
+        acc = accuracy_by_subset(predictions[scored & fleet_all], trips_pd, tests, ["model", "method"])
         start, end = _window(trips_pd[trips_pd["year"].isin(ys)])
         acc = acc.assign(data_start=start, data_end=end, **prov)
     coefficients = _concat(coefs)
@@ -385,9 +392,13 @@ def _reuse(
     return f, c, s, p
 
 
-def _concat(frames: list[pd.DataFrame]) -> pd.DataFrame:
-    frames = [f for f in frames if f is not None and len(f)]
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+def _concat(frames: list[pd.DataFrame], release: bool = False) -> pd.DataFrame:
+    """The non-empty ``frames`` as one frame; ``release``: empty the caller's list too, so the pieces
+    are freed once copied (when nothing else holds them)."""
+    kept = [f for f in frames if f is not None and len(f)]
+    if release:
+        frames.clear()
+    return pd.concat(kept, ignore_index=True) if kept else pd.DataFrame()
 
 
 def _typed(frame: pd.DataFrame) -> pd.DataFrame:
