@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +55,10 @@ class ModelOutputs:
     predictions: pd.DataFrame
     accuracy: pd.DataFrame
     reused: list[tuple] = field(default_factory=list)  # fit keys taken unchanged from ``previous``
+    # As ``previous`` of :func:`fit_all`: the predictions read only once the reused keys are known,
+    # ``predictions_of(keys, cv_models)`` -> the in-sample rows of those (model, year, vehicle) keys and
+    # the cross-validated rows of those models' all-years fleet fits (``predictions`` is then unused).
+    predictions_of: Callable[[list[tuple], set[str]], pd.DataFrame] | None = None
 
 
 def _decisions(decisions: Any) -> pd.DataFrame:
@@ -109,7 +113,8 @@ def fit_all(
             DataFrame, or None.
         years: years to fit (default: all in the data); ``year`` None in the outputs = all those years.
         vehicles, fleet: fit per vehicle, and pooled over the fleet (``vehicle_id`` None).
-        previous: outputs of an earlier run; keys whose fingerprint is unchanged are copied from it.
+        previous: outputs of an earlier run; keys whose fingerprint is unchanged are copied from it
+            (its predictions through ``predictions_of`` when it has one: only the rows reused).
         kfolds: folds of the cross-validation (0 = none); level: coverage of published intervals.
         workers: processes for the independent fits (``pipelines.models.parallel``); the outputs are
             the same to the bit and in the same order whatever the number.
@@ -169,6 +174,9 @@ def fit_all(
                 fits_to_run.append((g, group["keys"]))
             keyed.append((ktuple, (group["task"], len(group["keys"]))))
             group["keys"].append((ktuple, meta))  # the task's list: filled before the pool runs it
+    if previous is not None and previous.predictions_of is not None:
+        reused_keys = [ktuple for ktuple, at in keyed if at is None]
+        previous = replace(previous, predictions=previous.predictions_of(reused_keys, reusable))
     everything = trips_pd[trips_pd["year"].isin(ys)]
     cv_prev = _reusable_cv(previous, reusable, everything, kfolds, level)
     cv_models = [m for m in models if fleet and m not in cv_prev]

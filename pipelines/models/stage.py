@@ -27,7 +27,7 @@ from pipelines.models.tables import render_year
 from pipelines.quality import ValidationOutcome, submit_validation
 from pipelines.settings import model_workers
 from pipelines.storage import atomic_path, atomic_write_text
-from pipelines.warehouse import Warehouse
+from pipelines.warehouse import Warehouse, load_sql
 from pipelines.warehouse.store import read_table
 from pipelines.workers import release_memory
 
@@ -66,12 +66,43 @@ class StageSummary:
     tables_markdown: str = ""
 
 
-def load_previous(con: duckdb.DuckDBPyConnection) -> ModelOutputs | None:
-    """The outputs of the last run, for reuse of unchanged fits (None on the first run)."""
-    frames = {name: read_table(con, name) for name in OUTPUT_TABLES}
+def load_previous(con: duckdb.DuckDBPyConnection, warehouse: Warehouse | None = None) -> ModelOutputs | None:
+    """The outputs of the last run, for reuse of unchanged fits (None on the first run).
+
+    With ``warehouse``, its predictions are not read here: ``fit_all`` asks for the rows it reuses
+    (:func:`previous_predictions`, from a connection of its own), once it knows which fits are unchanged.
+    """
+    lazy = warehouse is not None
+    frames = {name: read_table(con, name) for name in OUTPUT_TABLES if not (lazy and name == "predictions")}
     if frames["fits"].empty or "fingerprint" not in frames["fits"]:
         return None
-    return ModelOutputs(**frames)
+    if not lazy:
+        return ModelOutputs(**frames)
+    return ModelOutputs(
+        **frames,
+        predictions=pd.DataFrame(),
+        predictions_of=lambda keys, cv_models: previous_predictions(warehouse, keys, cv_models),
+    )
+
+
+def previous_predictions(warehouse: Warehouse, keys: list[tuple], cv_models: set[str]) -> pd.DataFrame:
+    """The previous run's prediction rows a rerun reuses (``sql/previous_predictions.sql``): the
+    in-sample rows of the fit ``keys`` (model, year, vehicle_id) and the cross-validations of
+    ``cv_models``, in the order a read of the whole table gives them (``read_table``)."""
+    if not keys and not cv_models:
+        return pd.DataFrame()
+    reused_keys = pd.DataFrame(
+        {
+            "model": pd.array([k[0] for k in keys], dtype="string"),
+            "year": pd.array([k[1] for k in keys], dtype="Int64"),
+            "vehicle_id": pd.array([k[2] for k in keys], dtype="string"),
+        }
+    )
+    reused_cv = pd.DataFrame({"model": pd.array(sorted(cv_models), dtype="string")})
+    with warehouse.connect() as con:
+        con.register("_reused_keys", reused_keys)
+        con.register("_reused_cv", reused_cv)
+        return con.execute(load_sql("previous_predictions")).df()
 
 
 def replace_table(con: duckdb.DuckDBPyConnection, name: str, frame: pd.DataFrame) -> None:
@@ -109,7 +140,7 @@ def run_models_stage(
         with warehouse.connect() as con:
             trips = read_table(con, "trips")
             segments = read_table(con, "segments")
-            previous = load_previous(con)
+            previous = load_previous(con, warehouse)
         log.info(f"fitting on {len(trips)} trips and {len(segments)} segments")
         outputs = fit_all(
             trips,
