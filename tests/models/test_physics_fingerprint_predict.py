@@ -279,3 +279,43 @@ def test_fingerprint_is_by_value_not_by_type(synth):
     nudged = trips.copy()
     nudged.loc[first, "distance_km"] = np.nextafter(nudged.loc[first, "distance_km"], np.inf)
     assert fp(nudged) != base
+
+
+def test_a_rerun_reads_only_the_predictions_it_reuses(synth, tmp_path):
+    """The stage's previous outputs carry no predictions: fit_all asks for those of the fits it
+    reuses, from the warehouse (sql/previous_predictions.sql), and publishes what a run holding the
+    whole previous table publishes."""
+    from dataclasses import replace
+
+    from pipelines.models.stage import load_previous, replace_table
+    from pipelines.warehouse import Warehouse
+
+    t = synth.trips
+    last_day = t.loc[t["year"] == 2014, "date"].max()
+    kw = dict(code_version="t", kfolds=5, models=("hybrid", "micro_5min"), vehicles=False)
+    first = fit_all(t[t["date"] != last_day], synth.segments, None, run_id="r1", **kw)
+    warehouse = Warehouse(tmp_path)
+    with warehouse.connect() as con:
+        for name in ("screening", "fits", "coefficients", "predictions", "accuracy"):
+            replace_table(con, name, getattr(first, name))
+        eager = load_previous(con)
+        lazy = load_previous(con, warehouse)
+    assert lazy.predictions.empty and len(eager.predictions) == len(first.predictions)
+    asked = []
+    read = lazy.predictions_of
+
+    def predictions_of(keys, cv_models):
+        asked.append((sorted(keys, key=str), sorted(cv_models)))
+        return read(keys, cv_models)
+
+    lazy = replace(lazy, predictions_of=predictions_of)
+    for trips, reused, cv in [
+        (t, [("hybrid", 2013, None), ("micro_5min", 2013, None)], []),  # a new day of 2014
+        (t[t["date"] != last_day], None, ["hybrid", "micro_5min"]),  # nothing new: all reused
+    ]:
+        asked.clear()
+        want = fit_all(trips, synth.segments, None, run_id="r2", previous=eager, **kw)
+        got = fit_all(trips, synth.segments, None, run_id="r2", previous=lazy, **kw)
+        assert asked == [(sorted(want.reused if reused is None else reused, key=str), cv)]
+        for name in ("fits", "coefficients", "screening", "predictions", "accuracy"):
+            pd.testing.assert_frame_equal(getattr(got, name), getattr(want, name), check_dtype=False)
