@@ -23,8 +23,19 @@ from pipelines.warehouse import load_sql
 from pipelines.warehouse.store import read_table
 
 SAMPLE_ROWS = 200_000
-# The rows of a model table the report reads, where not all (pipelines.report.figures selects these).
-REPORT_ROWS = {"predictions": "vehicle_id IS NULL"}
+# The rows and columns of a table the report reads, where not all: what pipelines.report.figures and
+# .html select from them. Predictions: the fleet fits', in-sample of the all-years fit only (the
+# figures show each trip once); screening: the decision counts. Read whole, the 20-vehicle fleet's
+# screening (its evidence JSON) and predictions held 500 MiB of the run's process in this step.
+REPORT_ROWS = {"predictions": "vehicle_id IS NULL AND (method <> 'in_sample' OR year IS NULL)"}
+REPORT_COLUMNS = {
+    "predictions": (
+        *("model", "year", "vehicle_id", "method", "excluded", "level", "df"),
+        *("predicted", "se_mean", "se_pred", "measured_kwh", "rel_error"),
+    ),
+    "screening": ("model", "vehicle_id", "decision"),
+    "segments": ("segment_minutes", "cmf"),
+}
 
 
 def build_model_report(
@@ -39,10 +50,13 @@ def build_model_report(
         register(con, layout.root)  # the telemetry view of an object-store lake reads s3://
         # The figures show the fleet fits' predictions only: the vehicles' are most of the table.
         outputs = ModelOutputs(
-            **{name: read_table(con, name, REPORT_ROWS.get(name)) for name in OUTPUT_TABLES}
+            **{
+                name: read_table(con, name, REPORT_ROWS.get(name), REPORT_COLUMNS.get(name))
+                for name in OUTPUT_TABLES
+            }
         )
         trips = read_table(con, "trips")
-        segments = read_table(con, "segments")
+        segments = read_table(con, "segments", columns=REPORT_COLUMNS["segments"])
         telemetry = telemetry_sample(con, sample_rows)
     quarantined = quarantine.load(layout.lake.root).to_pandas()
     pngs = report_pngs(outputs, trips, segments, telemetry)

@@ -20,7 +20,7 @@ import hashlib
 import os
 import re
 import shutil
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -97,9 +97,15 @@ def _schema() -> tuple[list[str], str, list[str]]:
     return [p.name for p in paths], h.hexdigest(), sorted(set(tables))
 
 
-def read_table(con: duckdb.DuckDBPyConnection, name: str, where: str | None = None) -> pd.DataFrame:
+def read_table(
+    con: duckdb.DuckDBPyConnection,
+    name: str,
+    where: str | None = None,
+    columns: Sequence[str] | None = None,
+) -> pd.DataFrame:
     """A whole table of the main schema as a DataFrame, in primary-key order; empty when the table does
-    not exist yet. ``where``: only the rows of this SQL condition (text of the code, never of input).
+    not exist yet. ``where``: only the rows of this SQL condition (text of the code, never of input);
+    ``columns``: only these columns (names from the code), in this order.
 
     Key order, not storage order: rows land in the order the writers finished (vehicles in parallel,
     a shard-day run before another), and a fit's floating-point sums, its screening and its folds
@@ -112,7 +118,8 @@ def read_table(con: duckdb.DuckDBPyConnection, name: str, where: str | None = No
     # The name and the key columns come from the catalogue, so quoting them as identifiers is safe.
     order = " ORDER BY " + ", ".join(f'"{c}"' for c in key) if key else ""
     condition = f" WHERE {where}" if where else ""
-    return con.execute(f'SELECT * FROM "{name}"{condition}{order}').df()
+    shown = ", ".join(f'"{c}"' for c in columns) if columns else "*"
+    return con.execute(f'SELECT {shown} FROM "{name}"{condition}{order}').df()
 
 
 def _sql_string(value: str) -> str:
