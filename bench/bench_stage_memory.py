@@ -28,7 +28,7 @@ from pathlib import Path
 from types import ModuleType
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path.append(str(REPO))  # after PYTHONPATH: another checkout there is the code measured
 
 from bench.bench_backfill import tree_pss_kib  # noqa: E402
 
