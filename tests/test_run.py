@@ -8,6 +8,7 @@ import shutil
 import uuid
 from collections import Counter
 from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import date
 from pathlib import Path
 from zoneinfo import ZoneInfo
@@ -17,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from ingest.leafgen import corrupt_crc
 
-from assets.runner import hold_instance_databases, instance_for_run
+from assets.runner import IngestWatch, hold_instance_databases, instance_for_run
 from pipelines.cli import main
 from pipelines.landing import RefusedDays
 from pipelines.runlog import RunSummary, refused_file, warning_kind
@@ -188,20 +189,30 @@ def test_a_vehicle_whose_only_day_is_quarantined_exits_0(
     assert (home / ".state" / "ingested" / f"{VEHICLE_ID}.json").exists()
 
 
-def test_the_ingest_bar_counts_this_runs_staged_days_not_another_runs(tmp_path: Path) -> None:
+def _staged_report(staging: Path, owner: int, day: int) -> Path:
+    """A vehicle-day's report in the staging folder of process ``owner``, as the telemetry stage leaves it."""
+    report = staging / f"{owner}.abc" / f"2013-01-{day:02d}" / "s00" / "leaf01.json"
+    report.parent.mkdir(parents=True)
+    report.write_text("{}")
+    return report
+
+
+@contextmanager
+def _ingest_watch(tmp_path: Path, staging: Path) -> Iterator[IngestWatch]:
+    """The ingest bar's counter over ``staging``, ten vehicle-days expected, none written yet."""
     from rich.progress import Progress
 
-    from assets.runner import IngestWatch
+    with Progress(disable=True) as progress:
+        task = progress.add_task("ingest", total=10)
+        yield IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
 
+
+def test_the_ingest_bar_counts_this_runs_staged_days_not_another_runs(tmp_path: Path) -> None:
     staging = tmp_path / "lake-staging"
     for owner, n in ((os.getpid(), 2), (os.getpid() + 1, 5)):  # this process's staging, another run's
         for i in range(n):
-            report = staging / f"{owner}.abc" / f"2013-01-0{i + 1}" / "s00" / "leaf01.json"
-            report.parent.mkdir(parents=True)
-            report.write_text("{}")
-    with Progress(disable=True) as progress:
-        task = progress.add_task("ingest", total=10)
-        watch = IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
+            _staged_report(staging, owner, i + 1)
+    with _ingest_watch(tmp_path, staging) as watch:
         assert watch.count() == 2
 
 
@@ -209,17 +220,9 @@ def test_the_ingest_bar_survives_a_staged_folder_removed_while_it_counts(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The telemetry stage removes a shard-day's staged folder once written, at any moment of the walk."""
-    from rich.progress import Progress
-
-    from assets.runner import IngestWatch
-
     staging = tmp_path / "lake-staging"
-    report = staging / f"{os.getpid()}.abc" / "2013-01-01" / "s00" / "leaf01.json"
-    report.parent.mkdir(parents=True)
-    report.write_text("{}")
-    with Progress(disable=True) as progress:
-        task = progress.add_task("ingest", total=10)
-        watch = IngestWatch(progress, task, Counter({tmp_path / "none.json": 10}), staging)
+    report = _staged_report(staging, os.getpid(), 1)
+    with _ingest_watch(tmp_path, staging) as watch:
         assert watch.count() == 1
 
         def gone(self: Path, pattern: str) -> Iterator[Path]:
