@@ -66,18 +66,15 @@ class StageSummary:
     tables_markdown: str = ""
 
 
-def load_previous(con: duckdb.DuckDBPyConnection, warehouse: Warehouse | None = None) -> ModelOutputs | None:
+def load_previous(con: duckdb.DuckDBPyConnection, warehouse: Warehouse) -> ModelOutputs | None:
     """The outputs of the last run, for reuse of unchanged fits (None on the first run).
 
-    With ``warehouse``, its predictions are not read here: ``fit_all`` asks for the rows it reuses
+    Its predictions are not read here: ``fit_all`` asks for the rows it reuses
     (:func:`previous_predictions`, from a connection of its own), once it knows which fits are unchanged.
     """
-    lazy = warehouse is not None
-    frames = {name: read_table(con, name) for name in OUTPUT_TABLES if not (lazy and name == "predictions")}
+    frames = {name: read_table(con, name) for name in OUTPUT_TABLES if name != "predictions"}
     if frames["fits"].empty or "fingerprint" not in frames["fits"]:
         return None
-    if not lazy:
-        return ModelOutputs(**frames)
     return ModelOutputs(
         **frames,
         predictions=pd.DataFrame(),

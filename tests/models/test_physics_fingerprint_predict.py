@@ -289,6 +289,7 @@ def test_a_rerun_reads_only_the_predictions_it_reuses(synth, tmp_path):
 
     from pipelines.models.stage import load_previous, replace_table
     from pipelines.warehouse import Warehouse
+    from pipelines.warehouse.store import read_table
 
     t = synth.trips
     last_day = t.loc[t["year"] == 2014, "date"].max()
@@ -298,8 +299,9 @@ def test_a_rerun_reads_only_the_predictions_it_reuses(synth, tmp_path):
     with warehouse.connect() as con:
         for name in ("screening", "fits", "coefficients", "predictions", "accuracy"):
             replace_table(con, name, getattr(first, name))
-        eager = load_previous(con)
         lazy = load_previous(con, warehouse)
+        # What a run holding the whole previous table reuses from: the same outputs, every prediction read.
+        eager = replace(lazy, predictions=read_table(con, "predictions"), predictions_of=None)
     assert lazy.predictions.empty and len(eager.predictions) == len(first.predictions)
     asked = []
     read = lazy.predictions_of
