@@ -307,6 +307,20 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def fork_server_first(home: Path, short: bool) -> bool:
+    """Whether ``ev-energy run`` starts the workers' fork server before it imports Dagster.
+
+    Started first, the server imports its preload (statsmodels, scipy) on the other core while this
+    process imports Dagster and the definitions. A long run's first pool dates the uploads; a short run
+    on a history refits on a pool once the history holds 500 trips (the one-day daily run's first pool
+    waited 1.1 s for the server; its model step took 8.6-9.3 s, 7.1-7.4 with the server started first).
+    A short run on a new HOME has no history to refit, and may need no worker at all.
+    """
+    from pipelines.layout import HomeLayout
+
+    return not short or HomeLayout(home).build_db.exists()
+
+
 def _run(args: argparse.Namespace) -> int:
     os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
     # Before the definitions load, so the UI's resources (built from the environment) match this run's.
@@ -318,12 +332,9 @@ def _run(args: argparse.Namespace) -> int:
     # A short run (the schedule's day) would wait seconds for GX in its first validation; a separate
     # process imports it while this one starts. A long run keeps the memory instead.
     short = args.start and args.end and (args.end - args.start).days < settings.gx_process_days()
-    if not short:
+    if fork_server_first(args.home, bool(short)):
         from pipelines.workers import start_fork_server
 
-        # A long run's workers: their fork server imports its preload on the other core while this
-        # process imports Dagster and the definitions (its first pool, dating the uploads, waited for
-        # it). A short run may need no worker at all, and the server would hold its memory.
         start_fork_server()
     with validation_process() if short else contextlib.nullcontext():
         # The one import of the Dagster layer from the library, late: `simulate` and `predict` need

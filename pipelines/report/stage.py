@@ -68,8 +68,17 @@ def build_model_report(
 
 
 def telemetry_sample(con: duckdb.DuckDBPyConnection, rows: int) -> pd.DataFrame | None:
-    """A repeatable sample of 1 Hz rows (``sql/report_telemetry_sample.sql``); None without telemetry."""
+    """About ``rows`` 1 Hz rows, the same ones on every rerun (``sql/report_telemetry_sample.sql``);
+    None without telemetry.
+
+    The share of the lake to keep is ``rows`` over the vehicle-days' row count (``vehicle_days``, the
+    days the telemetry view shows), so the sample's size holds as the history grows.
+    """
     try:
-        return con.execute(load_sql("report_telemetry_sample").replace("__ROWS__", str(int(rows)))).df()
+        (total,) = con.execute(
+            "SELECT coalesce(sum(rows), 0) FROM vehicle_days WHERE status = 'ok'"
+        ).fetchone()
+        per_million = 1_000_000 if total <= rows else -(-int(rows) * 1_000_000 // int(total))
+        return con.execute(load_sql("report_telemetry_sample"), {"per_million": per_million}).df()
     except duckdb.Error:
         return None

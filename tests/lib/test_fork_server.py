@@ -42,3 +42,15 @@ def test_start_fork_server_starts_it_with_the_preload_before_any_pool() -> None:
     servers = [c for c in started if "multiprocessing.forkserver" in c]
     assert len(servers) == 1
     assert all(module in servers[0] for module in FORKSERVER_PRELOAD)
+
+
+def test_a_run_starts_the_fork_server_first_unless_it_is_short_on_a_new_home(tmp_path: Path) -> None:
+    from pipelines.cli import fork_server_first
+    from pipelines.layout import HomeLayout
+
+    home = tmp_path / "home"
+    assert fork_server_first(home, short=False)  # a backfill dates its uploads on the pool
+    assert not fork_server_first(home, short=True)  # a first day: nothing to refit
+    HomeLayout(home).build_db.parent.mkdir(parents=True)
+    HomeLayout(home).build_db.touch()
+    assert fork_server_first(home, short=True)  # the daily run on a history refits on the pool

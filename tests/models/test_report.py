@@ -93,3 +93,47 @@ def test_quadrants_count_every_second_once():
     q = quadrant_table(tele)
     assert q["seconds"].tolist() == [1, 1, 1, 1]
     assert q.loc["III", "energy_kwh"] == -30 / 3600
+
+
+def _lake_of_days(con, days: int, rows_per_day: int = 3_000) -> None:
+    """``telemetry`` and ``vehicle_days`` tables as the warehouse has them, for two vehicles."""
+    con.execute(
+        """
+        CREATE OR REPLACE TABLE telemetry AS
+        SELECT 'v' || (i % 2) AS vehicle_id,
+               TIMESTAMPTZ '2014-01-01 00:00:00+00' + to_seconds(i // 2) AS ts,
+               sin(i) AS accel_mps2, cos(i) * 20 AS battery_power_kw, 40.0 AS speed_kmh,
+               CAST(TIMESTAMP '2014-01-01' + to_seconds(i // 2) AS DATE) AS date
+        FROM range($n) AS r(i)
+        """,
+        {"n": days * rows_per_day},
+    )
+    con.execute(
+        """
+        CREATE OR REPLACE TABLE vehicle_days AS
+        SELECT vehicle_id, date, 'ok' AS status, count(*) AS rows FROM telemetry GROUP BY ALL
+        """
+    )
+
+
+def test_telemetry_sample_is_about_its_size_the_same_rows_on_a_rerun_and_kept_as_days_are_added():
+    import duckdb
+
+    from pipelines.report.stage import telemetry_sample
+
+    con = duckdb.connect()
+    _lake_of_days(con, days=1)  # 3 000 rows, fewer than the sample: all of them
+    assert len(telemetry_sample(con, 5_000)) == 3_000
+    _lake_of_days(con, days=40)  # 120 000 rows
+    first = telemetry_sample(con, 10_000)
+    assert 9_000 < len(first) < 11_000  # a share of each day's rows, not a fixed count
+    pd.testing.assert_frame_equal(first, telemetry_sample(con, 10_000))  # repeatable, in one order
+    keys = con.execute("SELECT vehicle_id, ts, accel_mps2 FROM telemetry").df()
+    picked = keys.merge(first[["accel_mps2"]], on="accel_mps2")
+    # Twice the days, the same share: every row kept before is kept again (the hash decides, not a draw).
+    _lake_of_days(con, days=80)
+    again = telemetry_sample(con, 20_000)
+    assert 18_000 < len(again) < 22_000
+    assert set(picked["accel_mps2"]) <= set(again["accel_mps2"])
+    con.execute("DROP TABLE telemetry")
+    assert telemetry_sample(con, 10_000) is None  # no telemetry: no figure
