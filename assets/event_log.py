@@ -10,13 +10,21 @@ at once, SQLite's stock one loops over ``store_event``. This one writes it as Po
 row in one statement per file, the asset's tags in the same transaction as its index rows, and the
 asset's latest-materialization entry from the batch's last event, which is what the loop leaves too.
 
+A run's own file (``<run id>.db``) is created by Dagster with its whole schema, statement by
+statement, each its own transaction: 0.2-0.3 s a run, paid again by every run (a daily run is two).
+This storage creates the schema once per Dagster version, in a template file beside the runs', and
+gives each new run a copy of it (:meth:`BatchedSqliteEventLogStorage._connect`).
+
 ``ev-energy run`` opens a local instance with this storage (:func:`open_instance`); the
 tables and files are Dagster's own, so the UI and the daemon read them with the stock class.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import os
+import shutil
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +32,11 @@ import dagster as dg
 from dagster._core.instance.ref import InstanceRef
 from dagster._core.storage.event_log import SqliteEventLogStorage
 from dagster._core.storage.event_log.schema import SqlEventLogStorageTable
+from dagster._core.storage.event_log.sqlite.sqlite_event_log import INDEX_SHARD_NAME
 from dagster._serdes.config_class import ConfigurableClassData
+from sqlalchemy import create_engine
+from sqlalchemy.engine import Connection
+from sqlalchemy.pool import NullPool
 
 # Dagster's storage of a dagster.yaml that names none: runs, events and schedules in SQLite files.
 DEFAULT_SQLITE_STORAGE = ("dagster._core.storage.sqlite_storage", "DagsterSqliteStorage")
@@ -45,6 +57,59 @@ class BatchedSqliteEventLogStorage(SqliteEventLogStorage):
     ) -> BatchedSqliteEventLogStorage:
         """This class from its ``dagster.yaml`` entry (the parent's would build itself)."""
         return cls(inst_data=inst_data, **config_value)
+
+    @contextmanager
+    def _connect(self, shard: str) -> Iterator[Connection]:
+        """Dagster's connection to ``shard``; a run's file that does not exist yet is first made a
+        copy of the template, so Dagster finds its schema there instead of creating it."""
+        new = shard not in self._initialized_dbs and shard != INDEX_SHARD_NAME
+        if new and self._run_file_from_template(shard):
+            self._initialized_dbs.add(shard)  # the template is stamped with this version's migrations
+        with super()._connect(shard) as conn:
+            yield conn
+
+    def _run_file_from_template(self, shard: str) -> bool:
+        """Create ``shard``'s file as a copy of the template; False when it already exists (another
+        process made it: never replaced) or there is no template to copy (Dagster then creates it)."""
+        target = Path(self.path_for_shard(shard))
+        if target.exists():
+            return False
+        template = self._run_template()
+        if template is None:
+            return False
+        partial = target.with_name(f".{target.name}.{os.getpid()}.partial")
+        shutil.copyfile(template, partial)
+        try:
+            os.link(partial, target)  # no-clobber: a file another process made meanwhile is kept
+        except FileExistsError:
+            return False
+        finally:
+            partial.unlink(missing_ok=True)
+        return True
+
+    def _run_template(self) -> Path | None:
+        """The empty run file of this Dagster version (schema and migration stamp), made once by
+        Dagster's own initialisation; None if it cannot be made (a read-only folder)."""
+        # Not ``*.db``: Dagster lists runs by that suffix.
+        template = Path(self._base_dir) / f".run-template-{dg.__version__}.sqlite"
+        if template.exists():
+            return template
+        partial = template.with_name(f"{template.name}.{os.getpid()}.partial")
+        try:
+            engine = create_engine(f"sqlite:///{partial.absolute()}", poolclass=NullPool)
+            try:
+                self._initdb(engine)
+            finally:
+                engine.dispose()
+            # Its last connection closed, SQLite has moved the write-ahead log into the file.
+            if Path(f"{partial}-wal").exists():
+                return None
+            os.replace(partial, template)
+        except OSError:
+            return None
+        finally:
+            partial.unlink(missing_ok=True)
+        return template
 
     def store_event_batch(self, events: Sequence[dg.EventLogEntry]) -> None:
         """Store a step's batch of materializations (or observations) of one run at once."""

@@ -37,7 +37,16 @@ _POOLS: dict[int, ProcessPoolExecutor] = {}  # by worker count
 # What the fork server imports once for every worker. Not the scan kernel (nor numba, which it
 # imports when it first scans): loaded here, its 60 MiB (numba, LLVM) would be shared by the ingest
 # workers but held by this server through every later step (docs/ingest.md, Both cores).
-FORKSERVER_PRELOAD = ("pipelines.ingest.build", "pipelines.models.api", "pipelines.warehouse.parts")
+# The statsmodels modules a fit reads (imported by the fit itself, not by pipelines.models.api: see
+# pipelines.models.fit): 8 MiB here, against 0.2-0.3 s in each worker at its first fit.
+FORKSERVER_PRELOAD = (
+    "pipelines.ingest.build",
+    "pipelines.models.api",
+    "pipelines.warehouse.parts",
+    "statsmodels.regression.linear_model",
+    "statsmodels.stats.outliers_influence",
+    "statsmodels.stats.sandwich_covariance",
+)
 
 # (function, args) or (function, args, kwargs); the function must be importable (pickled by name)
 Task = tuple[Callable[..., Any], tuple] | tuple[Callable[..., Any], tuple, dict]

@@ -8,6 +8,7 @@ from typing import Any
 
 import dagster as dg
 import pytest
+from dagster._core.storage.event_log import SqliteEventLogStorage
 
 from assets.event_log import BatchedSqliteEventLogStorage, instance_ref, open_instance
 
@@ -120,3 +121,50 @@ def materializations(instance: dg.DagsterInstance) -> list[dg.EventLogEntry]:
     records = instance.all_logs(run.run_id, of_type=dg.DagsterEventType.ASSET_MATERIALIZATION)
     assert len(records) == 20
     return list(records)
+
+
+def schema(db: Path) -> tuple[list[tuple], list[tuple], str]:
+    """A SQLite file's tables and indexes, its migration stamp and its journal mode."""
+    con = sqlite3.connect(db)
+    try:
+        objects = sorted(con.execute("SELECT type, name, tbl_name, sql FROM sqlite_master").fetchall())
+        return (
+            objects,
+            con.execute("SELECT * FROM alembic_version").fetchall(),
+            con.execute("PRAGMA journal_mode").fetchone()[0],
+        )
+    finally:
+        con.close()
+
+
+def test_a_new_runs_file_is_the_template_dagster_made_once(tmp_path: Path) -> None:
+    ours = BatchedSqliteEventLogStorage(str(tmp_path / "ours"))
+    stock = SqliteEventLogStorage(str(tmp_path / "stock"))
+    for storage in (ours, stock):
+        for run_id in ("first", "second"):
+            with storage.run_connection(run_id):
+                pass
+    templates = list((tmp_path / "ours").glob(".run-template-*.sqlite"))
+    assert [t.name for t in templates] == [f".run-template-{dg.__version__}.sqlite"]
+    # Each run's file is what Dagster's own creation leaves: the same schema, stamp and WAL mode.
+    for run_id in ("first", "second"):
+        assert schema(tmp_path / "ours" / f"{run_id}.db") == schema(tmp_path / "stock" / f"{run_id}.db")
+    assert sorted(ours.get_all_run_ids()) == ["first", "second"]  # the template is not a run
+    assert not list((tmp_path / "ours").glob("*.partial"))
+
+
+def test_an_existing_runs_file_is_never_replaced_by_the_template(tmp_path: Path) -> None:
+    with open_instance(tmp_path) as instance:
+        run_all_days(instance)
+        run_id = instance.get_runs(limit=1)[0].run_id
+        before = len(instance.all_logs(run_id))
+    # A fresh storage (another process: nothing initialised yet) finds the run's file and keeps it,
+    # and Dagster's stock class (the UI's) reads it.
+    again = BatchedSqliteEventLogStorage(str(tmp_path / "history" / "runs"))
+    with again.run_connection(run_id):
+        pass
+    assert len(again.get_logs_for_run(run_id)) == before > 20
+    with dg.DagsterInstance.from_config(str(tmp_path)) as stock:
+        assert type(stock.event_log_storage).__name__ == "SqliteEventLogStorage"
+        assert len(stock.all_logs(run_id)) == before
+        assert stock.get_materialized_partitions(daily.key) == set(DAYS.get_partition_keys())

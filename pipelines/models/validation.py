@@ -113,8 +113,18 @@ def cross_validated(
 
 def covered(pred: pd.DataFrame, level: float) -> np.ndarray:
     """Whether each measured value lies in its ``level`` prediction interval (from se_pred and df)."""
-    t = stats.t.ppf(0.5 + level / 2.0, pred["df"].to_numpy(float))
-    return np.abs(pred["measured_kwh"] - pred["predicted"]).to_numpy() <= t * pred["se_pred"].to_numpy()
+    return _inside(pred, (level,))[0]
+
+
+def _inside(pred: pd.DataFrame, levels: tuple[float, ...]) -> list[np.ndarray]:
+    """:func:`covered` at each of ``levels``, the columns read once for all."""
+    miss = np.abs(pred["measured_kwh"] - pred["predicted"]).to_numpy()
+    half = pred["se_pred"].to_numpy()
+    # One quantile per distinct df (a group has one or a few), not per row: the same numbers, as
+    # the quantile is computed element by element.
+    df, rows = np.unique(pred["df"].to_numpy(float), return_inverse=True)
+    rows = rows.reshape(-1)
+    return [miss <= stats.t.ppf(0.5 + level / 2.0, df)[rows] * half for level in levels]
 
 
 def subsets(trips: pd.DataFrame) -> Iterator[tuple[str, pd.Series]]:
@@ -146,8 +156,9 @@ def scores(g: pd.DataFrame) -> dict[str, Any]:
         "mae_kwh": float(err.abs().mean()),
         "rmse_kwh": float(np.sqrt((err**2).mean())),
     }
-    for level in LEVELS:
-        row[f"coverage_{round(level * 100)}"] = float(covered(g, level).mean()) if len(g) else float("nan")
+    inside = _inside(g, LEVELS) if len(g) else [None] * len(LEVELS)
+    for level, within in zip(LEVELS, inside, strict=True):
+        row[f"coverage_{round(level * 100)}"] = float(within.mean()) if within is not None else float("nan")
     return row
 
 
@@ -176,9 +187,11 @@ def accuracy_by_subset(
     model's own screened trips) get ``n_test`` = ``n``.
     """
     parts = []
+    # Looked up as Python strings once: masking an Arrow string column converts it on every call.
+    trip_ids = pd.Series(pred["trip_id"].to_numpy(object), index=pred.index)
     for label, ids in subsets(trips):
         ids = set(ids)
-        a = accuracy(pred[pred["trip_id"].isin(ids)], group)
+        a = accuracy(pred[trip_ids.isin(ids)], group)
         if a.empty:
             continue
         n_test = a["method"].map(lambda m, ids=ids: len(tests[m] & ids) if m in tests else np.nan)

@@ -25,15 +25,14 @@ for pid in os.listdir("/proc"):
 """
 
 
-def _children(start: str) -> list[str]:
-    out = subprocess.run(
-        [sys.executable, "-c", CHILDREN.format(start=start)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
+def _python(code: str) -> list[str]:
+    """The lines ``code`` prints, run in a fresh interpreter from the repository."""
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     return out.stdout.splitlines()
+
+
+def _children(start: str) -> list[str]:
+    return _python(CHILDREN.format(start=start))
 
 
 def test_start_fork_server_starts_it_with_the_preload_before_any_pool() -> None:
@@ -54,3 +53,18 @@ def test_a_run_starts_the_fork_server_first_unless_it_is_short_on_a_new_home(tmp
     HomeLayout(home).build_db.parent.mkdir(parents=True)
     HomeLayout(home).build_db.touch()
     assert fork_server_first(home, short=True)  # the daily run on a history refits on the pool
+
+
+# A fresh process, so its pool's workers come from a server started with this preload.
+FIRST_FIT_IMPORTS = """
+from pipelines.workers import shared_pool
+in_worker = "sorted(m for m in {modules!r} if m in __import__('sys').modules)"
+print(shared_pool(1).submit(eval, in_worker).result())
+"""
+
+
+def test_a_worker_has_the_fits_statsmodels_before_its_first_fit() -> None:
+    # pipelines.models.fit imports statsmodels only when it fits; the worker must not pay it then.
+    fitting = [m for m in FORKSERVER_PRELOAD if m.startswith("statsmodels.")]
+    assert "statsmodels.regression.linear_model" in fitting
+    assert _python(FIRST_FIT_IMPORTS.format(modules=fitting)) == [str(sorted(fitting))]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from pipelines.models import fit_all
 from pipelines.models.published import PublishedFit
@@ -14,6 +15,7 @@ from pipelines.models.validation import (
     SUBSETS,
     accuracy,
     blind_test_trips,
+    covered,
     cross_validated,
     week_folds,
 )
@@ -144,3 +146,27 @@ def test_wape_weighs_trips_by_their_energy_and_mape_skips_near_zero_trips():
     assert a["wape_pct"] == pytest.approx((0.5 + 0.5) / 10.01 * 100)
     assert a["mape_pct"] == pytest.approx((50.0 + 0.0) / 2)  # the 0.01 kWh trip says nothing relative
     assert a["rmse_kwh"] == pytest.approx(np.sqrt((0.25 + 0.25) / 3))
+
+
+def test_coverage_uses_each_rows_own_df():
+    # Rows of one group with different df (k-fold folds each have their own fit) and a missing one:
+    # each is judged against its own t quantile, whatever the order of the rows.
+    rng = np.random.default_rng(3)
+    n = 400
+    p = pd.DataFrame(
+        {
+            "model": "m",
+            "measured_kwh": rng.normal(5.0, 1.0, n),
+            "predicted": 5.0,
+            "df": rng.choice([2.0, 5.0, 30.0, np.nan], n),
+            "se_pred": 1.0,
+        }
+    )
+    p["rel_error"] = (p["measured_kwh"] - p["predicted"]) / p["measured_kwh"]
+    a = accuracy(p, ["model"]).iloc[0]
+    for level in (0.5, 0.9, 0.99):
+        t = np.array([stats.t.ppf(0.5 + level / 2.0, df) for df in p["df"]])
+        inside = np.abs(p["measured_kwh"] - p["predicted"]).to_numpy() <= t * p["se_pred"].to_numpy()
+        assert np.array_equal(covered(p, level), inside)
+        assert inside.any() and not inside.all()
+    assert a["coverage_90"] == np.mean(covered(p, 0.9))
