@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import html
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from functools import partial
 
 import numpy as np
 import pandas as pd
@@ -20,6 +21,7 @@ from pipelines.models.terms import with_year
 from pipelines.models.validation import SUBSETS
 from pipelines.report import figures as F
 from pipelines.vehicles import PAPER_MASS_KG
+from pipelines.workers import worker_pool
 
 _CSS = """
 body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -301,35 +303,58 @@ def _summary(trips: pd.DataFrame, acc: pd.DataFrame, quarantined: pd.DataFrame |
     return f"<section class='summary'><table>{body}</table></section>"
 
 
+# Drawn in a worker while this process draws the others, when there are workers: the figures of the
+# predictions alone (the least data to send), about half of the report's drawing time.
+PREDICTION_FIGURES = ("interval_width", "error_histograms_in_sample", "error_histograms_year_ahead")
+
+
+def _figure_draws(outputs, trips: pd.DataFrame, segments, telemetry) -> dict[str, Callable[[], object]]:
+    """Every report figure by name, in the report's order, as a call that draws it."""
+    p = outputs.predictions
+    draws: dict[str, Callable[[], object]] = {}
+    if len(p):
+        draws["interval_width"] = partial(F.interval_width, p)
+        for model in ("macro", "hybrid", "micro_2min"):
+            draws[f"rel_error_{model}"] = partial(F.relative_error_vs_energy, p, model)
+        draws["error_histograms_in_sample"] = partial(F.error_histograms, p)
+        if (p["method"] == "year_ahead").any():
+            draws["error_histograms_year_ahead"] = partial(F.error_histograms, p, method="year_ahead")
+    draws["term_shares_macro"] = partial(F.term_shares, outputs.fits, trips, "macro")
+    if "regen_share" in trips:
+        draws["regen_share"] = partial(F.regen_share, trips)
+    if telemetry is not None and len(telemetry):
+        draws["four_quadrants"] = partial(F.four_quadrants, telemetry)
+    if "cmf" in trips:
+        draws["cmf"] = partial(F.cmf_histograms, trips, segments)
+    return draws
+
+
 def report_figures(
     outputs, trips: pd.DataFrame, segments: pd.DataFrame | None, telemetry: pd.DataFrame | None = None
 ) -> dict[str, object]:
     """All report figures by name (matplotlib Figures; the caller converts or closes them)."""
-    p = outputs.predictions
-    figs: dict[str, object] = {}
-    if len(p):
-        figs["interval_width"] = F.interval_width(p)
-        for model in ("macro", "hybrid", "micro_2min"):
-            figs[f"rel_error_{model}"] = F.relative_error_vs_energy(p, model)
-        figs["error_histograms_in_sample"] = F.error_histograms(p)
-        if (p["method"] == "year_ahead").any():
-            figs["error_histograms_year_ahead"] = F.error_histograms(p, method="year_ahead")
-    figs["term_shares_macro"] = F.term_shares(outputs.fits, trips, "macro")
-    if "regen_share" in trips:
-        figs["regen_share"] = F.regen_share(trips)
-    if telemetry is not None and len(telemetry):
-        figs["four_quadrants"] = F.four_quadrants(telemetry)
-    if "cmf" in trips:
-        figs["cmf"] = F.cmf_histograms(trips, segments)
-    return figs
+    return {name: draw() for name, draw in _figure_draws(outputs, trips, segments, telemetry).items()}
 
 
-def report_pngs(outputs, trips, segments=None, telemetry=None) -> dict[str, str]:
-    """Every report figure rendered once, as base64 PNG: the HTML report and the UI share them."""
-    return {
-        name: F.to_png_base64(fig)
-        for name, fig in report_figures(outputs, trips, segments, telemetry).items()
-    }
+def draw_pngs(draws: list[Callable[[], object]]) -> list[str]:
+    """Each figure drawn and rendered as base64 PNG (a worker's task of :func:`report_pngs`)."""
+    return [F.to_png_base64(draw()) for draw in draws]
+
+
+def report_pngs(outputs, trips, segments=None, telemetry=None, *, workers: int = 1) -> dict[str, str]:
+    """Every report figure rendered once, as base64 PNG: the HTML report and the UI share them.
+
+    ``workers`` > 1: the :data:`PREDICTION_FIGURES` are drawn in a worker meanwhile; the same PNGs.
+    """
+    draws = _figure_draws(outputs, trips, segments, telemetry)
+    away = [name for name in draws if name in PREDICTION_FIGURES]
+    with worker_pool(workers, len(away), min_tasks=1) as pool:
+        there = pool.submit(draw_pngs, [draws[name] for name in away]) if pool is not None else None
+        here = [name for name in draws if there is None or name not in away]
+        pngs = dict(zip(here, draw_pngs([draws[name] for name in here]), strict=True))
+        if there is not None:
+            pngs.update(zip(away, there.result(), strict=True))
+    return {name: pngs[name] for name in draws}
 
 
 def figures_markdown(

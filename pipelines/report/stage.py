@@ -14,10 +14,11 @@ import pandas as pd
 
 from pipelines.layout import HomeLayout
 from pipelines.models.api import ModelOutputs
-from pipelines.models.stage import OUTPUT_TABLES
+from pipelines.models.stage import OUTPUT_TABLES, POOL_MIN_TRIPS
 from pipelines.objectstore import register
 from pipelines.quality import quarantine
 from pipelines.report.html import build_report, figures_markdown, report_pngs
+from pipelines.settings import model_workers
 from pipelines.storage import atomic_write_text
 from pipelines.warehouse import load_sql
 from pipelines.warehouse.store import read_table
@@ -59,7 +60,9 @@ def build_model_report(
         segments = read_table(con, "segments", columns=REPORT_COLUMNS["segments"])
         telemetry = telemetry_sample(con, sample_rows)
     quarantined = quarantine.load(layout.lake.root).to_pandas()
-    pngs = report_pngs(outputs, trips, segments, telemetry)
+    # A worker draws some figures meanwhile when the fits had workers (a small history has none).
+    workers = model_workers() if len(trips) >= POOL_MIN_TRIPS else 1
+    pngs = report_pngs(outputs, trips, segments, telemetry, workers=workers)
     html = build_report(
         outputs, trips, segments, telemetry=telemetry, mass_kg=masses, pngs=pngs, quarantined=quarantined
     )

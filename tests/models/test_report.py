@@ -8,8 +8,9 @@ import numpy as np
 import pandas as pd
 
 from pipelines.models import fit_all
-from pipelines.report import build_report, figures_markdown
+from pipelines.report import build_report, figures, figures_markdown, report_pngs
 from pipelines.report.figures import quadrant_table
+from pipelines.report.html import PREDICTION_FIGURES
 
 from .synthetic import make_synthetic
 
@@ -137,3 +138,17 @@ def test_telemetry_sample_is_about_its_size_the_same_rows_on_a_rerun_and_kept_as
     assert set(picked["accel_mps2"]) <= set(again["accel_mps2"])
     con.execute("DROP TABLE telemetry")
     assert telemetry_sample(con, 10_000) is None  # no telemetry: no figure
+
+
+def test_figures_drawn_in_a_worker_are_the_same_pngs(monkeypatch):
+    s = make_synthetic(200, seed=5)
+    out = fit_all(s.trips, s.segments, None, run_id="rep", code_version="t", kfolds=3, vehicles=False)
+    alone = report_pngs(out, s.trips, s.segments)
+    drawn_here: list[int] = []
+    render = figures.to_png_base64
+    monkeypatch.setattr(figures, "to_png_base64", lambda fig: drawn_here.append(1) or render(fig))
+    shared = report_pngs(out, s.trips, s.segments, workers=2)
+    assert list(shared) == list(alone) and shared == alone  # the same figures, order and bytes
+    away = [name for name in alone if name in PREDICTION_FIGURES]
+    assert "interval_width" in away
+    assert len(drawn_here) == len(alone) - len(away)  # those were drawn in the worker
