@@ -53,7 +53,8 @@ def is_upload(relative: str | PurePosixPath) -> bool:
     of the user's own are not. The sensor, the freshness check and the ingest index all use this one
     rule, so a file that triggers a run is a file the run reads.
     """
-    parts = PurePosixPath(relative).parts
+    # Split by hand: a run tests each upload several times, and parsing it as a path was most of that.
+    parts = [part for part in str(relative).split("/") if part not in ("", ".")]
     if not parts or any(part.startswith(".") for part in parts):
         return False
     name = parts[-1]
@@ -61,13 +62,31 @@ def is_upload(relative: str | PurePosixPath) -> bool:
 
 
 def upload_files(vehicle_dir: Path) -> list[Path]:
-    """Every upload of a vehicle folder, recursively, sorted by path."""
-    vehicle_dir = Path(vehicle_dir)
-    return [
-        p
-        for p in sorted(vehicle_dir.rglob("*"))
-        if p.is_file() and is_upload(p.relative_to(vehicle_dir).as_posix())
-    ]
+    """Every upload of a vehicle folder, recursively, sorted by path.
+
+    As ``sorted(p for p in vehicle_dir.rglob("*") if p.is_file() and is_upload(...))``, from the
+    directory entries alone: a run lists each folder several times (the index, the days, the
+    ingest), and the paths' own tests were two thirds of the time (35 ms for 1 162 uploads).
+    Symbolic links to folders are not followed, a folder that cannot be read is skipped, a
+    missing one has no uploads (all three as ``rglob``).
+    """
+    found: list[tuple[tuple[str, ...], str]] = []
+
+    def walk(folder: str, parts: tuple[str, ...]) -> None:
+        try:
+            with os.scandir(folder) as entries:
+                listed = list(entries)
+        except (FileNotFoundError, NotADirectoryError, PermissionError):
+            return
+        for entry in listed:
+            relative = (*parts, entry.name)
+            if entry.is_dir(follow_symlinks=False):
+                walk(entry.path, relative)
+            elif entry.is_file() and is_upload("/".join(relative)):
+                found.append((relative, entry.path))
+
+    walk(str(vehicle_dir), ())
+    return [Path(path) for _, path in sorted(found)]  # by parts, as paths compare
 
 
 @dataclass(frozen=True)
