@@ -7,16 +7,14 @@ import dagster as dg
 from assets.resources import Home, LandingZone
 from assets.trips import WAREHOUSE_POOL, segments, trips
 from pipelines import __version__, vehicles
-from pipelines.models.stage import (
+from pipelines.models.names import (
     COEFFICIENTS_EXPECTATIONS,
     COEFFICIENTS_PHYSICS,
     COEFFICIENTS_TERM_SETS,
     MODEL_OUTPUTS,
     PREDICTIONS_EXPECTATIONS,
     CheckVerdict,
-    run_models_stage,
 )
-from pipelines.report.stage import build_model_report
 from pipelines.settings import expectations_dir
 
 MODELS_GROUP = "models"
@@ -89,6 +87,11 @@ def model_fits(
     context: dg.AssetExecutionContext, home: Home, landing: LandingZone
 ) -> Iterator[dg.MaterializeResult | dg.AssetCheckResult]:
     """Screen, fit and publish every model over the warehouse's trips and segments."""
+    # The model code (scipy, statsmodels) and the report's (matplotlib) are imported by the steps that
+    # run them: every process that loads these definitions (each step of a multiprocess run, the UI's
+    # code server) imported them, 1.1 s of its start, for nothing.
+    from pipelines.models.stage import run_models_stage
+
     summary = run_models_stage(
         home.layout.root,
         decisions_path=expectations_dir() / "screening_decisions.toml",
@@ -132,6 +135,8 @@ def report(home: Home, landing: LandingZone) -> dg.MaterializeResult:
     regenerated share per trip, the four-quadrant acceleration vs battery-power plot and CMF
     histograms for trips and segments. The same figures are attached here as metadata.
     """
+    from pipelines.report.stage import build_model_report  # why: as run_models_stage above
+
     path, figures = build_model_report(home.layout.root, vehicles.masses(landing.path))
     return dg.MaterializeResult(
         metadata={

@@ -41,7 +41,8 @@ from pipelines.landing import (
     record_ingested,
 )
 from pipelines.layout import HomeLayout
-from pipelines.models.stage import MODEL_OUTPUTS, print_coefficient_tables
+from pipelines.models.names import MODEL_OUTPUTS
+from pipelines.models.stage import print_coefficient_tables
 from pipelines.objectstore import ObjectPath
 from pipelines.runlog import RunSummary, compact_tables
 from pipelines.storage import HeldSqliteFiles, process_alive

@@ -90,6 +90,24 @@ def test_definitions_read_no_data_at_load(tmp_path: Path) -> None:
     assert not (tmp_path / ".state").exists(), "loading the definitions must not index the landing zone"
 
 
+def test_loading_the_definitions_imports_no_model_or_report_library() -> None:
+    """Every Dagster process loads the definitions (each step of a multiprocess run, the UI's code
+    server, the daemon): scipy, statsmodels and matplotlib belong to the model and report steps only,
+    which import them when they run (about 1.5 s and 85 MB of each process's start otherwise)."""
+    code = (
+        "import sys; from assets.definitions import defs; defs.get_repository_def(); "
+        "heavy = ('scipy', 'statsmodels', 'matplotlib', 'pipelines.models.api', 'pipelines.report.html'); "
+        "print(sorted(m for m in heavy if m in sys.modules)); "
+        "from pipelines.models import fit_all; from pipelines.report import build_report; "
+        "print(fit_all.__module__, build_report.__module__, 'scipy' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded, used = out.stdout.strip().splitlines()
+    assert loaded == "[]", f"loaded with the definitions: {loaded}"
+    # the package's names still resolve, to the modules that define them, loading them then
+    assert used == "pipelines.models.api pipelines.report.html True"
+
+
 def test_partitions_are_date_by_shard_with_the_configured_shards() -> None:
     """Shard-day partitions: a key per local day and shard, never per vehicle; the shards come from
     EV_ENERGY_SHARDS at load (fixed at deploy), read in a fresh interpreter."""

@@ -22,6 +22,13 @@ from rich.console import Console
 from pipelines.layout import HomeLayout
 from pipelines.models.api import ModelOutputs, fit_all
 from pipelines.models.checks import term_set_problems
+from pipelines.models.names import (
+    COEFFICIENTS_PHYSICS,
+    COEFFICIENTS_TERM_SETS,
+    EXPECTATIONS_CHECKS,
+    OUTPUT_TABLES,
+    CheckVerdict,
+)
 from pipelines.models.physics import physics_checks
 from pipelines.models.tables import render_year
 from pipelines.quality import ValidationOutcome, submit_validation
@@ -31,29 +38,10 @@ from pipelines.warehouse import Warehouse, load_sql
 from pipelines.warehouse.store import read_table
 from pipelines.workers import release_memory
 
-OUTPUT_TABLES = ("screening", "fits", "coefficients", "predictions", "accuracy")
-# The model assets and their checks: one spelling for the asset's spec and this stage's verdicts.
-MODEL_OUTPUTS = ("screening", "fits", "coefficients", "predictions")
-COEFFICIENTS_EXPECTATIONS = "coefficients_expectations"
-COEFFICIENTS_TERM_SETS = "coefficients_term_sets"
-COEFFICIENTS_PHYSICS = "coefficients_physics"
-PREDICTIONS_EXPECTATIONS = "predictions_expectations"
-EXPECTATIONS_CHECKS = {"coefficients": COEFFICIENTS_EXPECTATIONS, "predictions": PREDICTIONS_EXPECTATIONS}
 # Fewer trips are fitted in this process: starting the pool (its fork server, then each worker
 # importing statsmodels) costs more than two cores save. The 72-day daily run (240 trips, 12 tasks):
 # fit_all 2.1 / 3.2 s in one process, 3.7 / 3.9 s with 2 workers, two fresh processes each.
 POOL_MIN_TRIPS = 500
-
-
-@dataclass(frozen=True)
-class CheckVerdict:
-    """One asset check's outcome, independent of Dagster (the asset turns it into a check result)."""
-
-    asset: str
-    name: str
-    passed: bool
-    severity: str  # "error" or "warn"
-    metadata: dict[str, Any]
 
 
 @dataclass
