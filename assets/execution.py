@@ -2,7 +2,9 @@
 
 ``EV_ENERGY_EXECUTOR``:
 - ``multiprocess`` (default): each step in its own process on this machine; DuckDB writers are still
-  serialized by the ``warehouse`` concurrency pool.
+  serialized by the ``warehouse`` concurrency pool. The step processes are forked from one server per
+  run that imported the code location and the steps' libraries once (:data:`STEP_PRELOAD`), where
+  ``forkserver`` exists (Linux, macOS); elsewhere Dagster's default, a fresh interpreter per step.
 - ``in_process``: every step in the run's process (what ``ev-energy run`` uses; least overhead).
 - ``k8s``: each step as a Kubernetes job (``pip install dagster-k8s``, configured in the run config).
 - ``celery``: each step a Celery task on the workers of ``assets.worker``, through the broker of
@@ -16,18 +18,36 @@ its steps depend on each other, so step-level distribution buys little.
 
 from __future__ import annotations
 
+import multiprocessing
+
 import dagster as dg
 
 from pipelines import settings
 
 EXECUTORS = ("multiprocess", "in_process", "k8s", "celery")
+# What a multiprocess run's fork server imports before it forks the steps. Dagster's default start is
+# a fresh interpreter per step, which imported the definitions again, then GX (3 s, scipy with it) in
+# the trips, segments and model steps, and statsmodels or matplotlib in the model and report steps:
+# most of a scheduled daily's 53-60 s (bench/bench_scheduled_daily.py).
+STEP_PRELOAD = (
+    "assets.definitions",
+    "great_expectations",
+    "pipelines.ingest.build",
+    "pipelines.models.stage",
+    "pipelines.report.stage",
+    "statsmodels.regression.linear_model",
+)
 
 
 def executor_from_env() -> dg.ExecutorDefinition:
     """The executor ``EV_ENERGY_EXECUTOR`` names (an optional package for k8s and celery)."""
     name = settings.executor_name()
     if name == "multiprocess":
-        return dg.multiprocess_executor
+        if "forkserver" not in multiprocessing.get_all_start_methods():
+            return dg.multiprocess_executor
+        return dg.multiprocess_executor.configured(
+            {"start_method": {"forkserver": {"preload_modules": list(STEP_PRELOAD)}}}, name="multiprocess"
+        )
     if name == "in_process":
         return dg.in_process_executor
     if name == "k8s":
