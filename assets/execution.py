@@ -4,7 +4,8 @@
 - ``multiprocess`` (default): each step in its own process on this machine; DuckDB writers are still
   serialized by the ``warehouse`` concurrency pool. The step processes are forked from one server per
   run that imported the code location and the steps' libraries once (:data:`STEP_PRELOAD`), where
-  ``forkserver`` exists (Linux, macOS); elsewhere Dagster's default, a fresh interpreter per step.
+  ``forkserver`` exists (Linux, macOS) and ``EV_ENERGY_STEP_START`` does not say ``spawn``; otherwise
+  Dagster's default, a fresh interpreter per step (less memory held while the steps run).
 - ``in_process``: every step in the run's process (what ``ev-energy run`` uses; least overhead).
 - ``k8s``: each step as a Kubernetes job (``pip install dagster-k8s``, configured in the run config).
 - ``celery``: each step a Celery task on the workers of ``assets.worker``, through the broker of
@@ -43,7 +44,10 @@ def executor_from_env() -> dg.ExecutorDefinition:
     """The executor ``EV_ENERGY_EXECUTOR`` names (an optional package for k8s and celery)."""
     name = settings.executor_name()
     if name == "multiprocess":
-        if "forkserver" not in multiprocessing.get_all_start_methods():
+        if (
+            settings.step_start_method() != "forkserver"
+            or "forkserver" not in multiprocessing.get_all_start_methods()
+        ):
             return dg.multiprocess_executor
         return dg.multiprocess_executor.configured(
             {"start_method": {"forkserver": {"preload_modules": list(STEP_PRELOAD)}}}, name="multiprocess"

@@ -8,7 +8,8 @@ zone, it executes the schedule's own run requests (``assets.schedules.daily_run_
 ``vehicle_days_job`` of each shard with vehicles) and then the ``models_job`` the
 ``models_after_vehicle_days`` sensor requests, through ``dagster.execute_job`` on the instance of that
 HOME. This checkout and ``--base`` (``PYTHONPATH``, this virtualenv) alternate, a fresh copy each
-time; printed side by side: the wall of each run and of the whole, and the steps' own times.
+time; printed side by side: the wall of each run and of the whole, the steps' own times and the
+peak PSS of the process tree (the driver, its fork server, the steps).
 
     .venv/bin/python bench/bench_scheduled_daily.py --history H --landing L --day 2015-01-04 \\
         --base /tmp/main_copy --repeat 2
@@ -28,6 +29,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -36,6 +38,7 @@ if TYPE_CHECKING:
     import dagster as dg
 
 REPO = Path(__file__).resolve().parents[1]
+
 STEP = re.compile(r'Finished execution of step "(\w+)" in ([0-9.]+)(ms|s)')
 
 
@@ -87,6 +90,10 @@ def drive(day: str) -> dict:
 
 def measure(checkout: Path, history: Path, landing: Path, day: str, home: Path) -> dict:
     """One scheduled daily of ``checkout``'s code on a fresh copy of ``history``."""
+    # Here, not at the top: the driver and the steps import this module too, and must find only the
+    # measured checkout's code first on their path.
+    from bench_backfill import _tree_rss_mib
+
     shutil.rmtree(home, ignore_errors=True)
     shutil.copytree(history, home, symlinks=True)
     env = {
@@ -98,13 +105,29 @@ def measure(checkout: Path, history: Path, landing: Path, day: str, home: Path) 
     }
     code = f"import json, bench_scheduled_daily as b; print(json.dumps(b.drive({day!r})))"
     t = time.perf_counter()
-    out = subprocess.run(
-        [sys.executable, "-P", "-W", "ignore", "-c", code], env=env, capture_output=True, text=True
+    proc = subprocess.Popen(
+        [sys.executable, "-P", "-W", "ignore", "-c", code],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
+    peak = [0.0]
+
+    def sample() -> None:  # the PSS of the driver, its fork server and the steps, every 0.5 s
+        while proc.poll() is None:
+            peak[0] = max(peak[0], _tree_rss_mib(proc.pid))
+            time.sleep(0.5)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    stdout, stderr = proc.communicate()
     wall = time.perf_counter() - t
-    if out.returncode:
-        raise SystemExit(f"the scheduled daily of {checkout} failed:\n{out.stderr[-3000:]}")
-    return {"wall_s": round(wall, 2), **json.loads(out.stdout.strip().splitlines()[-1])}
+    sampler.join()
+    if proc.returncode:
+        raise SystemExit(f"the scheduled daily of {checkout} failed:\n{stderr[-3000:]}")
+    measured = json.loads(stdout.strip().splitlines()[-1])
+    return {"wall_s": round(wall, 2), "peak_pss_mib": round(peak[0]), **measured}
 
 
 def main() -> int:
@@ -130,6 +153,8 @@ def main() -> int:
         + "".join(f"{n:>16}" for n in names)
     )
     print(f"{'wall, both runs (s)':58}" + "".join(f"{median[n]:>16.2f}" for n in names))
+    peaks = {n: max(r["peak_pss_mib"] for r in results[n]) for n in names}
+    print(f"{'peak PSS of the process tree (MiB)':58}" + "".join(f"{peaks[n]:>16}" for n in names))
     for step in sorted({s for n in names for r in results[n] for s in r["steps_s"]}):
         values = {n: statistics.median(r["steps_s"].get(step, 0.0) for r in results[n]) for n in names}
         print(f"{'  step ' + step + ' (s)':58}" + "".join(f"{values[n]:>16.2f}" for n in names))

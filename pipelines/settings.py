@@ -15,6 +15,7 @@ a container without edits. Defaults put everything under the working directory's
 | ``EV_ENERGY_SHARED`` | ``<repo>/../shared`` | the team's shared reference data (tests only) |
 | ``EV_ENERGY_STALE_AFTER_HOURS`` | ``72`` | a vehicle silent this long fails the freshness check |
 | ``EV_ENERGY_EXECUTOR`` | ``multiprocess`` | the UI's executor: multiprocess, in_process, k8s, celery |
+| ``EV_ENERGY_STEP_START`` | ``forkserver`` | how the multiprocess executor starts a step: ``forkserver`` (forked from one server per run that imported the code and the steps' libraries once; about 150 MiB more at the run's peak) or ``spawn`` (a fresh interpreter per step, Dagster's default; the only one where there is no forkserver) |
 | ``EV_ENERGY_INSTANCE`` | ``sqlite`` | the Dagster instance a new ``DAGSTER_HOME`` is seeded with: ``sqlite`` (one machine) or ``postgres`` (``deploy/dagster-postgres.yaml``: Postgres, queued runs launched on Celery workers) |
 | ``EV_ENERGY_CELERY_BROKER`` | ``redis://127.0.0.1:6379/0`` | the Celery broker of the run launcher, the workers and ``EV_ENERGY_EXECUTOR=celery`` |
 | ``EV_ENERGY_CELERY_BACKEND`` | a Redis broker's database 1, else ``rpc://`` | the Celery result backend (run monitoring reads task states there) |
@@ -146,6 +147,17 @@ def stale_after() -> timedelta:
 def executor_name() -> str:
     """``EV_ENERGY_EXECUTOR`` (default ``multiprocess``): where the UI's and daemon's steps run."""
     return os.environ.get("EV_ENERGY_EXECUTOR", "multiprocess")
+
+
+STEP_STARTS = ("forkserver", "spawn")
+
+
+def step_start_method() -> str:
+    """``EV_ENERGY_STEP_START`` (default ``forkserver``): how the multiprocess executor starts a step."""
+    method = os.environ.get("EV_ENERGY_STEP_START", "forkserver")
+    if method not in STEP_STARTS:
+        raise ValueError(f"EV_ENERGY_STEP_START must be one of {', '.join(STEP_STARTS)}; got {method!r}")
+    return method
 
 
 def instance_kind() -> str:

@@ -17,6 +17,7 @@ def test_multiprocess_steps_fork_from_a_server_that_preloaded_their_libraries(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.delenv("EV_ENERGY_EXECUTOR", raising=False)
+    monkeypatch.delenv("EV_ENERGY_STEP_START", raising=False)
     executor = executor_from_env()
     assert executor.name == "multiprocess"
     config = executor.apply_config_mapping({}).value["config"]
@@ -28,7 +29,14 @@ def test_multiprocess_steps_fork_from_a_server_that_preloaded_their_libraries(
 
 
 def test_without_forkserver_the_steps_start_as_dagster_starts_them(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Windows has no forkserver: Dagster's own default there (a fresh interpreter per step)."""
+    """Windows has no forkserver, and a deployment short of memory may choose spawn: Dagster's own
+    default then (a fresh interpreter per step); a method it does not know is refused by name."""
     monkeypatch.delenv("EV_ENERGY_EXECUTOR", raising=False)
+    monkeypatch.setenv("EV_ENERGY_STEP_START", "spawn")
+    assert executor_from_env() is dg.multiprocess_executor
+    monkeypatch.delenv("EV_ENERGY_STEP_START")
     monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
     assert executor_from_env() is dg.multiprocess_executor
+    monkeypatch.setenv("EV_ENERGY_STEP_START", "fork")
+    with pytest.raises(ValueError, match="EV_ENERGY_STEP_START must be one of forkserver, spawn; got 'fork'"):
+        executor_from_env()
