@@ -88,8 +88,8 @@ def model_fits(
 ) -> Iterator[dg.MaterializeResult | dg.AssetCheckResult]:
     """Screen, fit and publish every model over the warehouse's trips and segments."""
     # The model code (scipy, statsmodels) and the report's (matplotlib) are imported by the steps that
-    # run them: every process that loads these definitions (each step of a multiprocess run, the UI's
-    # code server) imported them, 1.1 s of its start, for nothing.
+    # run them: every process that loads these definitions (the UI's code server, the daemon, a run's
+    # worker) imported them, 1.7 s of its start, for nothing.
     from pipelines.models.stage import run_models_stage
 
     summary = run_models_stage(

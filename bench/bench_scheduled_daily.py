@@ -57,16 +57,20 @@ def models_job() -> dg.JobDefinition:
 
 
 def drive(day: str) -> dict:
-    """In the measured process: the schedule's requests for ``day``, then the models run."""
+    """In the measured process: the schedule's requests for ``day`` (every vehicle of the landing
+    zone, as the landing sensor registers them), then the models run."""
     from datetime import date, timedelta
 
     import dagster as dg
 
     from assets.schedules import daily_run_requests
+    from pipelines import settings
+    from pipelines.layout import LandingLayout
 
     started = time.perf_counter()
     instance = dg.DagsterInstance.get()
-    requests = daily_run_requests(["leaf01"], date.fromisoformat(day) + timedelta(days=1))
+    vehicles = LandingLayout(settings.landing_dir()).vehicle_ids()
+    requests = daily_run_requests(vehicles, date.fromisoformat(day) + timedelta(days=1))
     runs, steps, ok = [], {}, True
     targets = [(vehicle_days_job, r.run_config, r.tags) for r in requests] + [(models_job, {}, {})]
     for target, run_config, tags in targets:

@@ -2,8 +2,8 @@
 
 One spelling for the Dagster specs (``assets.models``) and the stage's verdicts
 (``pipelines.models.stage``), in a module that imports no model code: every process that loads the
-definitions (a step of a multiprocess run, the UI's code server) reads these names, and only the
-model step needs scipy and statsmodels.
+definitions (the UI's code server, the daemon, a run's worker) reads these names, and only the model
+step needs scipy and statsmodels.
 """
 
 from __future__ import annotations

@@ -44,6 +44,11 @@ from pipelines.workers import release_memory
 POOL_MIN_TRIPS = 500
 
 
+def stage_workers(trips: int) -> int:
+    """Processes for the model and report stages over ``trips`` trips (:data:`POOL_MIN_TRIPS`)."""
+    return model_workers() if trips >= POOL_MIN_TRIPS else 1
+
+
 @dataclass
 class StageSummary:
     """What one run of the model stage did: metadata per output asset, published files, check verdicts."""
@@ -134,7 +139,7 @@ def run_models_stage(
             run_id=run_id,
             code_version=code_version,
             previous=previous,
-            workers=model_workers() if len(trips) >= POOL_MIN_TRIPS else 1,
+            workers=stage_workers(len(trips)),
         )
         del trips, segments, previous
         # The GX passes run in the validation process, when there is one, while this one writes.

@@ -14,11 +14,10 @@ import pandas as pd
 
 from pipelines.layout import HomeLayout
 from pipelines.models.api import ModelOutputs
-from pipelines.models.stage import OUTPUT_TABLES, POOL_MIN_TRIPS
+from pipelines.models.stage import OUTPUT_TABLES, stage_workers
 from pipelines.objectstore import register
 from pipelines.quality import quarantine
 from pipelines.report.html import build_report, figures_markdown, report_pngs
-from pipelines.settings import model_workers
 from pipelines.storage import atomic_write_text
 from pipelines.warehouse import load_sql
 from pipelines.warehouse.store import read_table
@@ -61,8 +60,7 @@ def build_model_report(
         telemetry = telemetry_sample(con, sample_rows)
     quarantined = quarantine.load(layout.lake.root).to_pandas()
     # A worker draws some figures meanwhile when the fits had workers (a small history has none).
-    workers = model_workers() if len(trips) >= POOL_MIN_TRIPS else 1
-    pngs = report_pngs(outputs, trips, segments, telemetry, workers=workers)
+    pngs = report_pngs(outputs, trips, segments, telemetry, workers=stage_workers(len(trips)))
     html = build_report(
         outputs, trips, segments, telemetry=telemetry, mass_kg=masses, pngs=pngs, quarantined=quarantined
     )
@@ -78,9 +76,7 @@ def telemetry_sample(con: duckdb.DuckDBPyConnection, rows: int) -> pd.DataFrame 
     days the telemetry view shows), so the sample's size holds as the history grows.
     """
     try:
-        (total,) = con.execute(
-            "SELECT coalesce(sum(rows), 0) FROM vehicle_days WHERE status = 'ok'"
-        ).fetchone()
+        (total,) = con.execute(load_sql("vehicle_days_rows")).fetchone()
         per_million = 1_000_000 if total <= rows else -(-int(rows) * 1_000_000 // int(total))
         return con.execute(load_sql("report_telemetry_sample"), {"per_million": per_million}).df()
     except duckdb.Error:
