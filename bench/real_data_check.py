@@ -22,12 +22,12 @@ from pathlib import Path
 
 import polars as pl
 
+from pipelines import settings
 from pipelines.ingest import discover_days, read_vehicle_config
 from pipelines.ingest.stage import ingest_vehicle_days
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TUM = ROOT.parent / "shared" / "data" / "tum_i3"
 log = logging.getLogger("real_data_check")
 
 
@@ -88,9 +88,13 @@ def stage_figures(landing: Path, home: Path, vehicle_id: str) -> dict:
 
 
 def tum(tum_dir: Path, work: Path) -> dict:
+    trips = sorted(tum_dir.glob("Trip*.csv.gz"))
+    if not trips:
+        # Judged on nothing, the check would print 0 days and 0 quarantined: a pass it never earned.
+        raise SystemExit(f"{tum_dir}: no TUM trip files (Trip*.csv.gz); set EV_ENERGY_SHARED or --tum")
     vd = work / "landing" / "i3"
     vd.mkdir(parents=True)
-    for p in sorted(tum_dir.glob("Trip*.csv.gz")):
+    for p in trips:
         (vd / p.name).symlink_to(p)
     (vd / "overview.csv").symlink_to(tum_dir / "overview.csv")
     (vd / "vehicle.toml").write_text('format = "tum_i3"\ntimezone = "Europe/Berlin"\nmodel = "BMW i3 60Ah"\n')
@@ -120,7 +124,8 @@ def leafspy(days: int, work: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tum", type=Path, default=TUM)
+    # The team's shared data, where the tests find it too (EV_ENERGY_SHARED, else ../shared).
+    ap.add_argument("--tum", type=Path, default=settings.shared_dir() / "data" / "tum_i3")
     ap.add_argument("--leafspy-days", type=int, default=30)
     ap.add_argument("--only", choices=("tum", "leafspy"))
     args = ap.parse_args()
