@@ -91,7 +91,7 @@ def tum(tum_dir: Path, work: Path) -> dict:
     trips = sorted(tum_dir.glob("Trip*.csv.gz"))
     if not trips:
         # Judged on nothing, the check would print 0 days and 0 quarantined: a pass it never earned.
-        raise SystemExit(f"{tum_dir}: no TUM trip files (Trip*.csv.gz); set EV_ENERGY_SHARED or --tum")
+        raise SystemExit(f"{tum_dir}: no TUM trip files (Trip*.csv.gz); give --tum")
     vd = work / "landing" / "i3"
     vd.mkdir(parents=True)
     for p in trips:
@@ -124,8 +124,9 @@ def leafspy(days: int, work: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    # The team's shared data, where the tests find it too (EV_ENERGY_SHARED, else ../shared).
-    ap.add_argument("--tum", type=Path, default=settings.shared_dir() / "data" / "tum_i3")
+    # Where the tests find it: the shared folder (EV_ENERGY_SHARED, else ../shared), else the subset
+    # vendored in tests/data.
+    ap.add_argument("--tum", type=Path, default=settings.real_data("tum_i3"))
     ap.add_argument("--leafspy-days", type=int, default=30)
     ap.add_argument("--only", choices=("tum", "leafspy"))
     args = ap.parse_args()

@@ -109,6 +109,13 @@ def shared_dir() -> Path:
     return _path("EV_ENERGY_SHARED", REPO_ROOT.parent / "shared")
 
 
+def real_data(name: str) -> Path:
+    """``<shared>/data/<name>`` (:func:`shared_dir`) when present, else the subset of it vendored in
+    ``tests/data`` (``tests/data/SOURCE.md``): a clean clone without the shared folder still has it."""
+    shared = shared_dir() / "data" / name
+    return shared if shared.is_dir() else REPO_ROOT / "tests" / "data" / name
+
+
 def dem_path() -> Path | None:
     """``EV_ENERGY_DEM``: a DEM GeoTIFF for the trips' net elevation (``pipelines/dem.py``); unset: none."""
     raw = os.environ.get("EV_ENERGY_DEM")

@@ -15,13 +15,7 @@ os.environ.setdefault("GX_ANALYTICS_ENABLED", "false")
 # the fleet scale the shards exist for; tests/lib/test_shards.py checks the default (4) itself.
 os.environ.setdefault("EV_ENERGY_SHARDS", "16")
 
-VENDORED = Path(__file__).resolve().parent / "data"  # tests/data/SOURCE.md: a subset, with attribution
-
-
-def real_data(name: str) -> Path:
-    """``../shared/data/<name>`` (``EV_ENERGY_SHARED``) when present, else the subset vendored in tests/data."""
-    shared = settings.shared_dir() / "data" / name
-    return shared if shared.is_dir() else VENDORED / name
+real_data = settings.real_data  # ../shared/data/<name>, else the subset vendored in tests/data
 
 
 @pytest.fixture(autouse=True)
