@@ -130,7 +130,8 @@ def fit_all(
     """
     rules = rules or ScreeningRules()
     trips_pd = with_term_columns(with_year(trips))
-    seg_pd = to_pandas(segments) if segments is not None else None
+    # Read, never written: a copy would hold a second fleet's segments through the fits.
+    seg_pd = to_pandas(segments, copy=False) if segments is not None else None
     dec = _decisions(decisions)
     evidence = trip_evidence(trips_pd, rules)
     rj = rules_json(rules)

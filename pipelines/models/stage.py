@@ -31,11 +31,12 @@ from pipelines.models.names import (
 )
 from pipelines.models.physics import physics_checks
 from pipelines.models.tables import render_year
+from pipelines.models.terms import segment_inputs
 from pipelines.quality import ValidationOutcome, submit_validation
 from pipelines.settings import model_workers
 from pipelines.storage import atomic_path, atomic_write_text
 from pipelines.warehouse import Warehouse, load_sql
-from pipelines.warehouse.store import read_table
+from pipelines.warehouse.store import read_table, table_columns
 from pipelines.workers import release_memory
 
 # Fewer trips are fitted in this process: starting the pool (its fork server, then each worker
@@ -129,7 +130,8 @@ def run_models_stage(
         # Closed while fitting, so its buffer pool is not held through the fits; held() keeps the lock.
         with warehouse.connect() as con:
             trips = read_table(con, "trips")
-            segments = read_table(con, "segments")
+            # Only what the models read: the time stamps and the other inputs are a third of the table.
+            segments = read_table(con, "segments", columns=segment_inputs(table_columns(con, "segments")))
             previous = load_previous(con, warehouse)
         log.info(f"fitting on {len(trips)} trips and {len(segments)} segments")
         outputs = fit_all(

@@ -7,7 +7,7 @@ takes the ``trips``/``segments`` columns of ``docs/contracts.md`` (pandas or pol
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -196,10 +196,11 @@ def is_micro(model: str) -> bool:
     return segment_minutes(model) is not None
 
 
-def to_pandas(frame: Any) -> pd.DataFrame:
-    """Accept a pandas or polars DataFrame and return pandas (a copy, never a view of the caller's)."""
+def to_pandas(frame: Any, copy: bool = True) -> pd.DataFrame:
+    """Accept a pandas or polars DataFrame and return pandas (a copy, never a view of the caller's;
+    ``copy=False``: a pandas frame as it is, for a caller that only reads it)."""
     if isinstance(frame, pd.DataFrame):
-        return frame.copy()
+        return frame.copy() if copy else frame
     if hasattr(frame, "to_pandas"):
         return frame.to_pandas()
     return pd.DataFrame(frame)
@@ -251,16 +252,30 @@ def units(model: str, trips: pd.DataFrame, segments: pd.DataFrame | None) -> pd.
     return seg.sort_values(["trip_id", "segment_index"], kind="stable").reset_index(drop=True)
 
 
+def segment_inputs(columns: Iterable[str]) -> list[str]:
+    """Those of ``columns`` (a ``segments`` table's, in its order) that a micro model reads: the
+    ids and order of its rows, its response and terms, the raw inputs whose ranges are published
+    (:data:`TRIP_RAW_COLUMNS`), the variance inputs, ``date`` (the calibration's folds are blocked by
+    its week) and ``vehicle_id``. The others (time stamps, sample counts, the CMF, the energy split)
+    no fit, screening, prediction or fingerprint reads: the model stage reads and sends none of them.
+    """
+    reads = {"trip_id", "vehicle_id", "date", "segment_minutes", "segment_index", "energy_kwh"}
+    reads |= {term_column(m, t) for m in MODEL_TERMS if is_micro(m) for t in MODEL_TERMS[m][1:]}
+    reads |= {*TRIP_RAW_COLUMNS, *VARIANCE_INPUTS[1:]}
+    return [c for c in columns if c in reads]
+
+
 def model_segments(model: str, segments: pd.DataFrame | None) -> pd.DataFrame | None:
     """The part of ``segments`` that :func:`units` (so a fit, a prediction) reads for ``model``: none
-    for a trip-level model, that duration's for a micro model. What a worker is sent: a third of the
-    segments, or nothing. When no segment has that duration all are kept, so :func:`units` takes the
-    same path (and gives the same empty frame) as with the whole table."""
+    for a trip-level model, that duration's rows and :func:`segment_inputs` for a micro model. What a
+    worker is sent: a third of the segments, or nothing. When no segment has that duration all rows
+    are kept, so :func:`units` takes the same path (and gives the same empty frame) as with the whole
+    table."""
     minutes = segment_minutes(model)
     if minutes is None or segments is None:
         return None
-    own = segments[segments["segment_minutes"] == minutes]
-    return own if len(own) else segments
+    own = segments["segment_minutes"] == minutes
+    return segments.loc[own if own.any() else slice(None), segment_inputs(segments.columns)]
 
 
 def design_matrix(model: str, frame: pd.DataFrame) -> pd.DataFrame:

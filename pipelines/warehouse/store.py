@@ -122,6 +122,11 @@ def read_table(
     return con.execute(f'SELECT {shown} FROM "{name}"{condition}{order}').df()
 
 
+def table_columns(con: duckdb.DuckDBPyConnection, name: str) -> list[str]:
+    """The columns of a table of the main schema, in table order; empty when it does not exist."""
+    return [c for (c,) in run_sql(con, "table_columns", {"name": name}).fetchall()]
+
+
 def _sql_string(value: str) -> str:
     # DuckDB cannot prepare CREATE VIEW, so the lake path is the one value written into SQL text:
     # quoted as a string literal (quotes doubled), never spliced raw.

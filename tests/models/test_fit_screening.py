@@ -170,3 +170,12 @@ def test_fragment_split_by_lapse_is_excluded_without_residual_flag(synth):
     ex = s[(s["decision"] == "exclude") & (s["rule"] == "severe_evidence")]
     assert set(t.loc[clean, "trip_id"]) <= set(ex["trip_id"])
     assert ex[ex["trip_id"].isin(t.loc[clean, "trip_id"])]["evidence"].str.contains("split_by_lapse").all()
+
+
+def test_fit_all_reads_its_inputs_and_never_writes_them(synth, outputs):
+    # fit_all reads the caller's segments without a copy (a fleet's would double the stage's memory):
+    # after the fits they must be the rows a fresh draw of the same synthetic data gives.
+    fresh = make_synthetic(800, seed=1)
+    assert len(outputs.predictions)  # the fixture's fits ran on synth
+    pd.testing.assert_frame_equal(synth.segments, fresh.segments, check_exact=True)
+    pd.testing.assert_frame_equal(synth.trips, fresh.trips, check_exact=True)

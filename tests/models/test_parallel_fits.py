@@ -4,6 +4,7 @@ No timing here: ``bench/bench_models.py`` measures the speed-up."""
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -151,22 +152,35 @@ def test_tasks_are_taken_as_they_are_sent_not_all_at_once() -> None:
 
 
 def test_a_models_segments_are_all_its_units_read(synth) -> None:
-    """What a fit's worker is sent (``model_segments``) gives the model's units exactly as the whole
-    table does, for every model, also when no segment has the model's duration."""
+    """What a fit's worker is sent (``model_segments``: the model's duration, the columns models read)
+    gives the model's units as the whole table does, and the same fit and predictions to the bit: no
+    column left out is read. For every model, also when no segment has the model's duration."""
+    from pipelines.models.published import PublishedFit
+    from pipelines.models.screening import ScreeningRules, decisions_frame, screen_and_fit, trip_evidence
     from pipelines.models.terms import MODELS, model_segments, units, with_term_columns, with_year
 
     trips = with_term_columns(with_year(synth.trips))
     segments = synth.segments
+    evidence, decisions = trip_evidence(trips, ScreeningRules()), decisions_frame(None)
     no_ten = segments[segments["segment_minutes"] != 10]
     for model in MODELS:
         for seg in (segments, no_ten):
             sent = model_segments(model, seg)
             assert sent is None or len(sent) <= len(seg)
-            pd.testing.assert_frame_equal(
-                units(model, trips, sent), units(model, trips, seg), check_exact=True
-            )
+            narrow, whole = units(model, trips, sent), units(model, trips, seg)
+            pd.testing.assert_frame_equal(narrow, whole[narrow.columns], check_exact=True)
+            fits = [screen_and_fit(model, u, evidence, decisions)[0] for u in (narrow, whole)]
+            if fits[0].status == "not_estimable":
+                assert fits[1].status == "not_estimable"
+                continue
+            assert np.array_equal(fits[0].params, fits[1].params)
+            predicted = [PublishedFit.from_fit(f, {"model": model}).predict(trips, s) for f, s in
+                         zip(fits, (sent, seg), strict=True)]  # fmt: skip
+            pd.testing.assert_frame_equal(predicted[0], predicted[1], check_exact=True)
     assert model_segments("macro", segments) is None
-    assert set(model_segments("micro_5min", segments)["segment_minutes"]) == {5}
+    micro = model_segments("micro_5min", segments)
+    assert set(micro["segment_minutes"]) == {5}
+    assert {"start_ts", "end_ts", "n_samples", "cmf"}.isdisjoint(micro.columns)
 
 
 def _blas_threads() -> list[int]:
