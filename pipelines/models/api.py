@@ -35,6 +35,7 @@ from pipelines.models.terms import (
 )
 from pipelines.models.validation import (
     LOTO_MAX_TRIPS,
+    SCORED_COLUMNS,
     accuracy_by_subset,
     blind_test_trips,
     cross_validated,
@@ -212,12 +213,16 @@ def fit_all(
     predictions = _concat(preds, release=True)
     acc = pd.DataFrame()
     if len(predictions):
-        # One mask, one copy: the fleet's scored rows only (a copy of every scored row came first).
+        # One mask, one copy: the fleet's scored rows only (a copy of every scored row came first),
+        # and only the columns scored (each subset copies its rows again).
         scored = ~predictions["excluded"].fillna(False).astype(bool)
         fleet_all = predictions["vehicle_id"].isna() & (
             (predictions["method"] != "in_sample") | predictions["year"].isna()
         )
-        acc = accuracy_by_subset(predictions[scored & fleet_all], trips_pd, tests, ["model", "method"])
+        group = ["model", "method"]
+        rows = predictions.loc[scored & fleet_all, [*group, *SCORED_COLUMNS]]
+        acc = accuracy_by_subset(rows, trips_pd, tests, group)
+        del rows
         start, end = _window(trips_pd[trips_pd["year"].isin(ys)])
         acc = acc.assign(data_start=start, data_end=end, **prov)
     coefficients = _concat(coefs)

@@ -51,6 +51,8 @@ TEMPERATURE_BANDS: tuple[tuple[str, float, float], ...] = (
     ("T ≥ 25 °C", 25.0, np.inf),
 )
 SUBSETS: tuple[str, ...] = ("all", *(b[0] for b in ENERGY_BINS), *(b[0] for b in TEMPERATURE_BANDS))
+# The predictions columns the scores read (beside the trip and its group): what accuracy needs of them.
+SCORED_COLUMNS: tuple[str, ...] = ("trip_id", "measured_kwh", "predicted", "rel_error", "se_pred", "df")
 
 
 def blind_test_trips(trips: pd.DataFrame, evidence: pd.DataFrame, decisions: pd.DataFrame) -> pd.DataFrame:
