@@ -123,7 +123,7 @@ def read_table(
 
 
 def table_columns(con: duckdb.DuckDBPyConnection, name: str) -> list[str]:
-    """The columns of a table of the main schema, in table order; empty when it does not exist."""
+    """The columns of a table (or view) of the main schema, in order; empty when it does not exist."""
     return [c for (c,) in run_sql(con, "table_columns", {"name": name}).fetchall()]
 
 
@@ -159,12 +159,7 @@ def refresh_telemetry_view(con: duckdb.DuckDBPyConnection, lake_root: Path | Obj
         con.execute(load_sql("telemetry_view").replace("$lake_glob", glob))
     else:
         run_sql(con, "telemetry_view_empty")
-    columns = {
-        r[0]
-        for r in con.execute(
-            "SELECT column_name FROM duckdb_columns() WHERE table_name = 'telemetry'"
-        ).fetchall()
-    }
+    columns = set(table_columns(con, "telemetry"))
     for statement in split_statements(load_sql("telemetry_view_comments")):
         target = statement.split(" IS ", 1)[0]
         if "COLUMN telemetry." in target and target.rsplit(".", 1)[1].strip() not in columns:
